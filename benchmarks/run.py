@@ -83,7 +83,7 @@ class NaiveStep:
         self.eta_previous = np.zeros(law.laguerre.n_coefficients)
 
     def step(self, y, r):
-        law, plant = self.law, self.law.augmented.plant
+        law, plant = self.law, self.law.augmented.model
         error = y - r
         filtered_y = y + self.d @ self.y_past
         x = np.concatenate([self.xs, error, self.e_past[:-1].ravel()])

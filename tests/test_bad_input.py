@@ -365,7 +365,7 @@ def test_simulate_trials_rejects_before_running(changes, error, pattern):
 def test_simulate_trials_rejects_law_plant_mismatch():
     """A 2x2 law on a SISO plant is refused before the run."""
     law = SpyLaw(2, 2)
-    with pytest.raises(PilcValueError, match=r"^controller is for 2 input\(s\) / 2 output\(s\) but the plant has 1 / 1"):
+    with pytest.raises(PilcValueError, match=r"^law is for 2 input\(s\) / 2 output\(s\) but the plant has 1 / 1"):
         pilc.simulate_trials(GP, law, np.ones(T_SIM), 1)
     assert law.calls == []
 
@@ -504,8 +504,8 @@ def test_malformed_simulate_arguments_raise_pilc_error(changes, pattern):
 
 
 def test_simulate_rejects_non_law_controller():
-    """A controller that is not an ILCLaw is a PilcTypeError naming controller."""
-    with pytest.raises(PilcTypeError, match=r"controller"):
+    """A law that is not an ILCLaw is a PilcTypeError naming the law parameter."""
+    with pytest.raises(PilcTypeError, match=r"^law must be"):
         pilc.simulate_trials(GP, object(), np.ones(T_SIM), 1)
 
 

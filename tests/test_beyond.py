@@ -37,7 +37,7 @@ def test_closed_loop_realisation_reproduces_the_first_trial(chem):
     """PredictiveILC.closed_loop is the exact LTI form of the first-trial loop (eq. 28 with (25))."""
     law = chemical.design(chem, 2)
     loop = law.closed_loop(chem.plant)
-    first = pilc.simulate_trials(chem.plant, law, chem.reference, 1, fused=False)
+    first = pilc.simulate_trials(chem.plant, law, chem.reference, 1, engine="steps")
     _, y, _ = scipy.signal.dlsim((loop.A, loop.B, loop.C, np.zeros((1, 1)), chemical.DT), chem.reference)
     np.testing.assert_allclose(y, first.outputs[0], atol=1e-12)
 
@@ -45,7 +45,7 @@ def test_closed_loop_realisation_reproduces_the_first_trial(chem):
 def test_warm_start_nominal_trial_operator_has_spectral_radius_below_one_on_the_chemical_study(chem):
     """From trial 2 on the law is norm-optimal ILC on the design model: rho(T) < 1 on the nominal model."""
     law = chemical.beyond_laws(chem)["predictive_warm_start"]
-    report = convergence_report(law.trial_operator(n_samples=chemical.reference().shape[0]))
+    report = convergence_report(pilc.analysis.trial_operator(law, chem.model, chemical.reference().shape[0]))
     assert report.spectral_radius < 1.0
     assert report.norm < 1.0
 
@@ -59,7 +59,7 @@ def test_warm_start_nominal_trial_operator_on_the_robot_is_non_expansive(arm):
     """
     law = robot.beyond_laws(arm)["predictive_warm_start"]
     T = arm.reference.shape[0]
-    operator = law.trial_operator(n_samples=T)
+    operator = pilc.analysis.trial_operator(law, arm.model, T)
     report = convergence_report(operator)
     assert report.spectral_radius <= 1.0 + 1e-12 and report.norm <= 1.0 + 1e-12
     G = pilc.analysis.lifted_matrix(arm.model, T)[2:, :-2]
@@ -71,8 +71,7 @@ def test_warm_start_nominal_trial_operator_on_the_robot_is_non_expansive(arm):
 
 def test_serial_nominal_trial_operator_has_spectral_radius_below_one(chem):
     law = chemical.beyond_laws(chem)["predictive_serial"]
-    _chemical_run(chem, law, 1)
-    report = convergence_report(law.trial_operator())
+    report = convergence_report(pilc.analysis.trial_operator(law, chem.model, chem.reference.shape[0]))
     assert report.spectral_radius < 1.0
 
 

@@ -33,7 +33,7 @@ def _closed_loop(law, plant):
     observer (25) with y^s = D(q^-1) y, and u = u^s / D(q^-1).
     """
     aug = law.augmented
-    Am, Bm, Cm = aug.plant.A, aug.plant.B, aug.plant.C
+    Am, Bm, Cm = aug.model.A, aug.model.B, aug.model.C
     n1, g, m_y, m_u = aug.n1, aug.gamma, aug.m_y, aug.m_u
     d = law.internal_model.coefficients[1:]
     K, K_ob = law.K_mpc, law.K_ob

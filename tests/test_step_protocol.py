@@ -183,7 +183,7 @@ def test_hand_driven_step_api_equals_simulate_trials(previous_trial):
     d_in = 0.05 * rng.standard_normal((T, 1))
     d_out = 0.02 * rng.standard_normal((T, 1))
     sim = pilc.simulate_trials(
-        GP, _law(previous_trial=previous_trial), R_RAMP, 4, input_disturbance=d_in, output_disturbance=d_out, fused=False
+        GP, _law(previous_trial=previous_trial), R_RAMP, 4, input_disturbance=d_in, output_disturbance=d_out, engine="steps"
     )
     hand_inputs, hand_outputs = _run_by_hand(_law(previous_trial=previous_trial), GP, R_RAMP[:, None], 4, d_in, d_out)
     np.testing.assert_array_equal(hand_inputs, sim.inputs)

@@ -30,6 +30,11 @@ from .errors import (
 from .laws import (
     DTypeILC,
     ILCLaw,
+    LinearILCLaw,
+    LTIController,
+    TrialPlan,
+    TrialRecord,
+    Watchdog,
     NormOptimalILC,
     PhaseLeadILC,
     PredictiveILC,
@@ -40,7 +45,8 @@ from .laws import (
 )
 from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
-from .simulate import LinearPlant, Plant, simulate_seeds, simulate_trials
+from .plants import LinearPlant, PerturbedPlant, Plant
+from .simulate import simulate_seeds, simulate_trials
 from . import analysis, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.1.0"
@@ -63,6 +69,11 @@ __all__ = [
     "PilcWarning",
     "PoleRadiusWarning",
     "ILCLaw",
+    "LinearILCLaw",
+    "LTIController",
+    "TrialPlan",
+    "TrialRecord",
+    "Watchdog",
     "TrialInputILC",
     "PredictiveILC",
     "NormOptimalILC",
@@ -76,6 +87,7 @@ __all__ = [
     "zoh",
     "TrialResult",
     "LinearPlant",
+    "PerturbedPlant",
     "Plant",
     "simulate_trials",
     "simulate_seeds",

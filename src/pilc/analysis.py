@@ -92,10 +92,17 @@ def relative_degree(model, n_samples):
 
 
 def trial_operator(law, plant, n_samples):
-    """Trial-to-trial input operator ``T = M_u - M_e G`` of a lifted law on ``plant``.
+    """Trial-to-trial operator ``T = M_u - M_e G`` of a law's learning on a plant model.
 
     With no disturbance, ``u_{k+1} = T u_k + M_e r``; the law converges on
-    ``plant`` iff the spectral radius of ``T`` is below 1.
+    ``plant`` iff the spectral radius of ``T`` is below 1. For a law that
+    learns a signal through a feedback loop the operator is that of its
+    learning on the closed loop around ``plant``:
+
+    * :class:`~pilc.SerialPredictiveILC`: its norm-optimal step on
+      ``G_cl = law.feedback.closed_loop(plant, injection)``, acting on ``w``;
+    * :class:`~pilc.PredictiveWarmStartILC`: its norm-optimal step on
+      ``plant`` itself, from trial 2 on (the feedback only runs trial 1).
 
     For laws with ``M_u = I`` the inputs of the last ``d`` samples (``d`` the
     plant's relative degree) reach no output within the trial: they only
@@ -105,13 +112,23 @@ def trial_operator(law, plant, n_samples):
 
     Parameters
     ----------
-    law : TrialInputILC
-        A law with ``lifted_update`` (norm-optimal, phase-lead, D-type, Q-filter).
+    law : TrialInputILC, SerialPredictiveILC or PredictiveWarmStartILC
+        A law with ``lifted_update`` (norm-optimal, phase-lead, D-type,
+        Q-filter), or one of the two laws beyond the paper.
     plant : control.StateSpace, (A, B, C[, dt]) or DiscreteModel
-        The plant the law runs on (may differ from its design model).
+        A model of the plant the law runs on (may differ from its design
+        model; e.g. ``PerturbedPlant.as_linear()``).
     n_samples : int
         Trial length ``T``.
     """
+    from .laws.serial import SerialPredictiveILC
+    from .laws.warm_start import PredictiveWarmStartILC
+
+    n_samples = as_int(n_samples, "n_samples", 1)
+    if isinstance(law, SerialPredictiveILC):
+        return trial_operator(law.learning, law.feedback.closed_loop(plant, injection=law.injection), n_samples)
+    if isinstance(law, PredictiveWarmStartILC):
+        return trial_operator(law.learning, plant, n_samples)
     if not hasattr(law, "lifted_update"):
         raise PilcTypeError(f"{type(law).__name__} has no lifted form (lifted_update)")
     M_u, M_e = law.lifted_update(n_samples)

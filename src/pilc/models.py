@@ -10,11 +10,13 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
+import scipy.sparse.csgraph
 
 from ._validation import as_real_matrix
 from .errors import PilcTypeError, PilcValueError
 
-__all__ = ["DiscreteModel", "as_discrete_model", "zoh"]
+__all__ = ["DiscreteModel", "as_discrete_model", "zoh", "forced_response", "modal_form", "MODAL_CONDITION_LIMIT"]
 
 
 @dataclass(frozen=True)
@@ -143,3 +145,134 @@ def zoh(system, dt):
     if not control.isctime(system, strict=True):
         raise PilcValueError("system must be continuous-time to be discretised")
     return as_discrete_model(control.c2d(system, dt, method="zoh"), name="system")
+
+
+def forced_response(model, inputs):
+    """Output of ``model`` from zero state driven by ``inputs``: ``y(p) = C x(p)``.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+    inputs : ndarray, shape (..., time, m_u)
+        Leading axes are independent runs.
+
+    Returns
+    -------
+    ndarray, shape (..., time, m_y)
+    """
+    inputs = np.asarray(inputs, dtype=float)
+    state = np.zeros(inputs.shape[:-2] + (model.n_states,))
+    outputs = np.empty(inputs.shape[:-1] + (model.n_outputs,))
+    A_T, B_T, C_T = model.A.T, model.B.T, model.C.T
+    for p in range(inputs.shape[-2]):
+        outputs[..., p, :] = state @ C_T
+        state = state @ A_T + inputs[..., p, :] @ B_T
+    return outputs
+
+
+MODAL_CONDITION_LIMIT = 1e4
+"""Largest condition number of a modal transformation :func:`modal_form` accepts.
+
+A trajectory computed in modal coordinates and mapped back differs from the
+one computed in the original coordinates by about ``cond(T)`` times the
+rounding of one step, so with this bound the two agree to about 1e-12
+relative over a trial; above it the original (dense) form is kept.
+"""
+
+
+def modal_form(A, max_condition=MODAL_CONDITION_LIMIT):
+    """A real block-diagonal (modal) similarity ``A = T A_modal T^-1``, when it is safe.
+
+    The state is first split into the connected components of the sparsity
+    pattern of ``A`` (a stacked realisation is block-diagonal already); each
+    component is diagonalised and every complex-conjugate pair of eigenvalues
+    ``a +- jb`` becomes the real 2x2 block ``[[a, b], [-b, a]]`` on the basis
+    ``[Re v, Im v]`` (its phase chosen to make the two columns orthogonal).
+    ``A_modal`` then has nonzeros only on the diagonal and in those 2x2
+    blocks, so one multiplication costs about ``2 n`` instead of ``n^2``
+    multiply-adds.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Real square matrix.
+    max_condition : float, default :data:`MODAL_CONDITION_LIMIT`
+        Largest accepted 2-norm condition number of ``T``. Defective or nearly
+        defective matrices (repeated eigenvalues, delay lines) have
+        ill-conditioned eigenvectors and are refused.
+
+    Returns
+    -------
+    (T, A_modal) or None
+        ``None`` when some component's transformation is worse conditioned
+        than ``max_condition``; the caller then keeps ``A`` as it is.
+
+    Examples
+    --------
+    >>> T, Am = modal_form([[0.9, 0.2], [-0.3, 0.8]])
+    >>> np.round(Am, 6)
+    array([[ 0.85    ,  0.239792],
+           [-0.239792,  0.85    ]])
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, 0))
+    _, labels = scipy.sparse.csgraph.connected_components((A != 0) | (A.T != 0), directed=False)
+    T = np.zeros((n, n))
+    blocks = np.zeros((n, n))
+    start = 0
+    for label in np.unique(labels):
+        members = np.flatnonzero(labels == label)
+        basis, block = _real_modal_basis(A[np.ix_(members, members)])
+        if basis is None or np.linalg.cond(basis) > max_condition:
+            return None
+        size = members.size
+        T[members, start : start + size] = basis
+        blocks[start : start + size, start : start + size] = block
+        start += size
+    return T, blocks
+
+
+def _real_modal_basis(A):
+    """``(V, Lambda)`` with ``A V = V Lambda``, V real and Lambda 1x1 / 2x2 blocks, or ``(None, None)``."""
+    n = A.shape[0]
+    if n == 1:
+        return np.ones((1, 1)), A.copy()
+    values, vectors = scipy.linalg.eig(A)
+    if not np.all(np.isfinite(values)):
+        return None, None
+    columns, diagonal = [], []
+    used = np.zeros(n, dtype=bool)
+    scale = max(1.0, np.max(np.abs(values)))
+    for i in np.argsort(-np.abs(values), kind="stable"):
+        if used[i]:
+            continue
+        value = values[i]
+        if abs(value.imag) <= 1e-12 * scale:
+            vector = vectors[:, i].real
+            used[i] = True
+            columns.append([vector / np.linalg.norm(vector)])
+            diagonal.append(np.array([[value.real]]))
+            continue
+        partner = np.flatnonzero(~used & (np.abs(values - value.conjugate()) <= 1e-9 * scale))
+        partner = [j for j in partner if j != i]
+        if not partner:
+            return None, None
+        used[i] = used[partner[0]] = True
+        vector = vectors[:, i] if value.imag > 0 else vectors[:, partner[0]]
+        value = value if value.imag > 0 else value.conjugate()
+        # Rotate the complex phase so that Re v and Im v are orthogonal (best conditioned pair).
+        re, im = vector.real, vector.imag
+        angle = 0.5 * np.arctan2(-2.0 * re @ im, re @ re - im @ im)
+        vector = vector * np.exp(1j * angle)
+        pair = np.column_stack([vector.real, vector.imag])
+        pair /= np.linalg.norm(pair[:, 0])
+        columns.append(pair.T)
+        diagonal.append(np.array([[value.real, value.imag], [-value.imag, value.real]]))
+    V = np.vstack(columns).T
+    Lambda = scipy.linalg.block_diag(*diagonal)
+    residual = np.linalg.norm(A @ V - V @ Lambda) / max(np.linalg.norm(A), 1e-300)
+    if not np.isfinite(residual) or residual > 1e-9:
+        return None, None
+    return V, Lambda

@@ -31,6 +31,10 @@ class TrialResult:
         Sampling interval in seconds, when known.
     label : str
         Name of the run, e.g. the law.
+    diverged : str or None
+        Why the run stopped early (``simulate_trials(..., on_divergence="flag")``);
+        the stopped trial's samples from the stop on, and every later trial,
+        are then NaN, and so is their ``E``.
     """
 
     reference: np.ndarray
@@ -39,6 +43,7 @@ class TrialResult:
     inputs: np.ndarray
     dt: object = None
     label: str = ""
+    diverged: object = None
 
     @property
     def n_trials(self):

@@ -1,98 +1,57 @@
-"""The trial loop: a plant, an ILC law and a reference, over several trials.
+"""The engine: a plant, an ILC law and a reference, over several trials.
 
-The simulator knows nothing of a law's internals: it only calls the step
-protocol (:class:`~pilc.laws.base.ILCLaw`). Before every trial the plant state
-is reset to zero (the paper's assumption under eq. 7).
+The simulator owns the plant; the law sees only the reference and the
+measured output. Before every trial the plant state is reset to zero (the
+paper's assumption under eq. 7).
 
 Signal timing at sample ``p`` of trial ``k``::
 
     y(p)  = C x(p) + output_disturbance(p)          (true output)
     ym(p) = y(p) + noise_k(p)                        (measured output)
-    u(p)  = law.step(ym(p), r(p))
+    u(p)  = law(ym(p), r(p))
     x(p+1) = A x(p) + B (u(p) + input_disturbance(p))
+
+Two ways to run a trial, with the same result to rounding
+(``tests/test_engine.py``):
+
+* **compiled** - when the law is linear along the trial
+  (:class:`~pilc.laws.base.LinearILCLaw`) and the plant describes itself
+  (:meth:`~pilc.plants.Plant.engine_form`), the law's
+  :class:`~pilc.laws.description.TrialPlan` and the plant are run together
+  in one compiled kernel (:func:`pilc.kernels.closed_loop_trial`), the plant
+  in modal coordinates when that is well conditioned
+  (:func:`pilc.models.modal_form`), every matrix stored by its nonzeros
+  (:mod:`pilc.packing`); several noise seeds of one law run in one call
+  (:func:`simulate_seeds`);
+* **steps** - otherwise, sample by sample through the law's step API and the
+  plant's ``output``/``advance``.
+
+Measurement noise: all noise of a run is drawn before the first trial,
+``numpy.random.default_rng(seed).standard_normal((n_trials, T, m_y)) * std``,
+so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
+
+import weakref
 
 import numpy as np
 
+from . import kernels
 from ._validation import as_int, as_signal
 from .errors import DivergenceError, PilcTypeError, PilcValueError
-from .laws.base import ILCLaw
-from .models import as_discrete_model
+from .laws.base import ILCLaw, LinearILCLaw
+from .laws.description import TrialRecord
+from .models import modal_form
+from .packing import pack, structure
+from .plants import as_plant
 from .results import TrialResult
 
-__all__ = ["Plant", "LinearPlant", "simulate_trials", "simulate_seeds"]
+__all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
 
+ENGINES = ("auto", "compiled", "steps")
+"""``engine=`` choices of :func:`simulate_trials`: the compiled kernel when possible, always it, or the step loop."""
 
-class Plant:
-    """Interface of a simulated plant: ``reset``, ``output``, ``advance``.
-
-    A plant is strictly proper: ``output()`` depends on the state only, so a
-    law can choose ``u(p)`` after seeing ``y(p)``. Subclass it for nonlinear
-    or time-varying plants.
-    """
-
-    n_inputs: int
-    n_outputs: int
-    dt: object = None
-
-    def reset(self):
-        """Return the state to its initial (zero) value."""
-        raise NotImplementedError
-
-    def output(self):
-        """Current output ``y(p)``, shape ``(m_y,)``."""
-        raise NotImplementedError
-
-    def advance(self, u):
-        """Apply ``u(p)`` and move to sample ``p + 1``."""
-        raise NotImplementedError
-
-    def linear_model(self):
-        """The plant as a :class:`~pilc.models.DiscreteModel` if it is linear, else ``None``.
-
-        A linear plant lets :func:`simulate_trials` run whole trials in one
-        compiled kernel (:meth:`pilc.ILCLaw.run_fused_trial`).
-        """
-        return None
-
-
-class LinearPlant(Plant):
-    """A discrete LTI plant ``x(p+1) = A x + B u``, ``y = C x``, reset to zero.
-
-    Parameters
-    ----------
-    model : control.StateSpace or (A, B, C[, dt])
-        Discrete, strictly proper model. It may differ from the model a law
-        was designed with (model mismatch).
-    """
-
-    def __init__(self, model):
-        self.model = as_discrete_model(model, name="plant")
-        self.n_inputs = self.model.n_inputs
-        self.n_outputs = self.model.n_outputs
-        self.dt = self.model.dt
-        self._state = np.zeros(self.model.n_states)
-
-    def reset(self):
-        self._state = np.zeros(self.model.n_states)
-
-    def output(self):
-        return self.model.C @ self._state
-
-    def advance(self, u):
-        self._state = self.model.A @ self._state + self.model.B @ u
-
-    def linear_model(self):
-        return self.model
-
-
-def _as_plant(plant):
-    if isinstance(plant, Plant):
-        return plant
-    try:
-        return LinearPlant(plant)
-    except PilcTypeError as exc:
-        raise PilcTypeError(f"plant must be a pilc Plant or a discrete LTI model: {exc}") from exc
+ON_DIVERGENCE = ("raise", "flag")
+"""``on_divergence=`` choices: raise :class:`~pilc.DivergenceError`, or return the trials so far, flagged."""
 
 
 def _per_trial(signal, name, n_trials, n_samples, n_channels):
@@ -113,6 +72,8 @@ def _per_trial(signal, name, n_trials, n_samples, n_channels):
 def _noise_std(noise_std, n_outputs):
     if noise_std is None:
         return np.zeros(n_outputs)
+    if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
+        return np.full(n_outputs, noise_std)
     message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
     try:
         std = np.asarray(noise_std, dtype=float)
@@ -125,9 +86,59 @@ def _noise_std(noise_std, n_outputs):
     return std
 
 
+def _noise(seed, std, n_trials, n_samples):
+    """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
+    if not std.any():
+        return np.zeros((n_trials, n_samples, std.size))
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal((n_trials, n_samples, std.size))
+    noise *= std
+    return noise
+
+
+class _Run:
+    """Everything of one run that does not depend on the law's learning: validated once."""
+
+    def __init__(self, plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
+                 divergence_limit, engine, on_divergence):
+        self.plant = as_plant(plant)
+        if not isinstance(law, ILCLaw):
+            raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
+        self.law = law
+        self.n_trials = as_int(n_trials, "n_trials", 1)
+        if law.n_inputs != self.plant.n_inputs or law.n_outputs != self.plant.n_outputs:
+            raise PilcValueError(
+                f"law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the "
+                f"plant has {self.plant.n_inputs} / {self.plant.n_outputs}"
+            )
+        if engine not in ENGINES:
+            raise PilcValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if on_divergence not in ON_DIVERGENCE:
+            raise PilcValueError(f"on_divergence must be one of {ON_DIVERGENCE}, got {on_divergence!r}")
+        self.on_divergence = on_divergence
+        self.reference = np.ascontiguousarray(as_signal(reference, "reference", self.plant.n_outputs))
+        self.n_samples = self.reference.shape[0]
+        self.limit = float(divergence_limit) * max(1.0, float(np.max(np.abs(self.reference))))
+        shape = (self.n_trials, self.n_samples)
+        self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
+        self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
+        self.std = _noise_std(noise_std, self.plant.n_outputs)
+        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) else None
+        if engine == "compiled" and form is None:
+            raise PilcValueError(
+                "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
+                "an engine form (LinearPlant, PerturbedPlant)"
+            )
+        use_compiled = form is not None and (engine == "compiled" or (engine == "auto" and kernels.FAST))
+        self.form = form if use_compiled else None
+
+    def dt(self):
+        return getattr(self.plant, "dt", None)
+
+
 def simulate_trials(
     plant,
-    controller,
+    law,
     reference,
     n_trials,
     *,
@@ -138,7 +149,8 @@ def simulate_trials(
     reset=True,
     label="",
     divergence_limit=1e6,
-    fused=True,
+    engine="auto",
+    on_divergence="raise",
 ):
     """Run ``n_trials`` trials of an ILC law on a plant.
 
@@ -146,7 +158,7 @@ def simulate_trials(
     ----------
     plant : Plant, control.StateSpace or (A, B, C[, dt])
         The "true" plant; may differ from the law's design model.
-    controller : ILCLaw
+    law : ILCLaw
         Any law following the step protocol.
     reference : array_like, shape (time,) or (time, m_y)
         ``r(p)``, the same on every trial.
@@ -161,22 +173,24 @@ def simulate_trials(
         Standard deviation of white Gaussian measurement noise, scalar or one
         per output. New noise is drawn on every trial.
     seed : int or numpy.random.Generator, optional
-        Seed of the measurement noise. All noise of the run is drawn before
-        the first trial, so the seed changes the noise and nothing else.
+        Seed of the measurement noise (module docstring: the stream).
     reset : bool, default True
-        Call ``controller.reset()`` first, so that the run starts from a
-        first trial.
+        Call ``law.reset()`` first, so that the run starts from a first trial.
     label : str
         Stored in the result.
-    fused : bool, default True
-        When the plant is linear (:meth:`Plant.linear_model`) and the law has
-        a fused form (:meth:`pilc.ILCLaw.run_fused_trial`), run each trial in
-        one compiled kernel instead of sample by sample; the result is the
-        same to rounding (``tests/test_kernels.py``).
     divergence_limit : float, default 1e6
-        The run stops with :class:`~pilc.DivergenceError` once an output
-        exceeds ``divergence_limit * max(1, max |r|)`` in magnitude: by then the
-        loop is unstable and the numbers that follow would overflow.
+        A trial stops once an output exceeds
+        ``divergence_limit * max(1, max |r|)`` in magnitude: by then the loop
+        is unstable and the numbers that follow would overflow.
+    engine : {"auto", "compiled", "steps"}
+        ``"auto"``: the compiled kernel when the law is linear along the trial
+        and the plant has an engine form and numba is available, else the
+        step loop; ``"compiled"``: the kernel (plain Python without numba);
+        ``"steps"``: the law's step API sample by sample.
+    on_divergence : {"raise", "flag"}
+        ``"raise"``: :class:`~pilc.DivergenceError`. ``"flag"``: return the
+        result, with ``diverged`` set, the stopped trial's samples from the stop
+        on and every later trial NaN.
 
     Returns
     -------
@@ -186,68 +200,211 @@ def simulate_trials(
     Raises
     ------
     DivergenceError
-        If an input or output becomes NaN or infinite, or an output exceeds
-        the divergence limit.
+        With ``on_divergence="raise"``, if an output leaves the divergence
+        limit or stops being finite, or the law returns a non-finite input.
     """
-    plant = _as_plant(plant)
-    if not isinstance(controller, ILCLaw):
-        raise PilcTypeError(f"controller must be a pilc ILCLaw (the step protocol), got {type(controller).__name__}")
-    n_trials = as_int(n_trials, "n_trials", 1)
-    if controller.n_inputs != plant.n_inputs or controller.n_outputs != plant.n_outputs:
-        raise PilcValueError(
-            f"controller is for {controller.n_inputs} input(s) / {controller.n_outputs} output(s) but the "
-            f"plant has {plant.n_inputs} / {plant.n_outputs}"
-        )
-    r = as_signal(reference, "reference", plant.n_outputs)
-    n_samples = r.shape[0]
-    limit = float(divergence_limit) * max(1.0, float(np.max(np.abs(r))))
-    d_in = _per_trial(input_disturbance, "input_disturbance", n_trials, n_samples, plant.n_inputs)
-    d_out = _per_trial(output_disturbance, "output_disturbance", n_trials, n_samples, plant.n_outputs)
-    std = _noise_std(noise_std, plant.n_outputs)
-    rng = np.random.default_rng(seed)
-    noise = rng.standard_normal((n_trials, n_samples, plant.n_outputs)) * std
-
-    outputs = np.empty((n_trials, n_samples, plant.n_outputs))
-    true_outputs = np.empty_like(outputs)
-    inputs = np.empty((n_trials, n_samples, plant.n_inputs))
+    run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
+               divergence_limit, engine, on_divergence)
+    noise = _noise(seed, run.std, run.n_trials, run.n_samples)
     if reset:
-        controller.reset()
-    linear = plant.linear_model() if fused else None
-    for k in range(n_trials):
-        disturbance_in = d_in[k % d_in.shape[0]]
-        disturbance_out = d_out[k % d_out.shape[0]]
-        if linear is not None:
-            trial = controller.run_fused_trial(linear, r, disturbance_in, disturbance_out, noise[k], limit)
-            if trial is not None:
-                inputs[k], true_outputs[k], outputs[k], stop = trial
-                if stop >= 0:
-                    raise DivergenceError(
-                        f"plant output left the divergence limit {limit:.3g} at trial {k + 1}, sample {stop}: "
-                        "the closed loop is unstable"
-                    )
-                if not np.all(np.isfinite(inputs[k])):
-                    sample = int(np.argmax(~np.all(np.isfinite(inputs[k]), axis=1)))
-                    raise DivergenceError(f"law returned a non-finite input at trial {k + 1}, sample {sample}")
-                continue
+        law.reset()
+    if run.form is not None:
+        inputs, true_outputs, measured, stops = _run_compiled(run, law, noise[:, None])
+        inputs, true_outputs, measured, stop = inputs[0], true_outputs[0], measured[0], stops[0]
+    else:
+        inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
+    diverged = None
+    if stop is not None:
+        diverged = _divergence_message(stop, run.limit)
+        if run.on_divergence == "raise":
+            raise DivergenceError(diverged)
+    return TrialResult(run.reference, measured, true_outputs, inputs, dt=run.dt(), label=label, diverged=diverged)
+
+
+def _divergence_message(stop, limit):
+    trial, sample, reason = stop
+    if reason == kernels.STOP_INPUT:
+        return f"the law returned a non-finite input at trial {trial + 1}, sample {sample}"
+    return (
+        f"the plant output left the divergence limit {limit:.3g} (or stopped being finite) at trial "
+        f"{trial + 1}, sample {sample}: the closed loop is unstable"
+    )
+
+
+def _run_steps(run, law, noise):
+    """Sample by sample through the step API; returns the arrays and ``(trial, sample, reason)`` or ``None``."""
+    plant, r, limit = run.plant, run.reference, run.limit
+    K, T = run.n_trials, run.n_samples
+    outputs = np.full((K, T, plant.n_outputs), np.nan)
+    true_outputs = np.full_like(outputs, np.nan)
+    inputs = np.full((K, T, plant.n_inputs), np.nan)
+    for k in range(K):
+        disturbance_in = run.d_in[k % run.d_in.shape[0]]
+        disturbance_out = run.d_out[k % run.d_out.shape[0]]
         plant.reset()
-        controller.start_trial()
-        for p in range(n_samples):
+        law.start_trial()
+        for p in range(T):
             y = plant.output() + disturbance_out[p]
             if not np.all(np.abs(y) <= limit):
-                raise DivergenceError(
-                    f"plant output {y} left the divergence limit {limit:.3g} at trial {k + 1}, sample {p}: "
-                    "the closed loop is unstable"
-                )
+                law.abort_trial()
+                return inputs, true_outputs, outputs, (k, p, kernels.STOP_OUTPUT)
             measured = y + noise[k, p]
-            u = np.asarray(controller.step(measured, r[p]), dtype=float)
-            if not np.all(np.isfinite(u)):
-                raise DivergenceError(f"law returned a non-finite input at trial {k + 1}, sample {p}")
-            plant.advance(u + disturbance_in[p])
+            u = np.asarray(law.step(measured, r[p]), dtype=float)
             true_outputs[k, p] = y
             outputs[k, p] = measured
+            if u.shape != (plant.n_inputs,):
+                law.abort_trial()
+                raise PilcValueError(
+                    f"the law returned an input of shape {u.shape} at trial {k + 1}, sample {p}; "
+                    f"expected ({plant.n_inputs},)"
+                )
+            if not np.all(np.isfinite(u)):
+                law.abort_trial()
+                return inputs, true_outputs, outputs, (k, p, kernels.STOP_INPUT)
             inputs[k, p] = u
-        controller.end_trial()
-    return TrialResult(r, outputs, true_outputs, inputs, dt=getattr(plant, "dt", None), label=label)
+            plant.advance(u + disturbance_in[p])
+        law.end_trial()
+    return inputs, true_outputs, outputs, None
+
+
+class _PlantStructure:
+    """A plant's engine form with its matrices stored for the kernel (modal when safe); cached per plant."""
+
+    def __init__(self, form):
+        model = form.model
+        modal = modal_form(model.A)
+        if modal is None:
+            A, B, C = model.A, model.B, model.C
+        else:
+            T, A = modal
+            B, C = np.linalg.solve(T, model.B), model.C @ T
+        self.form = form
+        self.modal = modal is not None
+        self.matrices = (structure(C), structure(np.hstack([A, B])))
+
+
+_PLANT_CACHE = weakref.WeakKeyDictionary()
+_CONTROLLER_CACHE = weakref.WeakKeyDictionary()
+_PACK_CACHE = weakref.WeakKeyDictionary()
+
+
+def _plant_structure(plant):
+    cached = _PLANT_CACHE.get(plant)
+    if cached is None:
+        cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
+    return cached
+
+
+def _engine_form(plant):
+    """The plant's :class:`~pilc.plants.PlantForm` (cached with its structure), or ``None``."""
+    cached = _PLANT_CACHE.get(plant)
+    if cached is not None:
+        return cached.form
+    return None if plant.engine_form() is None else _plant_structure(plant).form
+
+
+def _controller_structure(controller):
+    cached = _CONTROLLER_CACHE.get(controller)
+    if cached is None:
+        outputs = np.block([[controller.C_s, controller.D_s], [controller.C, controller.D]])
+        state = np.hstack([controller.A, controller.B, controller.B_u])
+        cached = _CONTROLLER_CACHE[controller] = (structure(outputs), structure(state))
+    return cached
+
+
+def _packed(controller, plant_structure):
+    """``(ints, floats)`` of plant and controller for :func:`pilc.kernels.closed_loop_trial`, cached."""
+    per_controller = _PACK_CACHE.get(controller)
+    if per_controller is None:
+        per_controller = _PACK_CACHE[controller] = weakref.WeakKeyDictionary()
+    packed = per_controller.get(plant_structure)
+    if packed is None:
+        packed = per_controller[plant_structure] = pack(plant_structure.matrices + _controller_structure(controller))
+    return packed
+
+
+def engine_flops(plant, controller):
+    """Floating-point operations per sample and seed of the compiled kernel for this plant and controller.
+
+    Two per stored matrix entry (a multiply and an add), i.e. the cost of the
+    realisation the kernel actually runs (modal plant, sparse controller).
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with an engine form.
+    controller : LTIController
+
+    Returns
+    -------
+    int
+    """
+    matrices = _plant_structure(as_plant(plant)).matrices + _controller_structure(controller)
+    return 2 * sum(m.stored for m in matrices)
+
+
+def _batched(array, n_samples, n_channels):
+    """``array`` as a C-contiguous ``(seed or 1, time, channel)`` array."""
+    array = np.asarray(array, dtype=float)
+    return np.ascontiguousarray(array.reshape(-1, n_samples, n_channels))
+
+
+def _run_compiled(run, law, noise):
+    """All trials in the compiled kernel for ``S`` seeds: ``noise`` is ``(trial, seed, time, m_y)``.
+
+    Returns ``(inputs, true_outputs, measured, stops)`` with arrays
+    ``(seed, trial, time, channel)`` and per seed ``(trial, sample, reason)`` or ``None``.
+    """
+    K, S, T, m_y = noise.shape
+    m_u = run.plant.n_inputs
+    plant_structure = _plant_structure(run.plant)
+    form = plant_structure.form
+    inputs = np.empty((S, K, T, m_u))
+    true_outputs = np.empty((S, K, T, m_y))
+    measured = np.empty((S, K, T, m_y))
+    status = np.empty((S, 3), dtype=np.int64)
+    stops = [None] * S
+    zeros_u = np.zeros((1, T, m_u))
+    for k in range(K):
+        plan = law.trial_plan(T)
+        controller = plan.controller
+        ints, floats = _packed(controller, plant_structure)
+        m_f = controller.n_feedforward
+        feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
+        error_limit, fallback = np.inf, zeros_u
+        if plan.watchdog is not None:
+            error_limit = float(plan.watchdog.error_limit)
+            if isinstance(plan.watchdog.fallback, str):
+                fallback = run.reference[None]
+            elif plan.watchdog.fallback is not None:
+                fallback = _batched(plan.watchdog.fallback, T, m_u)
+        signals = np.empty((S, T, controller.n_signals))
+        kernels.closed_loop_trial(
+            ints, floats, form.delay, form.lower, form.upper, form.quantum, run.limit, run.reference,
+            feedforward, run.d_in[k % run.d_in.shape[0]][None], run.d_out[k % run.d_out.shape[0]][None],
+            noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals, status,
+        )
+        for s in np.flatnonzero(status[:, 0] >= 0):
+            if stops[s] is None:
+                stops[s] = (k, int(status[s, 0]), int(status[s, 1]))
+        dead = np.array([stop is not None for stop in stops])
+        if dead.all():
+            break
+        if S == 1:
+            record = TrialRecord(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
+        else:
+            outputs_k, inputs_k = measured[:, k].copy(), inputs[:, k].copy()
+            if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
+                outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
+            record = TrialRecord(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
+        law.complete_trial(record)
+    for s, stop in enumerate(stops):
+        if stop is not None:
+            trial, sample, _ = stop
+            for array in (inputs, true_outputs, measured):
+                array[s, trial, sample:] = np.nan
+                array[s, trial + 1 :] = np.nan
+    return inputs, true_outputs, measured, stops
 
 
 _PENDING_JOBS = []
@@ -259,20 +416,55 @@ def _simulate_seed(job):
 
 
 def _simulate_pending(index):
-    return _simulate_seed(_PENDING_JOBS[index])
+    return _PENDING_JOBS[index]()
 
 
-def simulate_seeds(plant, make_law, reference, n_trials, seeds, processes=None, **options):
-    """Monte-Carlo runs of :func:`simulate_trials`, one per noise seed, on several cores.
+def _seed_batch(plant, law, reference, n_trials, seeds, options):
+    """One batched compiled run of ``law`` (a copy) over ``seeds``; a list of TrialResult."""
+    import copy
+
+    label = options.pop("label", "")
+    on_divergence = options.pop("on_divergence", "flag")
+    run = _Run(plant, law, reference, n_trials, options.pop("input_disturbance", None),
+               options.pop("output_disturbance", None), options.pop("noise_std", None),
+               options.pop("divergence_limit", 1e6), "compiled", on_divergence)
+    if options:
+        raise PilcTypeError(f"simulate_seeds got unexpected options: {sorted(options)}")
+    batch_law = copy.deepcopy(law)
+    batch_law.reset()
+    noise = np.stack([_noise(seed, run.std, run.n_trials, run.n_samples) for seed in seeds], axis=1)
+    inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
+    results = []
+    for s, stop in enumerate(stops):
+        diverged = None if stop is None else _divergence_message(stop, run.limit)
+        if diverged is not None and on_divergence == "raise":
+            raise DivergenceError(f"seed {seeds[s]}: {diverged}")
+        results.append(TrialResult(run.reference, measured[s], true_outputs[s], inputs[s], dt=run.dt(),
+                                   label=label, diverged=diverged))
+    return results
+
+
+def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **options):
+    """Monte-Carlo runs of :func:`simulate_trials`, one per noise seed.
+
+    When ``law`` is one law linear along the trial (a
+    :class:`~pilc.laws.base.LinearILCLaw` with ``batchable``) and the plant
+    has an engine form, every seed runs in the same compiled kernel call
+    (the products of all seeds as matrix-matrix products), split over
+    ``processes`` worker processes; each seed's result equals
+    ``simulate_trials(plant, law, reference, n_trials, seed=seed, ...)`` to
+    rounding. Otherwise (a factory ``seed -> law``, a law of the step
+    protocol only) the seeds run one by one, on ``processes`` processes.
 
     Parameters
     ----------
     plant : Plant or LTI model
         The plant, shared by every run (each run resets it).
-    make_law : callable
-        ``seed -> ILCLaw``: a fresh law for each run. Where processes are
-        forked (Linux) it may be any callable, a lambda included; elsewhere it
-        must be picklable.
+    law : ILCLaw or callable
+        The law (copied for the runs; the object itself is not changed), or
+        ``seed -> ILCLaw`` for a fresh law per run. Where processes are forked
+        (Linux) a factory may be any callable, a lambda included; elsewhere
+        it must be picklable.
     reference : array_like
         As in :func:`simulate_trials`.
     n_trials : int
@@ -282,36 +474,55 @@ def simulate_seeds(plant, make_law, reference, n_trials, seeds, processes=None, 
     processes : int, optional
         Worker processes (default: all cores); 1 runs in this process.
     **options
-        Passed to :func:`simulate_trials` (``noise_std``, disturbances, ...).
+        Passed to :func:`simulate_trials` (``noise_std``, disturbances,
+        ``divergence_limit``, ``on_divergence``, ``label``). A diverged seed
+        is flagged in its result by default (``on_divergence="flag"``).
 
     Returns
     -------
     list of TrialResult
-        In the order of ``seeds``; identical to running them one by one.
+        In the order of ``seeds``.
     """
     import multiprocessing
     import os
     from concurrent.futures import ProcessPoolExecutor
 
-    if not callable(make_law):
-        raise PilcTypeError(f"make_law must be a callable seed -> ILCLaw, got {type(make_law).__name__}")
     if "seed" in options:
         raise PilcValueError("give the seeds in seeds=, not seed= in the options")
     if np.ndim(seeds) != 1:
         raise PilcTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
     seeds = [as_int(seed, "seed", 0) for seed in seeds]
-    jobs = [(plant, make_law, reference, n_trials, seed, options) for seed in seeds]
     processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
-    if processes == 1 or len(jobs) <= 1:
-        return [_simulate_seed(job) for job in jobs]
-    chunk = max(1, len(jobs) // (4 * processes))
-    if "fork" not in multiprocessing.get_all_start_methods():
-        with ProcessPoolExecutor(max_workers=processes) as pool:
-            return list(pool.map(_simulate_seed, jobs, chunksize=chunk))
-    # Forked workers inherit the jobs, so only indices cross the process boundary.
-    _PENDING_JOBS[:] = jobs
-    try:
-        with ProcessPoolExecutor(max_workers=processes, mp_context=multiprocessing.get_context("fork")) as pool:
-            return list(pool.map(_simulate_pending, range(len(jobs)), chunksize=chunk))
-    finally:
-        _PENDING_JOBS.clear()
+    options.setdefault("on_divergence", "flag")
+    batched = (
+        isinstance(law, LinearILCLaw) and law.batchable and kernels.FAST
+        and as_plant(plant).engine_form() is not None and options.get("engine", "auto") != "steps"
+    )
+    options.pop("engine", None) if batched else None
+    if isinstance(law, ILCLaw) and not batched:
+        import copy
+
+        template = law
+        law = lambda seed: copy.deepcopy(template)  # noqa: E731
+    elif not isinstance(law, ILCLaw) and not callable(law):
+        raise PilcTypeError(f"law must be an ILCLaw or a callable seed -> ILCLaw, got {type(law).__name__}")
+    if batched:
+        chunks = [list(chunk) for chunk in np.array_split(seeds, min(processes, len(seeds))) if len(chunk)]
+        jobs = [lambda chunk=chunk: _seed_batch(plant, law, reference, n_trials, chunk, dict(options))
+                for chunk in chunks]
+    else:
+        jobs = [lambda seed=seed: _simulate_seed((plant, law, reference, n_trials, seed, options)) for seed in seeds]
+    # Jobs are closures: they cross to forked workers by inheritance; without fork they run here.
+    if processes == 1 or len(jobs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        outputs = [job() for job in jobs]
+    else:
+        _PENDING_JOBS[:] = jobs
+        try:
+            with ProcessPoolExecutor(max_workers=processes, mp_context=multiprocessing.get_context("fork")) as pool:
+                outputs = list(pool.map(_simulate_pending, range(len(jobs)), chunksize=max(1, len(jobs) // (4 * processes))))
+        finally:
+            _PENDING_JOBS.clear()
+    if batched:
+        return [result for chunk in outputs for result in chunk]
+    return outputs
+

@@ -235,21 +235,21 @@ class AugmentedModel:
     A, B, C : ndarray
         Augmented matrices, shapes ``(n, n)``, ``(n, m_u)``, ``(m_y, n)`` with
         ``n = n1 + gamma * m_y``.
-    plant : DiscreteModel
-        The plant model ``(A_m, B_m, C_m)`` of eq. (2).
+    model : DiscreteModel
+        The design model ``(A_m, B_m, C_m)`` of eq. (2).
     internal_model : InternalModel
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
-    plant: DiscreteModel
+    model: DiscreteModel
     internal_model: InternalModel
 
     @property
     def n1(self):
-        """Order of the plant model."""
-        return self.plant.n_states
+        """Order of the design model."""
+        return self.model.n_states
 
     @property
     def gamma(self):
@@ -259,12 +259,12 @@ class AugmentedModel:
     @property
     def m_u(self):
         """Number of inputs."""
-        return self.plant.n_inputs
+        return self.model.n_inputs
 
     @property
     def m_y(self):
         """Number of outputs."""
-        return self.plant.n_outputs
+        return self.model.n_outputs
 
     @property
     def n_states(self):

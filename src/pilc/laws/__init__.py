@@ -1,6 +1,7 @@
 """ILC laws behind one step protocol (:class:`~pilc.laws.base.ILCLaw`)."""
 
-from .base import ILCLaw
+from .base import ILCLaw, LinearILCLaw
+from .description import LTIController, TrialPlan, TrialRecord, Watchdog
 from .feedforward import TrialInputILC
 from .norm_optimal import NormOptimalILC
 from .phase_lead import DTypeILC, PhaseLeadILC
@@ -11,6 +12,11 @@ from .warm_start import PredictiveWarmStartILC
 
 __all__ = [
     "ILCLaw",
+    "LinearILCLaw",
+    "LTIController",
+    "TrialPlan",
+    "TrialRecord",
+    "Watchdog",
     "TrialInputILC",
     "NormOptimalILC",
     "PhaseLeadILC",

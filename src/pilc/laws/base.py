@@ -1,4 +1,4 @@
-"""The protocol every ILC law in pilc follows.
+"""The protocol every ILC law in pilc follows, and the base of the laws linear along the trial.
 
 One object serves simulation and hardware alike::
 
@@ -8,27 +8,39 @@ One object serves simulation and hardware alike::
         apply(u)
     law.end_trial()                      # learn for the next trial
 
-A law never sees the plant. Laws with along-the-trial feedback (predictive ILC)
-compute ``u`` from ``y`` inside :meth:`ILCLaw.step`; classic laws that compute
-the whole next-trial input between trials record ``y`` in ``step`` and do their
-work in :meth:`ILCLaw.end_trial`.
+A law never sees the plant: it gets its design model at construction, and
+then only the reference and the measured output.
 
-Writing a law: subclass :class:`ILCLaw`, call ``super().__init__(m_u, m_y)``
-and implement ``_start_trial()``, ``_step(p, y, r) -> u`` and
-``_end_trial(n_samples)``, plus ``_reset()`` to forget what was learnt. The base
-class validates every sample (shape, NaN/inf), enforces the call order and
-keeps the trial length fixed from the first completed trial on.
+Two kinds of law:
+
+* :class:`ILCLaw` - any law. Subclass it, call ``super().__init__(m_u, m_y)``
+  and implement ``_start_trial()``, ``_step(p, y, r) -> u``,
+  ``_end_trial(n_samples)`` and ``_reset()``. :func:`pilc.simulate_trials`
+  runs such a law sample by sample through the step protocol. Laws that are
+  not linear (a constrained law solving a QP each sample, a user's custom
+  law) are of this kind.
+* :class:`LinearILCLaw` - a law that is linear along the trial. It describes
+  each trial as data (:class:`~pilc.laws.description.TrialPlan`: an LTI
+  controller, this trial's feedforward, an optional watchdog) and learns from
+  a :class:`~pilc.laws.description.TrialRecord` between trials. Subclasses
+  implement ``_plan(n_samples)``, ``_learn(record)`` and ``_reset()``; the
+  step protocol is implemented here from the same matrices, and the engine
+  (:func:`pilc.simulate_trials`) runs whole trials of it in one compiled
+  kernel.
+
+The base class validates every sample (shape, NaN/inf), enforces the call
+order and keeps the trial length fixed from the first completed trial on.
 """
 
 import math
 
 import numpy as np
 
-from .. import kernels
 from .._validation import as_sample
 from ..errors import PilcUsageError, PilcValueError
+from .description import TrialRecord
 
-__all__ = ["ILCLaw"]
+__all__ = ["ILCLaw", "LinearILCLaw"]
 
 
 def _is_clean(value, n_channels):
@@ -96,7 +108,7 @@ class ILCLaw:
             raise PilcUsageError("step() called outside a trial; call start_trial() first")
         if self.trial_length is not None and self._sample >= self.trial_length:
             self._require_length(self._sample + 1)
-        if not (_is_clean(y, self.n_outputs) and _is_clean(r, self.n_outputs) and math.isfinite(y.sum() + r.sum())):
+        if not (_is_clean(y, self.n_outputs) and _is_clean(r, self.n_outputs) and math.isfinite(y @ y + r @ r)):
             y = as_sample(y, "y (measured output)", self.n_outputs)
             r = as_sample(r, "r (reference)", self.n_outputs)
         u = self._step(self._sample, y, r)
@@ -112,40 +124,6 @@ class ILCLaw:
             found = f"reference has {n_samples} samples but earlier trials had {self.trial_length}"
         raise PilcValueError(f"{found}; the trial length must not change between trials")
 
-    def run_fused_trial(self, plant, reference, d_in, d_out, noise, limit):
-        """Run a whole trial against a linear plant in one call, if the law can.
-
-        Equivalent to ``start_trial()``, one ``step`` per sample and
-        ``end_trial()``, but computed by a kernel (:mod:`pilc.kernels`); used
-        by :func:`pilc.simulate_trials`. Returns ``None`` when the law has no
-        fused form or the compiled kernels are not installed (the kernels'
-        explicit loops are only fast when compiled; the step loop is then the
-        fallback), else ``(inputs, true_outputs, measured, stop)`` with
-        ``stop`` = -1 or the sample at which an output left ``limit`` (the
-        trial is then left open, as an interrupted step loop would be).
-
-        Parameters
-        ----------
-        plant : DiscreteModel
-            The plant's linear form.
-        reference, d_in, d_out, noise : ndarray
-            ``(time, channel)`` arrays of the trial.
-        limit : float
-            Divergence limit on the output magnitude.
-        """
-        if not kernels.FAST or type(self)._fused_trial is ILCLaw._fused_trial:
-            return None
-        self._require_length(reference.shape[0])
-        self.start_trial()
-        inputs, true_outputs, measured, stop = self._fused_trial(plant, reference, d_in, d_out, noise, limit)
-        if stop < 0:
-            self._sample = reference.shape[0]
-            self.end_trial()
-        return inputs, true_outputs, measured, stop
-
-    def _fused_trial(self, plant, reference, d_in, d_out, noise, limit):
-        raise NotImplementedError
-
     def end_trial(self):
         """End the trial and store what the next trial learns from."""
         if not self._in_trial:
@@ -159,6 +137,15 @@ class ILCLaw:
         self.trial_length = n_samples
         self.trials_completed += 1
 
+    def abort_trial(self):
+        """Discard the trial in progress: nothing is learned from it, the next trial starts afresh.
+
+        For a trial that cannot be completed (the loop diverged, a fault on a
+        machine). Does nothing outside a trial.
+        """
+        self._in_trial = False
+        self._sample = 0
+
     def _reset(self):
         raise NotImplementedError
 
@@ -169,4 +156,132 @@ class ILCLaw:
         raise NotImplementedError
 
     def _end_trial(self, n_samples):
+        raise NotImplementedError
+
+
+class LinearILCLaw(ILCLaw):
+    """A law linear along the trial: a :class:`~pilc.laws.description.TrialPlan` per trial.
+
+    Parameters
+    ----------
+    n_inputs, n_outputs : int
+        ``m_u`` and ``m_y``, as for :class:`ILCLaw`.
+
+    Subclasses implement:
+
+    * ``_plan(n_samples)`` - the plan of the coming trial (``n_samples`` is
+      ``None`` on a first trial run through the step API, whose length is not
+      known yet);
+    * ``_learn(record)`` - the update between trials from a complete
+      :class:`~pilc.laws.description.TrialRecord`. With ``batchable = True``
+      it must accept records with a leading seed axis (the engine then runs
+      several noise seeds of one law at once, :func:`pilc.simulate_seeds`);
+    * ``_reset()``.
+
+    The step protocol below multiplies the controller's
+    :attr:`~pilc.laws.description.LTIController.step_matrix` with
+    ``[z; y; r; f(p)]`` once per sample, so a step costs one matrix-vector
+    product; the engine uses the same matrices.
+    """
+
+    batchable = True
+    """Whether ``_learn`` accepts records with a leading seed axis."""
+
+    def trial_plan(self, n_samples=None):
+        """The :class:`~pilc.laws.description.TrialPlan` of the coming trial.
+
+        Parameters
+        ----------
+        n_samples : int, optional
+            Length of the coming trial, when known.
+        """
+        if n_samples is not None:
+            self._require_length(n_samples)
+        return self._plan(n_samples)
+
+    def complete_trial(self, record):
+        """Learn from a trial run outside the step API (the engine, or logged data).
+
+        Parameters
+        ----------
+        record : TrialRecord
+            The complete trial.
+        """
+        if self._in_trial:
+            raise PilcUsageError("complete_trial() called inside a step-API trial; call end_trial() instead")
+        n_samples = record.n_samples
+        self._require_length(n_samples)
+        self._learn(record)
+        self.trial_length = n_samples
+        self.trials_completed += 1
+
+    # Step protocol from the plan's matrices --------------------------------
+    def _start_trial(self):
+        plan = self.trial_plan(self.trial_length)
+        controller = plan.controller
+        if controller.n_inputs != self.n_inputs or controller.n_outputs != self.n_outputs:
+            raise PilcValueError("the law's controller does not match its numbers of inputs and outputs")
+        self._active_plan = plan
+        self._step_matrix = controller.step_matrix
+        self._n_state = controller.n_states
+        self._n_out = self.n_inputs + controller.n_signals
+        self._work = np.zeros(self._step_matrix.shape[1])
+        self._result = np.empty(self._step_matrix.shape[0])
+        feedforward = plan.feedforward
+        self._feedforward = None if feedforward is None else np.asarray(feedforward, dtype=float)
+        capacity = self.trial_length or (1024 if feedforward is None else self._feedforward.shape[0])
+        self._log_inputs = np.empty((capacity, self._work.size - self._n_state))
+        self._log_outputs = np.empty((capacity, self._n_out))
+        self._tripped_at = -1
+
+    def _step(self, p, y, r):
+        n_c, m_y = self._n_state, self.n_outputs
+        work = self._work
+        work[n_c : n_c + m_y] = y
+        work[n_c + m_y : n_c + 2 * m_y] = r
+        if self._feedforward is not None:
+            if p >= self._feedforward.shape[0]:
+                raise PilcValueError(
+                    f"the trial is longer than the {self._feedforward.shape[0]} samples of this trial's feedforward"
+                )
+            work[n_c + 2 * m_y :] = self._feedforward[p]
+        out = np.dot(self._step_matrix, work, out=self._result)
+        work[:n_c] = out[self._n_out :]
+        if p >= self._log_inputs.shape[0]:
+            self._log_inputs = np.concatenate([self._log_inputs, np.empty_like(self._log_inputs)])
+            self._log_outputs = np.concatenate([self._log_outputs, np.empty_like(self._log_outputs)])
+        self._log_inputs[p] = work[n_c:]
+        self._log_outputs[p] = out[: self._n_out]
+        u = out[: self.n_inputs].copy()
+        watchdog = self._active_plan.watchdog
+        if watchdog is not None:
+            if self._tripped_at < 0 and np.max(np.abs(r - y)) > watchdog.error_limit:
+                self._tripped_at = p
+            if self._tripped_at >= 0:
+                fallback = watchdog.fallback
+                if fallback is None:
+                    u = np.zeros(self.n_inputs)
+                elif isinstance(fallback, str):
+                    u = np.array(r, dtype=float)
+                else:
+                    u = np.array(fallback[p], dtype=float)
+                self._log_outputs[p, : self.n_inputs] = u
+        return u
+
+    def _end_trial(self, n_samples):
+        m_y, m_u = self.n_outputs, self.n_inputs
+        inputs, outputs = self._log_inputs[:n_samples], self._log_outputs[:n_samples]
+        record = TrialRecord(
+            outputs=inputs[:, :m_y].copy(),
+            reference=inputs[:, m_y : 2 * m_y].copy(),
+            inputs=outputs[:, :m_u].copy(),
+            signals=outputs[:, m_u:].copy(),
+            tripped_at=self._tripped_at,
+        )
+        self._learn(record)
+
+    def _plan(self, n_samples):
+        raise NotImplementedError
+
+    def _learn(self, record):
         raise NotImplementedError

@@ -2,27 +2,47 @@
 
 These laws apply a stored input ``u_k`` along trial ``k`` (no feedback inside
 the trial), record the error ``e_k = r - y_k`` (pilc's convention, NOTES
-item 1), and compute the whole next-trial input ``u_{k+1}`` in
-:meth:`~pilc.laws.base.ILCLaw.end_trial`. A subclass implements
-``_next_input(u, e, r)``, and ``lifted_update(n_samples)`` returning the
-matrices of its update written as ``u_{k+1} = M_u u_k + M_e e_k`` on stacked
+item 1), and compute the whole next-trial input ``u_{k+1}`` between trials
+with their public :meth:`TrialInputILC.update` (usable on logged data from a
+real machine without the step protocol). A subclass implements
+``update(u, e)``, and ``lifted_update(n_samples)`` returning the matrices of
+its update written as ``u_{k+1} = M_u u_k + M_e e_k`` on stacked
 ``(time, channel)`` vectors (for :mod:`pilc.analysis`).
+
+As a :class:`~pilc.laws.base.LinearILCLaw` such a law is a controller
+without state, ``u = f`` with the stored input as the feedforward ``f``
+(``u = r`` or ``u = 0`` on a first trial).
 """
 
 import numpy as np
 
-from .. import kernels
 from .._validation import as_signal
 from ..errors import PilcTypeError, PilcValueError
-from .base import ILCLaw
+from .base import LinearILCLaw
+from .description import LTIController, TrialPlan
 
-__all__ = ["TrialInputILC", "FIRST_INPUTS"]
+__all__ = ["TrialInputILC", "FIRST_INPUTS", "feedforward_controllers"]
 
 FIRST_INPUTS = ("zeros", "reference")
 """Named choices of the first-trial input u_1 (NOTES item 24); an array is also accepted."""
 
 
-class TrialInputILC(ILCLaw):
+def feedforward_controllers(n_inputs, n_outputs):
+    """``{"zeros", "reference", "feedforward"}``: stateless controllers ``u = 0``, ``u = r``, ``u = f``."""
+    zeros = np.zeros((n_inputs, 2 * n_outputs + n_inputs))
+    reference = zeros.copy()
+    if n_inputs == n_outputs:
+        reference[:, n_outputs : 2 * n_outputs] = np.eye(n_inputs)
+    feedforward = zeros.copy()
+    feedforward[:, 2 * n_outputs :] = np.eye(n_inputs)
+    return {
+        "zeros": LTIController.static(zeros, n_outputs),
+        "reference": LTIController.static(reference, n_outputs),
+        "feedforward": LTIController.static(feedforward, n_outputs),
+    }
+
+
+class TrialInputILC(LinearILCLaw):
     """Base class of laws that update the whole input between trials.
 
     Parameters
@@ -49,6 +69,7 @@ class TrialInputILC(ILCLaw):
             raise PilcTypeError("first_input must be 'zeros', 'reference' or an array, got None")
         else:
             self.first_input = as_signal(first_input, "first_input", n_inputs)
+        self._controllers = feedforward_controllers(n_inputs, n_outputs)
         self._reset()
 
     def _reset(self):
@@ -59,59 +80,51 @@ class TrialInputILC(ILCLaw):
         """The input the next trial will apply, ``(time, m_u)``, or ``None`` before the first trial."""
         return None if self._input is None else self._input.copy()
 
-    def _start_trial(self):
-        self._errors = []
-        self._references = []
-        self._applied = []
-
-    def _step(self, p, y, r):
-        if self._input is not None:
-            if p >= self._input.shape[0]:
-                raise PilcValueError(
-                    f"the trial is longer than the {self._input.shape[0]} samples of the stored input"
-                )
-            u = self._input[p].copy()
-        elif self.first_input == "reference":
-            u = r.copy()
-        else:
-            u = np.zeros(self.n_inputs)
-        self._errors.append(r - y)
-        self._references.append(r)
-        self._applied.append(u)
-        return u
-
-    def _fused_trial(self, plant, reference, d_in, d_out, noise, limit):
-        """Whole trial against a linear plant: the stored input through :func:`pilc.kernels.open_loop_trial`."""
-        n_samples = reference.shape[0]
-        if self._input is not None:
-            if self._input.shape[0] != n_samples:
-                raise PilcValueError(
-                    f"reference has {n_samples} samples but the stored input has {self._input.shape[0]}; "
-                    "the trial length must not change between trials"
-                )
-            inputs = self._input.copy()
-        elif self.first_input == "reference":
-            inputs = reference.copy()
-        else:
-            inputs = np.zeros((n_samples, self.n_inputs))
-        true_outputs, measured, stop = kernels.open_loop_trial(plant.A, plant.B, plant.C, inputs, d_in, d_out, noise, limit)
-        self._errors, self._references, self._applied = reference - measured, reference, inputs
-        return inputs, true_outputs, measured, stop
-
-    def _end_trial(self, n_samples):
-        if self._input is not None and self._input.shape[0] != n_samples:
+    def _plan(self, n_samples):
+        if self._input is None:
+            return TrialPlan(self._controllers[self.first_input])
+        if n_samples is not None and self._input.shape[-2] != n_samples:
             raise PilcValueError(
-                f"the trial had {n_samples} samples but the stored input has {self._input.shape[0]}"
+                f"reference has {n_samples} samples but the stored input has {self._input.shape[-2]}; "
+                "the trial length must not change between trials"
             )
-        u = np.asarray(self._applied)
-        e = np.asarray(self._errors)
-        r = np.asarray(self._references)
-        next_input = self._next_input(u, e, r)
+        return TrialPlan(self._controllers["feedforward"], self._input)
+
+    def _learn(self, record):
+        if self._input is not None and self._input.shape[-2] != record.n_samples:
+            raise PilcValueError(
+                f"the trial had {record.n_samples} samples but the stored input has {self._input.shape[-2]}"
+            )
+        next_input = self._update(record.inputs, record.errors)
         if not np.all(np.isfinite(next_input)):
             raise PilcValueError("the learning update produced a non-finite input")
         self._input = next_input
 
-    def _next_input(self, u, e, r):
+    def update(self, u, e):
+        """The next trial's input ``u_{k+1}`` from this trial's input and error.
+
+        Parameters
+        ----------
+        u : ndarray, shape (time, m_u)
+            Input applied on trial k (a leading seed axis is allowed).
+        e : ndarray, shape (time, m_y)
+            Error ``r - y_k`` of trial k.
+
+        Returns
+        -------
+        ndarray, shape (time, m_u)
+        """
+        u = np.asarray(u, dtype=float)
+        e = np.asarray(e, dtype=float)
+        if u.ndim < 2 or u.shape[-1] != self.n_inputs:
+            raise PilcValueError(f"u must be shaped (time, {self.n_inputs}), got {u.shape}")
+        if e.shape[:-1] != u.shape[:-1] or e.shape[-1] != self.n_outputs:
+            raise PilcValueError(f"e must be shaped {u.shape[:-1] + (self.n_outputs,)} to match u, got {e.shape}")
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(e))):
+            raise PilcValueError("u and e must be finite (no NaN or inf)")
+        return self._update(u, e)
+
+    def _update(self, u, e):
         raise NotImplementedError
 
     def lifted_update(self, n_samples):

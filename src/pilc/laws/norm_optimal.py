@@ -70,20 +70,22 @@ class NormOptimalILC(TrialInputILC):
         self._cache = {}
         super().__init__(model.n_inputs, model.n_outputs, first_input)
 
-    def _next_input(self, u, e, r):
+    def _update(self, u, e):
         if self.method == "lifted":
             return u + self._lifted_change(u, e)
-        gains = self._cache.get(("riccati", u.shape[0]))
+        n_samples = u.shape[-2]
+        gains = self._cache.get(("riccati", n_samples))
         if gains is None:
-            gains = _RiccatiGains(self.model, self.Q, self.R + self.S, u.shape[0])
-            self._cache[("riccati", u.shape[0])] = gains
+            gains = _RiccatiGains(self.model, self.Q, self.R + self.S, n_samples)
+            self._cache[("riccati", n_samples)] = gains
         return u + gains.solve(e, u @ self.S.T)
 
     def _lifted_change(self, u, e):
-        T = u.shape[0]
+        T = u.shape[-2]
+        batch = u.shape[:-2]
         factor, GtQ = self._lifted_factor(T)
-        rhs = GtQ @ e.reshape(-1) - (u @ self.S.T).reshape(-1)
-        return scipy.linalg.cho_solve(factor, rhs).reshape(T, self.n_inputs)
+        rhs = e.reshape(-1, T * self.n_outputs) @ GtQ.T - (u @ self.S.T).reshape(-1, T * self.n_inputs)
+        return scipy.linalg.cho_solve(factor, rhs.T).T.reshape(batch + (T, self.n_inputs))
 
     def _lifted_factor(self, T):
         key = ("lifted", T)
@@ -136,6 +138,7 @@ class _RiccatiGains:
         self.K = np.array(gains)
         self.M_inv = np.array(inverses)
         self.closed_T = np.array([(A - B @ K).T for K in gains])
+        self.K_T = np.ascontiguousarray(np.transpose(self.K, (0, 2, 1)))
         self.model = model
         self.CtQ = C.T @ Q
         self.n_samples = n_samples
@@ -146,9 +149,12 @@ class _RiccatiGains:
         return self.K.shape[0]
 
     def solve(self, e, s):
-        """Optimal change ``v = u_{k+1} - u_k`` for error ``e`` ``(T, m_y)`` and ``s = S u_k`` ``(T, m_u)``."""
-        drive = np.ascontiguousarray(e @ self.CtQ.T)
-        return kernels.riccati_sweep(self.model.A, self.model.B, self.K, self.M_inv, self.closed_T, drive, np.ascontiguousarray(s))
+        """Optimal change ``v = u_{k+1} - u_k`` for error ``e`` ``(..., T, m_y)`` and ``s = S u_k``."""
+        batch, T = e.shape[:-2], e.shape[-2]
+        drive = np.ascontiguousarray((e @ self.CtQ.T).reshape(-1, T, self.CtQ.shape[0]))
+        s = np.ascontiguousarray(np.broadcast_to(s, e.shape[:-1] + (s.shape[-1],)).reshape(-1, T, s.shape[-1]))
+        change = kernels.riccati_sweep(self.model.A, self.model.B, self.K, self.M_inv, self.closed_T, self.K_T, drive, s)
+        return change.reshape(batch + (T, s.shape[-1]))
 
 
 def riccati_norm_optimal_step(model, u, e, Q, R, input_weight=None):
@@ -168,6 +174,4 @@ def riccati_norm_optimal_step(model, u, e, Q, R, input_weight=None):
     ndarray, shape (T, m_u)
     """
     law = NormOptimalILC(model, Q, R, method="riccati", input_weight=input_weight)
-    u = np.asarray(u, dtype=float).reshape(len(u), law.n_inputs)
-    e = np.asarray(e, dtype=float).reshape(len(e), law.n_outputs)
-    return law._next_input(u, e, None)
+    return law.update(u, e)

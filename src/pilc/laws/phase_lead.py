@@ -57,10 +57,11 @@ def as_gain_matrix(gain, channels, allow_negative):
 
 
 def _shift(errors, lead):
-    """``out[p] = errors[p + lead]``, zero past the end."""
+    """``out[p] = errors[p + lead]`` along the time axis (second to last), zero past the end."""
     out = np.zeros_like(errors)
-    if lead < errors.shape[0]:
-        out[: errors.shape[0] - lead] = errors[lead:]
+    n_samples = errors.shape[-2]
+    if lead < n_samples:
+        out[..., : n_samples - lead, :] = errors[..., lead:, :]
     return out
 
 
@@ -98,7 +99,7 @@ class PhaseLeadILC(TrialInputILC):
     def _learning_shift(self, n_samples):
         return _shift_matrix(n_samples, self.lead)
 
-    def _next_input(self, u, e, r):
+    def _update(self, u, e):
         return u + self._learning_signal(e) @ self.gain.T
 
     def lifted_update(self, n_samples):

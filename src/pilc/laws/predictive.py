@@ -16,14 +16,15 @@ import warnings
 
 import numpy as np
 
-from .. import kernels
 from .._validation import as_int, as_weight
 from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, spectral_radius
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
 from ..design.observer import as_observer, observer_gain
 from ..errors import PilcTypeError, PilcValueError, PoleRadiusWarning
-from .base import ILCLaw
+from ..models import as_discrete_model, modal_form
+from .base import LinearILCLaw
+from .description import LTIController, TrialPlan
 
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
 
@@ -31,7 +32,7 @@ PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
 
 
-class PredictiveILC(ILCLaw):
+class PredictiveILC(LinearILCLaw):
     """Predictive iterative learning control of eqs. (15)-(25), with Sec. 4's pole radius.
 
     Parameters
@@ -150,7 +151,7 @@ class PredictiveILC(ILCLaw):
         self.observer = observer_design
 
         self.gains = predictive_gains(aug.A, aug.B, Q, R, self.laguerre, Np, pole_radius, alpha)
-        self.K_ob = observer_gain(observer_design, aug.plant.A, aug.plant.C)
+        self.K_ob = observer_gain(observer_design, aug.model.A, aug.model.C)
         self.achieved_pole_radius = spectral_radius(aug.A - aug.B @ self.gains.K_mpc)
         if pole_radius is not None and self.achieved_pole_radius > pole_radius:
             excess = self.achieved_pole_radius - pole_radius
@@ -161,13 +162,11 @@ class PredictiveILC(ILCLaw):
                 PoleRadiusWarning,
                 stacklevel=2,
             )
-        self._d_tail = internal_model.coefficients[1:]
-        n1 = aug.n1
-        K = self.gains.K_mpc
-        self._K_x = np.ascontiguousarray(K[:, :n1])
-        self._K_e = np.ascontiguousarray(K[:, n1:])
-        self._A_m, self._B_m, self._C_m = aug.plant.A, aug.plant.B, aug.plant.C
-        self._build_step_matrix()
+        self._controller = self._feedback_controller()
+        n1, m_y = aug.n1, aug.m_y
+        K_eta = self.gains.K_eta
+        self._K_eta_xi = K_eta[:, :n1] @ self._modal_basis
+        self._K_eta_e = [K_eta[:, n1 + j * m_y : n1 + (j + 1) * m_y] for j in range(aug.gamma)]
         self._reset()
 
     # Design quantities -------------------------------------------------
@@ -201,90 +200,129 @@ class PredictiveILC(ILCLaw):
         """``Omega^-1 R_L``, the trial-to-trial map of the coefficients (NOTES item 12)."""
         return self.gains.learn
 
-    def feedback_realisation(self):
-        """The along-the-trial controller of the first trial as an LTI system from ``(y, r)`` to ``u``.
+    @property
+    def controller(self):
+        """The along-the-trial controller as an :class:`~pilc.laws.description.LTIController`.
 
-        With ``eta_{-1} = 0`` (28) the law is linear time-invariant: observer
-        (25), state (7), ``u^s = -K_mpc x`` and ``u = u^s / D(q^-1)``. Its
-        state is ``[x^s_hat; y(p-1..p-gamma); e(p-1..p-gamma); u(p-1..p-gamma)]``.
-        The matrices are read off the step kernel itself (it is linear), so
-        they describe exactly what :meth:`step` does.
-
-        Returns
-        -------
-        DiscreteModel-like tuple ``(A_c, B_y, B_r, C_c, D_y, D_r)``
-            ``z(p+1) = A_c z + B_y y + B_r r``, ``u = C_c z + D_y y + D_r r``.
+        Inputs ``v = [y; r; f]`` with ``f`` the feedforward added to the
+        filtered input ``u^s`` (the learning term of (22)); see
+        :meth:`_feedback_controller` for its realisation.
         """
-        n_c, m_y, m_u = self._n_memory, self.n_outputs, self.n_inputs
-        M = self._step_matrix
-        rows, y_cols, r_cols = slice(0, n_c), slice(n_c, n_c + m_y), slice(n_c + m_y, n_c + 2 * m_y)
-        u_rows = slice(n_c, n_c + m_u)
-        return (
-            M[rows, :n_c], M[rows, y_cols], M[rows, r_cols], M[u_rows, :n_c], M[u_rows, y_cols], M[u_rows, r_cols]
-        )
+        return self._controller
 
-    def _build_step_matrix(self):
-        """One step of the law as one matrix: ``[z'; u; u^s; x] = M [z; y; r; feedforward]``.
+    def _feedback_controller(self):
+        r"""Observer (25), state (7), law (22) and ``u = u^s / D(q^-1)`` as one LTI controller.
 
-        ``z`` is the law's memory ``[x^s_hat; y(p-1..p-gamma); e(p-1..p-gamma);
-        u(p-1..p-gamma)]`` and ``x`` the state (7) at sample p. The step is
-        linear, so ``M`` is read off :func:`pilc.kernels.predictive_step` column by
-        column; :meth:`step` then costs one matrix-vector product.
+        With ``K_mpc = [K_x, K_e0, ..., K_e(gamma-1)]`` split over ``x^s`` and
+        the stacked errors ``e(p - j)`` of (7) (``e = y - r``), the step is
+
+            u^s(p)    = f(p) - K_x x^s(p) - sum_{j<gamma} K_ej e(p - j)
+            u(p)      = u^s(p) - sum_{j>=1} d_j u(p - j)
+            x^s(p+1)  = A_m x^s + B_m u^s + K_ob (D(q^-1) y(p) - C_m x^s).
+
+        Realised with the controller state ``z = [xi; y(p-1..p-gamma);
+        r(p-1..p-gamma+1); u(p-1..p-gamma)]`` (past samples, most recent
+        first) where ``xi`` is ``x^s`` in modal coordinates of
+        ``F = A_m - K_ob C_m - B_m K_x`` (``x^s = V xi``,
+        :func:`pilc.models.modal_form`; ``V = I`` when that is not well
+        conditioned): the delay lines are copies and ``F`` is block-diagonal,
+        so every matrix is sparse. ``u(p)`` enters its delay line through
+        ``B_u``.
+
+        Recorded signals: ``xi`` and ``u^s``, from which :meth:`_learn` forms
+        the state (7) and the coefficients (20).
         """
         aug = self.augmented
         n1, gamma, m_y, m_u = aug.n1, aug.gamma, aug.m_y, aug.m_u
-        sizes = (n1, gamma * m_y, gamma * m_y, gamma * m_u)
-        n_c = sum(sizes)
-        n_in = n_c + 2 * m_y + m_u
+        d = self.internal_model.coefficients
+        K = self.gains.K_mpc
+        K_x = K[:, :n1]
+        K_e = [K[:, n1 + j * m_y : n1 + (j + 1) * m_y] for j in range(gamma)]
+        A_m, B_m, C_m, K_ob = aug.model.A, aug.model.B, aug.model.C, self.K_ob
+        F = A_m - K_ob @ C_m - B_m @ K_x
+        modal = modal_form(F)
+        V, F_xi = (np.eye(n1), F) if modal is None else modal
+        V_inv = np.linalg.inv(V)
+        self._modal_basis = V
 
-        def probe(v):
-            parts = np.split(v[:n_c], np.cumsum(sizes)[:-1])
-            xs = parts[0].copy()
-            y_past = parts[1].reshape(gamma, m_y).copy()
-            e_past = parts[2].reshape(gamma, m_y).copy()
-            u_past = parts[3].reshape(gamma, m_u).copy()
-            y, r, feedforward = v[n_c : n_c + m_y], v[n_c + m_y : n_c + 2 * m_y], v[n_c + 2 * m_y :]
-            u, state = np.empty(m_u), np.empty(aug.n_states)
-            filtered_u = kernels.predictive_step(
-                y.copy(), r.copy(), xs, y_past, e_past, u_past, feedforward.copy(), self._d_tail,
-                self._K_x, self._K_e, self._A_m, self._B_m, self._C_m, self.K_ob, u, state,
-            )
-            return np.concatenate([xs, y_past.ravel(), e_past.ravel(), u_past.ravel(), u, filtered_u, state])
+        y0, r0 = n1, n1 + gamma * m_y
+        u0 = r0 + (gamma - 1) * m_y
+        n_c = u0 + gamma * m_u
 
-        self._n_memory = n_c
-        self._step_matrix = np.column_stack([probe(column) for column in np.eye(n_in)])
+        def past_y(j):
+            return slice(y0 + (j - 1) * m_y, y0 + j * m_y)
 
-    def closed_loop(self, plant=None, injection="reference"):
-        """The first-trial closed loop of this controller and ``plant`` as a :class:`~pilc.DiscreteModel`.
+        def past_r(j):
+            return slice(r0 + (j - 1) * m_y, r0 + j * m_y)
+
+        def past_u(j):
+            return slice(u0 + (j - 1) * m_u, u0 + j * m_u)
+
+        y_cols, r_cols, f_cols = slice(0, m_y), slice(m_y, 2 * m_y), slice(2 * m_y, 2 * m_y + m_u)
+        n_v = 2 * m_y + m_u
+        xi = slice(0, n1)
+        # u^s = C_us z + D_us v
+        C_us = np.zeros((m_u, n_c))
+        D_us = np.zeros((m_u, n_v))
+        C_us[:, xi] = -K_x @ V
+        for j in range(1, gamma):
+            C_us[:, past_y(j)] = -K_e[j]
+            C_us[:, past_r(j)] = K_e[j]
+        D_us[:, y_cols] = -K_e[0]
+        D_us[:, r_cols] = K_e[0]
+        D_us[:, f_cols] = np.eye(m_u)
+        # u = u^s - sum_j d_j u(p - j)
+        C = C_us.copy()
+        for j in range(1, gamma + 1):
+            C[:, past_u(j)] = -d[j] * np.eye(m_u)
+        D = D_us
+        A = np.zeros((n_c, n_c))
+        B = np.zeros((n_c, n_v))
+        B_u = np.zeros((n_c, m_u))
+        # xi' = V^-1 ((A_m - K_ob C_m) x^s + B_m u^s + K_ob D(q^-1) y) = F_xi xi + V^-1 (B_m (u^s + K_x x^s) + K_ob y^s)
+        observer_input = V_inv @ B_m
+        A[xi] = observer_input @ C_us
+        A[xi, xi] = F_xi
+        B[xi] = observer_input @ D_us
+        B[xi, y_cols] += V_inv @ K_ob
+        for j in range(1, gamma + 1):
+            A[xi, past_y(j)] += d[j] * (V_inv @ K_ob)
+        # Delay lines.
+        eye_y, eye_u = np.eye(m_y), np.eye(m_u)
+        B[past_y(1), y_cols] = eye_y
+        if gamma > 1:
+            B[past_r(1), r_cols] = eye_y
+        B_u[past_u(1)] = eye_u
+        for j in range(2, gamma + 1):
+            A[past_y(j), past_y(j - 1)] = eye_y
+            A[past_u(j), past_u(j - 1)] = eye_u
+            if j < gamma:
+                A[past_r(j), past_r(j - 1)] = eye_y
+        # Recorded: xi, and u^s.
+        C_s = np.vstack([np.eye(n1, n_c), C_us])
+        D_s = np.vstack([np.zeros((n1, n_v)), D_us])
+        return LTIController(A, B, B_u, C, D, C_s, D_s, m_y)
+
+    def closed_loop(self, model=None, injection="reference"):
+        """The first-trial closed loop of this controller around ``model`` as a :class:`~pilc.DiscreteModel`.
 
         Parameters
         ----------
-        plant : control.StateSpace, (A, B, C[, dt]) or None
-            Strictly proper plant (default: the design model).
+        model : control.StateSpace, (A, B, C[, dt]) or None
+            Strictly proper model (default: the design model; for analysis, a
+            model of another plant, e.g. :func:`pilc.analysis.closed_loop`).
         injection : {"reference", "input"}
             The closed loop's input: a signal added to the reference the
-            controller sees, or to the plant input behind the controller. Its
-            output is the plant output ``y``.
+            controller sees, or to the model's input behind the controller.
+            Its output is the model's output ``y``.
         """
-        from ..models import DiscreteModel, as_discrete_model
-
-        if injection not in ("reference", "input"):
-            raise PilcValueError(f"injection must be 'reference' or 'input', got {injection!r}")
-        model = self.augmented.plant if plant is None else as_discrete_model(plant, name="plant")
+        model = self.augmented.model if model is None else as_discrete_model(model, name="model")
         if model.n_inputs != self.n_inputs or model.n_outputs != self.n_outputs:
             raise PilcValueError(
-                f"plant has {model.n_inputs} input(s) / {model.n_outputs} output(s), the law "
+                f"model has {model.n_inputs} input(s) / {model.n_outputs} output(s), the law "
                 f"{self.n_inputs} / {self.n_outputs}"
             )
-        A_c, B_y, B_r, C_c, D_y, D_r = self.feedback_realisation()
-        A_p, B_p, C_p = model.A, model.B, model.C
-        A = np.block([[A_p + B_p @ D_y @ C_p, B_p @ C_c], [B_y @ C_p, A_c]])
-        if injection == "reference":
-            B = np.vstack([B_p @ D_r, B_r])
-        else:
-            B = np.vstack([B_p, np.zeros((A_c.shape[0], self.n_inputs))])
-        C = np.hstack([C_p, np.zeros((C_p.shape[0], A_c.shape[0]))])
-        return DiscreteModel(A, B, C, model.dt)
+        return self._controller.closed_loop(model, injection)
 
     def closed_loop_poles(self):
         """Eigenvalues of ``A - B K_mpc`` (the along-the-trial dynamics, eq. 29)."""
@@ -292,8 +330,8 @@ class PredictiveILC(ILCLaw):
 
     def observer_poles(self):
         """Eigenvalues of ``A_m - K_ob C_m`` (eq. 25)."""
-        plant = self.augmented.plant
-        return np.linalg.eigvals(plant.A - self.K_ob @ plant.C)
+        model = self.augmented.model
+        return np.linalg.eigvals(model.A - self.K_ob @ model.C)
 
     def riccati_gain(self):
         """The gain ``K_mpc`` tends to as N, Np grow: (26)-(27), or (36) with ``pole_radius``."""
@@ -302,53 +340,38 @@ class PredictiveILC(ILCLaw):
         K, _ = lqr_equivalent_gain(self.augmented.A, self.augmented.B, self.Q, self.R, self.pole_radius)
         return K
 
-    # Step protocol -------------------------------------------------------
+    # Trial plan and learning -----------------------------------------------
     def _reset(self):
         self._feedforward = None
         self._coefficient_feedforward = None
         self._eta_previous = None
 
-    def _start_trial(self):
-        self._step_input = np.zeros(self._step_matrix.shape[1])
-        self._states = []
-        self._filtered_inputs = []
+    def _plan(self, n_samples):
+        return TrialPlan(self._controller, self._feedforward)
 
-    def _step(self, p, y, r):
-        n_c, m_y, m_u = self._n_memory, self.n_outputs, self.n_inputs
-        v = self._step_input
-        v[n_c : n_c + m_y] = y
-        v[n_c + m_y : n_c + 2 * m_y] = r
-        if self._feedforward is not None:
-            v[n_c + 2 * m_y :] = self._feedforward[p]
-        out = self._step_matrix @ v
-        v[:n_c] = out[:n_c]
-        self._filtered_inputs.append(out[n_c + m_u : n_c + 2 * m_u])
-        self._states.append(out[n_c + 2 * m_u :])
-        return out[n_c : n_c + m_u]
+    def _learn(self, record):
+        """Eq. (20) at every sample of the finished trial, then the next trial's feedforward of (22).
 
-    def _fused_trial(self, plant, reference, d_in, d_out, noise, limit):
-        """Whole trial against a linear plant in one kernel call (see :mod:`pilc.kernels`)."""
-        n_samples, m_u = reference.shape[0], self.n_inputs
-        self._require_length(n_samples)
-        feedforward = np.zeros((n_samples, m_u)) if self._feedforward is None else self._feedforward
-        model = self.augmented.plant
-        inputs, true_outputs, measured, states, filtered, stop = kernels.predictive_trial(
-            plant.A, plant.B, plant.C, reference, d_in, d_out, noise, feedforward, self._d_tail,
-            self._K_x, self._K_e, model.A, model.B, model.C, self.K_ob, limit,
-        )
-        self._states, self._filtered_inputs = states, filtered
-        return inputs, true_outputs, measured, stop
-
-    def _end_trial(self, n_samples):
-        states = np.asarray(self._states)
-        eta = -states @ self.gains.K_eta.T
-        if self._feedforward is not None:
+        ``eta_k(p) = -K_eta x(p) + (this trial's coefficient feedforward)``
+        with the state (7) ``x(p) = [x^s(p); e(p); ...; e(p - gamma + 1)]``,
+        ``x^s = V xi`` from the recorded signals and ``e = y - r`` from the
+        record (zero before the trial starts).
+        """
+        n1 = self.augmented.n1
+        errors = record.outputs - record.reference
+        eta = -(record.signals[..., :n1] @ self._K_eta_xi.T)
+        for lag, gain in enumerate(self._K_eta_e):
+            if lag == 0:
+                eta -= errors @ gain.T
+            else:
+                eta[..., lag:, :] -= errors[..., :-lag, :] @ gain.T
+        if self._coefficient_feedforward is not None:
             eta += self._coefficient_feedforward
         self._eta_previous = eta
         if self.previous_trial == "stored":
             coefficient_feedforward = eta @ self.gains.learn.T
         else:
-            coefficient_feedforward = self._projected_feedforward(np.asarray(self._filtered_inputs))
+            coefficient_feedforward = self._projected_feedforward(record.signals[..., n1:])
         self._coefficient_feedforward = coefficient_feedforward
         self._feedforward = coefficient_feedforward @ self.laguerre.L0
 
@@ -359,12 +382,13 @@ class PredictiveILC(ILCLaw):
         Solved with the QR factors of the design (see
         :func:`~pilc.design.gains.predictive_gains`), not with ``Omega``.
         """
-        n_samples = filtered_inputs.shape[0]
+        n_samples = filtered_inputs.shape[-2]
         window = self.gains.projection_weights
-        weighted = np.zeros((n_samples, self.laguerre.n_coefficients))
+        weighted = np.zeros(filtered_inputs.shape[:-1] + (self.laguerre.n_coefficients,))
         for m in range(min(window.shape[0], n_samples)):
-            weighted[: n_samples - m] += filtered_inputs[m:] @ window[m].T
-        return self.gains.solve_triangular(weighted.T).T
+            weighted[..., : n_samples - m, :] += filtered_inputs[..., m:, :] @ window[m].T
+        flat = weighted.reshape(-1, weighted.shape[-1])
+        return self.gains.solve_triangular(flat.T).T.reshape(weighted.shape)
 
     @property
     def previous_coefficients(self):

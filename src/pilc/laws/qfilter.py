@@ -54,10 +54,11 @@ class ZeroPhaseLowPass:
         self.order = as_int(order, "order", 1)
         self.b, self.a = scipy.signal.butter(self.order, cutoff)
 
-    def __call__(self, signal):
-        """Filter along axis 0."""
-        forward = scipy.signal.lfilter(self.b, self.a, signal, axis=0)
-        return scipy.signal.lfilter(self.b, self.a, forward[::-1], axis=0)[::-1]
+    def __call__(self, signal, axis=0):
+        """Filter along ``axis`` (time)."""
+        forward = scipy.signal.lfilter(self.b, self.a, signal, axis=axis)
+        backward = scipy.signal.lfilter(self.b, self.a, np.flip(forward, axis=axis), axis=axis)
+        return np.flip(backward, axis=axis)
 
     def response(self, z):
         """``Q(z) = |H(z)|^2`` on the unit circle."""
@@ -89,14 +90,14 @@ class QFilterILC(PhaseLeadILC):
         super().__init__(gain, lead, channels, first_input, allow_negative)
 
     def _filter(self, signal):
-        return self._lowpass(signal)
+        return self._lowpass(signal, axis=-2)
 
-    def _next_input(self, u, e, r):
-        return self._filter(super()._next_input(u, e, r))
+    def _update(self, u, e):
+        return self._filter(super()._update(u, e))
 
     def filter_matrix(self, n_samples):
         """The lifted zero-phase filter ``Q`` on one channel, ``(T, T)``."""
-        return self._filter(np.eye(n_samples))
+        return self._lowpass(np.eye(n_samples), axis=0)
 
     def lifted_update(self, n_samples):
         """``(M_u, M_e) = (Q, Q (S_lead kron Gamma))`` with Q per channel."""

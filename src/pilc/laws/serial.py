@@ -36,17 +36,15 @@ Trial 1 (``w_1 = 0``) is the paper's predictive ILC trial 1, sample for sample.
 import numpy as np
 
 from ..errors import PilcTypeError, PilcValueError
-from .base import ILCLaw
+from .base import LinearILCLaw
+from .description import INJECTIONS, TrialPlan
 from .norm_optimal import NormOptimalILC
 from .predictive import PredictiveILC
 
 __all__ = ["SerialPredictiveILC", "INJECTIONS"]
 
-INJECTIONS = ("reference", "input")
-"""Where the learned signal enters: the feedback's reference (serial) or the plant input (parallel)."""
 
-
-class SerialPredictiveILC(ILCLaw):
+class SerialPredictiveILC(LinearILCLaw):
     """Predictive ILC feedback plus a norm-optimal learned feedforward on the closed loop.
 
     Parameters
@@ -86,10 +84,18 @@ class SerialPredictiveILC(ILCLaw):
         self.closed_loop_model = feedback.closed_loop(injection=injection)
         self.learning = NormOptimalILC(self.closed_loop_model, Q=Q, R=R, method=method, input_weight=input_weight)
         super().__init__(feedback.n_inputs, feedback.n_outputs)
+        controller = feedback.controller
+        m_y = feedback.n_outputs
+        if injection == "reference":
+            # w is added to r: its columns are the reference's.
+            B_w, D_w = controller.B[:, m_y : 2 * m_y], controller.D[:, m_y : 2 * m_y]
+        else:
+            # w is added to u behind the controller, whose internal model keeps seeing its own output.
+            B_w, D_w = -controller.B_u, np.eye(feedback.n_inputs)
+        self._controller = controller.with_feedforward(B_w, D_w)
         self._reset()
 
     def _reset(self):
-        self.learning.reset()
         self._learned = None
 
     @property
@@ -97,45 +103,11 @@ class SerialPredictiveILC(ILCLaw):
         """``w`` that the next trial applies, ``(time, channel)``, or ``None`` before the first update."""
         return None if self._learned is None else self._learned.copy()
 
-    def _start_trial(self):
-        self.feedback.reset()
-        self.feedback.start_trial()
-        self._errors = []
+    def _plan(self, n_samples):
+        return TrialPlan(self._controller, self._learned)
 
-    def _step(self, p, y, r):
-        w = 0.0 if self._learned is None else self._learned[p]
-        if self.injection == "reference":
-            u = self.feedback.step(y, r + w)
-        else:
-            u = self.feedback.step(y, r) + w
-        self._errors.append(r - y)
-        return u
-
-    def _end_trial(self, n_samples):
-        self.feedback.end_trial()
-        errors = np.asarray(self._errors)
-        current = np.zeros((n_samples, self.learning.n_inputs)) if self._learned is None else self._learned
-        self._learned = self.learning._next_input(current, errors, None)
-
-    def trial_operator(self, plant=None):
-        """Trial-to-trial operator of ``w`` on ``plant`` (default: the design model).
-
-        ``w_{k+1} = T w_k + M_e (r - d)``: the law converges on ``plant`` iff the
-        spectral radius of ``T`` is below 1 (:func:`pilc.analysis.trial_operator`
-        on the true closed loop). Needs a completed trial (for its length).
-
-        Parameters
-        ----------
-        plant : control.StateSpace, (A, B, C[, dt]) or DiscreteModel, optional
-            Linear plant closed by the feedback; default the design model.
-
-        Returns
-        -------
-        ndarray
-        """
-        from ..analysis import trial_operator
-
-        if self.trial_length is None:
-            raise PilcValueError("run at least one trial first: the operator depends on the trial length")
-        true_loop = self.feedback.closed_loop(plant, injection=self.injection)
-        return trial_operator(self.learning, true_loop, self.trial_length)
+    def _learn(self, record):
+        current = self._learned
+        if current is None:
+            current = np.zeros(record.outputs.shape[:-1] + (self.learning.n_inputs,))
+        self._learned = self.learning._update(current, record.errors)

@@ -33,10 +33,12 @@ of disturbances that do not repeat.
 
 import numpy as np
 
-from .. import kernels
 from .._validation import as_float
 from ..errors import PilcTypeError, PilcValueError
-from .base import ILCLaw
+from ..models import forced_response
+from .base import LinearILCLaw
+from .description import TrialPlan, Watchdog
+from .feedforward import feedforward_controllers
 from .norm_optimal import NormOptimalILC
 from .predictive import PredictiveILC
 from .qfilter import ZeroPhaseLowPass
@@ -47,7 +49,7 @@ FALLBACKS = ("zeros", "reference")
 """Inputs the watchdog can fall back to during trial 1."""
 
 
-class PredictiveWarmStartILC(ILCLaw):
+class PredictiveWarmStartILC(LinearILCLaw):
     """Trial 1 by predictive ILC feedback, then norm-optimal ILC from its input.
 
     Parameters
@@ -97,11 +99,12 @@ class PredictiveWarmStartILC(ILCLaw):
         self.feedback = feedback
         self.error_limit = np.inf if error_limit is None else error_limit
         self.fallback = fallback
-        design_model = feedback.augmented.plant if model is None else model
+        design_model = feedback.augmented.model if model is None else model
         self.learning = NormOptimalILC(design_model, Q=Q, R=R, method=method, input_weight=input_weight)
         if (self.learning.n_inputs, self.learning.n_outputs) != (feedback.n_inputs, feedback.n_outputs):
             raise PilcValueError("model must have the feedback's numbers of inputs and outputs")
         super().__init__(feedback.n_inputs, feedback.n_outputs)
+        self._feedforward_controller = feedforward_controllers(self.n_inputs, self.n_outputs)["feedforward"]
         self._reset()
 
     def _reset(self):
@@ -113,69 +116,26 @@ class PredictiveWarmStartILC(ILCLaw):
         """The feedforward input of the next trial, or ``None`` before trial 1 has ended."""
         return None if self._input is None else self._input.copy()
 
-    def _start_trial(self):
-        self._applied, self._errors, self._references = [], [], []
-        self._tripped = False
-        if self._input is None:
-            self.feedback.reset()
-            self.feedback.start_trial()
-
-    def _step(self, p, y, r):
-        error = r - y
+    def _plan(self, n_samples):
         if self._input is not None:
-            u = self._input[p].copy()
-        else:
-            if not self._tripped and np.max(np.abs(error)) > self.error_limit:
-                self._tripped = self.watchdog_fired = True
-            if self._tripped:
-                u = r.copy() if self.fallback == "reference" else np.zeros(self.n_inputs)
-            else:
-                u = self.feedback.step(y, r)
-        self._applied.append(u)
-        self._errors.append(error)
-        self._references.append(r)
-        return u
+            return TrialPlan(self._feedforward_controller, self._input)
+        watchdog = None
+        if np.isfinite(self.error_limit):
+            watchdog = Watchdog(self.error_limit, "reference" if self.fallback == "reference" else None)
+        return TrialPlan(self.feedback.controller, None, watchdog)
 
-    def _end_trial(self, n_samples):
-        first_trial = self._input is None
-        if first_trial and self._tripped:
-            self._input = np.asarray(self._references) if self.fallback == "reference" else np.zeros(
-                (n_samples, self.n_inputs)
-            )
+    def _learn(self, record):
+        if self._input is not None:
+            self._input = self.learning._update(record.inputs, record.errors)
             return
-        if first_trial:
-            self.feedback.end_trial()
-        applied, errors = np.asarray(self._applied), np.asarray(self._errors)
-        if first_trial and self.smoothing is not None:
-            smooth = self.smoothing(applied)
-            response = kernels.open_loop_trial(
-                self.learning.model.A, self.learning.model.B, self.learning.model.C, applied - smooth,
-                np.zeros_like(applied), np.zeros_like(errors), np.zeros_like(errors), np.inf,
-            )[0]
-            applied, errors = smooth, errors + response
-        self._input = self.learning._next_input(applied, errors, None)
-
-    def trial_operator(self, plant=None, n_samples=None):
-        """Trial-to-trial input operator from trial 2 on, on ``plant`` (default: the design model).
-
-        ``u_{k+1} = T u_k + M_e r``: the law converges on ``plant`` iff the
-        spectral radius of ``T`` is below 1 (:func:`pilc.analysis.trial_operator`).
-
-        Parameters
-        ----------
-        plant : control.StateSpace, (A, B, C[, dt]) or DiscreteModel, optional
-            Linear plant (e.g. ``PerturbedPlant.as_linear()``); default the design model.
-        n_samples : int, optional
-            Trial length (default: that of the trials run so far).
-
-        Returns
-        -------
-        ndarray
-        """
-        from ..analysis import trial_operator
-
-        n_samples = self.trial_length if n_samples is None else n_samples
-        if n_samples is None:
-            raise PilcValueError("give n_samples or run a trial first: the operator depends on the trial length")
-        model = self.learning.model if plant is None else plant
-        return trial_operator(self.learning, model, n_samples)
+        tripped = np.asarray(record.tripped_at if record.tripped_at is not None else -1) >= 0
+        applied, errors = record.inputs, record.errors
+        if self.smoothing is not None:
+            smooth = self.smoothing(applied, axis=-2)
+            applied, errors = smooth, errors + forced_response(self.learning.model, record.inputs - smooth)
+        learned = self.learning._update(applied, errors)
+        fallback = record.reference if self.fallback == "reference" else np.zeros_like(record.inputs)
+        if np.any(tripped):
+            self.watchdog_fired = True
+            learned = np.where(np.reshape(tripped, tripped.shape + (1, 1)), fallback, learned)
+        self._input = learned

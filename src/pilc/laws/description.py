@@ -1,0 +1,237 @@
+"""A law as data: its controller along the trial, this trial's feedforward, what it learns from.
+
+A law that is linear along the trial (:class:`~pilc.laws.base.LinearILCLaw`)
+describes the coming trial with a :class:`TrialPlan`:
+
+* an :class:`LTIController` from the measured output ``y``, the reference
+  ``r`` and this trial's feedforward ``f`` to the plant input ``u``, which
+  also names the internal signals the law needs at the end of the trial;
+* the feedforward ``f`` itself (``(time, m_f)``, or ``None`` for zeros);
+* optionally a :class:`Watchdog` that replaces ``u`` by a fallback once the
+  error leaves a bound.
+
+After the trial it receives a :class:`TrialRecord` (measured outputs,
+reference, applied inputs, the named signals) and updates itself. The engine
+(:func:`pilc.simulate_trials`) and the step API (``start_trial``, ``step``,
+``end_trial``) both use exactly these matrices, so a law behaves the same in
+simulation and on hardware.
+"""
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import PilcValueError
+from ..models import DiscreteModel
+
+__all__ = ["LTIController", "TrialPlan", "TrialRecord", "Watchdog", "INJECTIONS"]
+
+INJECTIONS = ("reference", "input")
+"""Where a signal enters a closed loop: added to the reference the controller sees, or to the plant input."""
+
+
+@dataclass(frozen=True, eq=False)
+class LTIController:
+    r"""A discrete linear controller with a recorded output.
+
+    With ``v = [y; r; f]`` (measured output, reference, feedforward)::
+
+        u_c(p)    = C z(p) + D v(p)
+        s(p)      = C_s z(p) + D_s v(p)
+        z(p + 1)  = A z(p) + B v(p) + B_u u_c(p)
+
+    ``u_c`` is the controller's output (the plant input unless a watchdog
+    overrides it); ``s`` are the signals the law learns from. The term
+    ``B_u u_c`` lets a realisation feed its own output back (as the internal
+    model's ``1 / D(q^-1)`` does) without repeating ``C`` in ``A``.
+    ``z(0) = 0`` on every trial.
+
+    Attributes
+    ----------
+    A, B, B_u, C, D, C_s, D_s : ndarray
+        Shapes ``(n_c, n_c)``, ``(n_c, 2 m_y + m_f)``, ``(n_c, m_u)``,
+        ``(m_u, n_c)``, ``(m_u, 2 m_y + m_f)``, ``(n_s, n_c)``,
+        ``(n_s, 2 m_y + m_f)``.
+    n_outputs : int
+        ``m_y``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    B_u: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    C_s: np.ndarray
+    D_s: np.ndarray
+    n_outputs: int
+
+    def __post_init__(self):
+        n_c, m_u = self.A.shape[0], self.C.shape[0]
+        n_v = self.B.shape[1]
+        expected = {
+            "A": (n_c, n_c), "B": (n_c, n_v), "B_u": (n_c, m_u), "C": (m_u, n_c), "D": (m_u, n_v),
+            "C_s": (self.C_s.shape[0], n_c), "D_s": (self.C_s.shape[0], n_v),
+        }
+        for name, shape in expected.items():
+            if getattr(self, name).shape != shape:
+                raise PilcValueError(f"LTIController.{name} must have shape {shape}, got {getattr(self, name).shape}")
+        if n_v < 2 * self.n_outputs:
+            raise PilcValueError("LTIController.B must have at least 2 m_y columns (y and r)")
+
+    @classmethod
+    def static(cls, D, n_outputs, n_signals=0):
+        """A controller without state: ``u = D v`` (the open-loop laws)."""
+        D = np.asarray(D, dtype=float)
+        m_u, n_v = D.shape
+        return cls(
+            np.zeros((0, 0)), np.zeros((0, n_v)), np.zeros((0, m_u)), np.zeros((m_u, 0)), D,
+            np.zeros((n_signals, 0)), np.zeros((n_signals, n_v)), n_outputs,
+        )
+
+    @property
+    def n_states(self):
+        """Controller order ``n_c``."""
+        return self.A.shape[0]
+
+    @property
+    def n_inputs(self):
+        """``m_u``, the plant inputs it produces."""
+        return self.C.shape[0]
+
+    @property
+    def n_feedforward(self):
+        """``m_f``, the channels of the feedforward ``f``."""
+        return self.B.shape[1] - 2 * self.n_outputs
+
+    @property
+    def n_signals(self):
+        """``n_s``, the recorded signals."""
+        return self.C_s.shape[0]
+
+    @cached_property
+    def step_matrix(self):
+        """``M`` with ``[u_c; s; z(p+1)] = M [z(p); v(p)]``: one sample as one product (the step API)."""
+        top = np.hstack([self.C, self.D])
+        signals = np.hstack([self.C_s, self.D_s])
+        state = np.hstack([self.A + self.B_u @ self.C, self.B + self.B_u @ self.D])
+        return np.ascontiguousarray(np.vstack([top, signals, state]))
+
+    def with_feedforward(self, B_f, D_f):
+        """The same controller with the feedforward columns replaced by ``B_f``, ``D_f``."""
+        cut = 2 * self.n_outputs
+        B = np.hstack([self.B[:, :cut], B_f])
+        D = np.hstack([self.D[:, :cut], D_f])
+        D_s = np.hstack([self.D_s[:, :cut], np.zeros((self.n_signals, np.shape(B_f)[1]))])
+        return LTIController(self.A, B, self.B_u, self.C, D, self.C_s, D_s, self.n_outputs)
+
+    def closed_loop(self, model, injection="reference"):
+        """This controller closing the loop around ``model``: a :class:`~pilc.DiscreteModel` from ``w`` to ``y``.
+
+        The feedforward is zero. ``injection="reference"`` adds ``w`` to the
+        reference the controller sees (``m_y`` channels); ``"input"`` adds it
+        to the model's input behind the controller (``m_u`` channels). The
+        state is ``[x_model; z]``.
+
+        Parameters
+        ----------
+        model : DiscreteModel
+            Strictly proper model with ``m_u`` inputs and ``m_y`` outputs.
+        injection : {"reference", "input"}
+        """
+        if injection not in INJECTIONS:
+            raise PilcValueError(f"injection must be one of {INJECTIONS}, got {injection!r}")
+        m_y = self.n_outputs
+        A_p, B_p, C_p = model.A, model.B, model.C
+        D_y, D_r = self.D[:, :m_y], self.D[:, m_y : 2 * m_y]
+        B_y, B_r = self.B[:, :m_y], self.B[:, m_y : 2 * m_y]
+        A = np.block(
+            [
+                [A_p + B_p @ D_y @ C_p, B_p @ self.C],
+                [(B_y + self.B_u @ D_y) @ C_p, self.A + self.B_u @ self.C],
+            ]
+        )
+        if injection == "reference":
+            B = np.vstack([B_p @ D_r, B_r + self.B_u @ D_r])
+        else:
+            B = np.vstack([B_p, np.zeros((self.n_states, B_p.shape[1]))])
+        C = np.hstack([C_p, np.zeros((C_p.shape[0], self.n_states))])
+        return DiscreteModel(A, B, C, model.dt)
+
+
+@dataclass(frozen=True)
+class Watchdog:
+    """Replace the controller's output by ``fallback`` once ``max |r - y| > error_limit``.
+
+    From the first sample at which any channel's error exceeds the limit
+    until the end of the trial the plant receives ``fallback(p)``. The
+    controller's own state keeps running on its output.
+
+    Attributes
+    ----------
+    error_limit : float
+    fallback : None, "reference" or ndarray
+        Zeros (``None``), the reference itself (``"reference"``, needs
+        ``m_u == m_y``), or a ``(time, m_u)`` array.
+    """
+
+    error_limit: float
+    fallback: object = None
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """What a linear law does on the coming trial.
+
+    Attributes
+    ----------
+    controller : LTIController
+    feedforward : ndarray or None
+        ``f``, ``(time, m_f)`` (a leading seed axis when the law runs several
+        seeds at once), or ``None`` for zeros.
+    watchdog : Watchdog or None
+    """
+
+    controller: LTIController
+    feedforward: object = None
+    watchdog: object = None
+
+
+class TrialRecord:
+    """A complete trial as the law saw it, handed to :meth:`~pilc.laws.base.LinearILCLaw.learn`.
+
+    Arrays are ``(time, channel)``, or ``(seed, time, channel)`` when the
+    engine runs several seeds at once.
+
+    Attributes
+    ----------
+    outputs : ndarray
+        Measured outputs ``y_k``.
+    reference : ndarray
+        ``r``.
+    inputs : ndarray
+        Plant inputs the law produced (after any watchdog).
+    signals : ndarray
+        The controller's recorded signals ``s`` (``n_s`` channels).
+    tripped_at : int, ndarray or None
+        Sample at which the watchdog fired (-1: it did not), per seed.
+    """
+
+    __slots__ = ("outputs", "reference", "inputs", "signals", "tripped_at")
+
+    def __init__(self, outputs, reference, inputs, signals, tripped_at=None):
+        self.outputs = outputs
+        self.reference = reference
+        self.inputs = inputs
+        self.signals = signals
+        self.tripped_at = tripped_at
+
+    @property
+    def errors(self):
+        """``e_k = r - y_k`` (pilc's convention, NOTES item 1)."""
+        return self.reference - self.outputs
+
+    @property
+    def n_samples(self):
+        """Trial length."""
+        return self.outputs.shape[-2]

@@ -1,0 +1,355 @@
+"""The engine: compiled closed-loop trials equal the step protocol; batched seeds equal single runs.
+
+The compiled path (the law's TrialPlan and the plant's engine form in one
+kernel) and the step path (``law.step`` and ``plant.advance`` sample by
+sample) compute the same trials in a different order of operations, so they
+agree to rounding: 1e-10 relative to the signals' size. The robot study's
+loops amplify rounding themselves (Table 1's feedback turns 1e-3 rad of noise
+into inputs of 1 rad): there the two paths differ by up to about 1e-10, as
+much as one path differs from itself when its input changes by 1e-12
+relative, so the bound there is ten times that sensitivity.
+"""
+
+import inspect
+import warnings
+
+import numpy as np
+import pytest
+
+import pilc
+from pilc import kernels
+from pilc.laws.description import LTIController, TrialPlan
+from pilc.packing import pack, structure
+from pilc.studies import chemical, robot
+
+needs_numba = pytest.mark.skipif(not kernels.FAST, reason="numba is disabled (PILC_DISABLE_NUMBA)")
+TOLERANCE = 1e-10
+
+
+def _assert_same(a, b, tolerance=TOLERANCE, label=""):
+    for name in ("inputs", "outputs", "true_outputs"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = max(1.0, np.nanmax(np.abs(y)))
+        assert np.nanmax(np.abs(x - y)) <= tolerance * scale, (label, name, np.nanmax(np.abs(x - y)))
+
+
+def _both(plant, make_law, reference, n_trials, **options):
+    return tuple(
+        pilc.simulate_trials(plant, make_law(), reference, n_trials, engine=engine, **options)
+        for engine in ("compiled", "steps")
+    )
+
+
+@pytest.fixture(scope="module")
+def chem():
+    return chemical.build(0)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return robot.build()
+
+
+def _quiet(make):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        return make()
+
+
+def test_engine_equals_the_step_loop_on_the_chemical_study(chem):
+    makers = {
+        f"{label}_{reading}": (lambda i=integrators, r=reading: chemical.design(chem, i, previous_trial=r))
+        for label, integrators in chemical.DESIGNS
+        for reading in ("stored", "projected")
+    }
+    makers.update({label: (lambda label=label: chemical.comparison_laws(0)[label]) for label in chemical.comparison_laws(0)})
+    for label, make in makers.items():
+        compiled, steps = _both(chem.plant, make, chem.reference, 3, input_disturbance=chem.disturbance)
+        _assert_same(compiled, steps, label=label)
+
+
+def _assert_within_sensitivity(compiled, steps, nudged, label=""):
+    """compiled vs steps within 1e-10 relative or within 10x the steps run's change under a 1e-12 nudge."""
+    for name in ("inputs", "outputs"):
+        x, y, z = getattr(compiled, name), getattr(steps, name), getattr(nudged, name)
+        difference, sensitivity = np.max(np.abs(x - y)), np.max(np.abs(z - y))
+        assert sensitivity > 0, (label, name)
+        assert difference <= max(TOLERANCE * max(1.0, np.max(np.abs(y))), 10 * sensitivity), (
+            label, name, difference, sensitivity)
+
+
+def test_engine_equals_the_step_loop_on_the_robot_study(arm):
+    makers = {
+        "predictive": lambda: _quiet(lambda: robot.design(arm)),
+        "projected": lambda: _quiet(lambda: robot.design(arm, previous_trial="projected")),
+        "norm_optimal": lambda: pilc.NormOptimalILC(arm.model, Q=100.0, R=1.0, first_input="reference"),
+        "phase_lead": lambda: pilc.PhaseLeadILC([0.5, 0.5], lead=3, first_input="reference"),
+        "warm_start": lambda: _quiet(lambda: robot.beyond_laws(arm)["predictive_warm_start"]),
+        "serial": lambda: _quiet(lambda: robot.beyond_laws(arm)["predictive_serial"]),
+    }
+    for label, make in makers.items():
+        compiled, steps = _both(arm.plant, make, arm.reference, 3, noise_std=arm.noise_std, seed=1)
+        if label in ("norm_optimal", "phase_lead"):  # no feedback along the trial: nothing amplifies rounding
+            _assert_same(compiled, steps, label=label)
+            continue
+        nudged = pilc.simulate_trials(arm.plant, make(), arm.reference, 3, noise_std=arm.noise_std * (1 + 1e-12),
+                                      seed=1, engine="steps")
+        _assert_within_sensitivity(compiled, steps, nudged, label)
+
+
+def _random_stable(n, m, seed):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
+    return pilc.DiscreteModel(A, rng.standard_normal((n, m)), rng.standard_normal((m, n)), 0.01)
+
+
+def test_engine_equals_the_step_loop_on_a_random_mimo_case():
+    model = _random_stable(10, 2, seed=4)
+    perturbed = pilc.PerturbedPlant(model, gain_error=[0.05, -0.05])
+    rng = np.random.default_rng(5)
+    reference = np.cumsum(rng.standard_normal((120, 2)), axis=0) * 0.01
+    makers = {
+        "predictive": lambda: pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=6, Np=40,
+                                                 pole_radius=0.8),
+        "norm_optimal": lambda: pilc.NormOptimalILC(model, Q=1.0, R=0.1),
+    }
+    for label, make in makers.items():
+        compiled, steps = _both(perturbed, make, reference, 4, noise_std=1e-3, seed=2)
+        _assert_same(compiled, steps, label=label)
+
+
+def test_engine_equals_the_step_loop_on_plants_with_delay_saturation_and_quantisation(chem):
+    plants = {
+        "gain": pilc.PerturbedPlant(chem.plant, gain_error=0.1),
+        "delay": pilc.PerturbedPlant(chem.plant, gain_error=0.1, delay=2),
+        "saturation": pilc.PerturbedPlant(chem.plant, input_limits=(-0.2, 0.9)),
+        "quantised": pilc.PerturbedPlant(chem.plant, quantisation=1e-3),
+    }
+    for label, plant in plants.items():
+        make = (lambda: pilc.NormOptimalILC(chem.model, Q=1.0, R=0.01)) if label == "delay" else (
+            lambda: chemical.design(chem, 2))
+        compiled, steps = _both(plant, make, chem.reference, 3, input_disturbance=chem.disturbance,
+                                output_disturbance=0.3 * chem.disturbance, noise_std=1e-3, seed=3)
+        _assert_same(compiled, steps, label=label)
+    quantised = pilc.simulate_trials(plants["quantised"], chemical.design(chem, 2), chem.reference, 1)
+    np.testing.assert_allclose(quantised.true_outputs / 1e-3, np.round(quantised.true_outputs / 1e-3), atol=1e-9)
+    saturated = pilc.simulate_trials(plants["saturation"], chemical.design(chem, 2), chem.reference, 1)
+    assert saturated.inputs.max() > 0.9  # the law asks for more than the actuator gives: it does not know
+
+
+def test_the_watchdog_fires_at_the_same_sample_on_both_paths():
+    delayed = robot.build(delay=1)
+    make = lambda: _quiet(lambda: robot.beyond_laws(delayed)["predictive_warm_start"])  # noqa: E731
+    compiled, steps = _both(delayed.plant, make, delayed.reference, 3, noise_std=delayed.noise_std, seed=0)
+    _assert_same(compiled, steps)
+    law = make()
+    pilc.simulate_trials(delayed.plant, law, delayed.reference, 1, noise_std=delayed.noise_std, seed=0)
+    assert law.watchdog_fired
+    np.testing.assert_array_equal(law.next_input, delayed.reference)
+
+
+def test_divergence_is_the_same_error_at_the_same_sample_on_both_paths():
+    delayed = robot.build(delay=1)
+    messages = []
+    for engine in ("compiled", "steps"):
+        with pytest.raises(pilc.DivergenceError) as caught:
+            pilc.simulate_trials(delayed.plant, _quiet(lambda: robot.design(delayed)), delayed.reference, 2,
+                                 noise_std=1e-3, seed=0, engine=engine)
+        messages.append(str(caught.value))
+    assert messages[0] == messages[1] and "trial 1, sample" in messages[0]
+
+
+class _NaNFeedforward(pilc.LinearILCLaw):
+    """u = f with a NaN at sample 3 of trial 2."""
+
+    def __init__(self):
+        super().__init__(1, 1)
+        self._controller = LTIController.static([[0.0, 0.0, 1.0]], 1)
+        self._reset()
+
+    def _reset(self):
+        self._feedforward = None
+
+    def _plan(self, n_samples):
+        return TrialPlan(self._controller, self._feedforward)
+
+    def _learn(self, record):
+        feedforward = np.zeros_like(record.inputs)
+        feedforward[3] = np.nan
+        self._feedforward = feedforward
+
+
+def test_a_non_finite_input_stops_both_paths_with_the_same_error(chem):
+    messages = []
+    for engine in ("compiled", "steps"):
+        law = _NaNFeedforward()
+        with pytest.raises(pilc.DivergenceError, match="non-finite input at trial 2, sample 3") as caught:
+            pilc.simulate_trials(chem.plant, law, chem.reference, 3, engine=engine)
+        assert law.trials_completed == 1
+        messages.append(str(caught.value))
+    assert messages[0] == messages[1]
+    flagged = pilc.simulate_trials(chem.plant, _NaNFeedforward(), chem.reference, 3, on_divergence="flag")
+    assert "non-finite input at trial 2" in flagged.diverged
+    assert np.isfinite(flagged.E[0]) and np.all(np.isnan(flagged.E[1:]))
+    assert np.all(np.isfinite(flagged.inputs[1, :3])) and np.all(np.isnan(flagged.inputs[1, 3:]))
+
+
+@needs_numba
+def test_compiled_kernels_equal_their_plain_python_form(chem, arm, monkeypatch):
+    law = lambda: _quiet(lambda: robot.design(arm))  # noqa: E731
+    compiled = [
+        pilc.simulate_trials(chem.plant, chemical.design(chem, 2), chem.reference, 2, input_disturbance=chem.disturbance),
+        pilc.simulate_trials(arm.plant, law(), arm.reference, 1, noise_std=arm.noise_std, seed=1),
+        pilc.simulate_trials(chem.plant, pilc.NormOptimalILC(chem.model, R=0.01), chem.reference, 2),
+    ]
+    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch", "riccati_sweep", "_dense_mv"):
+        monkeypatch.setattr(kernels, name, getattr(kernels, name).py_func)
+    plain = [
+        pilc.simulate_trials(chem.plant, chemical.design(chem, 2), chem.reference, 2, input_disturbance=chem.disturbance,
+                             engine="compiled"),
+        pilc.simulate_trials(arm.plant, law(), arm.reference, 1, noise_std=arm.noise_std, seed=1, engine="compiled"),
+        pilc.simulate_trials(chem.plant, pilc.NormOptimalILC(chem.model, R=0.01), chem.reference, 2, engine="compiled"),
+    ]
+    for a, b in zip(compiled, plain):
+        _assert_same(a, b)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_structured_storage_is_exact_and_the_kernel_product_equals_the_dense_one(seed):
+    """Band + blocks + single entries reproduce the matrix; the kernel's product equals M @ x for 1 and 3 seeds."""
+    rng = np.random.default_rng(seed)
+    shapes = [(7, 7), (5, 9), (9, 4), (12, 30)]
+    matrices = []
+    for rows, cols in shapes:
+        M = rng.standard_normal((rows, cols)) * (rng.random((rows, cols)) < 0.3)
+        M[np.arange(min(rows, cols)), np.arange(min(rows, cols))] = rng.standard_normal(min(rows, cols))
+        M[: rows // 2, : cols // 2] = rng.standard_normal((rows // 2, cols // 2))
+        matrices.append(M)
+    structured = [structure(M) for M in matrices]
+    for M, S in zip(matrices, structured):
+        np.testing.assert_array_equal(S.to_dense(), M)
+    ints, floats = pack(structured)
+    for which, M in enumerate(matrices):
+        for S in (1, 3):
+            x = rng.standard_normal((M.shape[1] + 2, S))
+            expected = M @ x[2:]
+            for mv in (kernels._mv, kernels._mv.py_func):
+                out = np.zeros(M.shape[0] * S)
+                mv(out, ints, floats, which, np.ascontiguousarray(x).ravel(), 2, S)
+                np.testing.assert_allclose(out.reshape(-1, S), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_plant_runs_in_modal_form_and_the_controller_is_sparse(arm):
+    law = _quiet(lambda: robot.design(arm))
+    from pilc import simulate
+
+    assert simulate._plant_structure(arm.plant).modal
+    dense = 2 * (arm.plant.model.n_states * (arm.plant.model.n_states + 4) + law.controller.step_matrix.size)
+    assert simulate.engine_flops(arm.plant, law.controller) < dense / 3
+
+
+def test_simulate_seeds_batched_equals_single_runs_for_every_law(chem):
+    laws = {f"predictive_{r}": chemical.design(chem, 2, previous_trial=r) for r in ("stored", "projected")}
+    laws.update(chemical.comparison_laws(0))
+    seeds = [0, 1, 2]
+    for label, law in laws.items():
+        batch = pilc.simulate_seeds(chem.plant, law, chem.reference, 3, seeds=seeds, processes=1, noise_std=1e-3,
+                                    input_disturbance=chem.disturbance)
+        for seed, result in zip(seeds, batch):
+            single = pilc.simulate_trials(chem.plant, law, chem.reference, 3, seed=seed, noise_std=1e-3,
+                                          input_disturbance=chem.disturbance)
+            _assert_same(result, single, label=(label, seed))
+        assert law.trials_completed == 3  # the single runs; the batch ran on a copy
+
+
+def test_simulate_seeds_on_two_processes_equals_one_process(chem):
+    law = chemical.design(chem, 2)
+    one = pilc.simulate_seeds(chem.plant, law, chem.reference, 2, seeds=range(5), processes=1, noise_std=0.01)
+    two = pilc.simulate_seeds(chem.plant, law, chem.reference, 2, seeds=range(5), processes=2, noise_std=0.01)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a.E, b.E)
+    assert not np.array_equal(one[0].E, one[1].E)
+    factory = pilc.simulate_seeds(chem.plant, lambda seed: chemical.design(chem, 2), chem.reference, 2,
+                                  seeds=range(3), processes=2, noise_std=0.01)
+    for a, b in zip(one, factory):
+        _assert_same(a, b)
+
+
+def test_a_seed_that_diverges_is_flagged_and_the_others_complete(chem):
+    law = chemical.design(chem, 2)
+    options = dict(noise_std=0.2, output_disturbance=chem.disturbance)
+    runs = pilc.simulate_seeds(chem.plant, law, chem.reference, 2, seeds=range(6), processes=1, **options)
+    peaks = np.array([np.max(np.abs(run.true_outputs)) for run in runs])
+    assert np.unique(peaks).size == peaks.size
+    threshold = np.sort(peaks)[3] * 0.999  # seeds with the three largest peaks cross it
+    limited = pilc.simulate_seeds(chem.plant, law, chem.reference, 2, seeds=range(6), processes=1,
+                                  divergence_limit=threshold / np.max(np.abs(chem.reference)), **options)
+    crossed = peaks > threshold
+    assert [run.diverged is not None for run in limited] == crossed.tolist()
+    for run, reference in zip(limited, runs):
+        if run.diverged is None:
+            _assert_same(run, reference)
+
+
+def test_a_refused_trial_length_leaves_the_law_usable(chem):
+    law = chemical.design(chem, 2)
+    pilc.simulate_trials(chem.plant, law, chem.reference, 1)
+    with pytest.raises(pilc.PilcValueError, match="trial length"):
+        pilc.simulate_trials(chem.plant, law, chem.reference[:-5], 1, reset=False)
+    again = pilc.simulate_trials(chem.plant, law, chem.reference, 1, reset=False)
+    assert again.n_trials == 1 and law.trials_completed == 2
+
+
+def test_no_law_method_receives_the_plant():
+    """A law gets its design model at construction and then only the reference and measured outputs."""
+    for name in dir(pilc.laws):
+        cls = getattr(pilc.laws, name)
+        if not (inspect.isclass(cls) and issubclass(cls, pilc.ILCLaw)):
+            continue
+        for method_name, method in inspect.getmembers(cls, inspect.isfunction):
+            assert "plant" not in inspect.signature(method).parameters, f"{name}.{method_name}"
+
+
+def test_the_step_api_of_a_users_linear_law_equals_the_engine(chem):
+    """A law written by a user as a TrialPlan (a PI controller plus a P-type update) runs on both paths."""
+
+    class PIWithLearning(pilc.LinearILCLaw):
+        def __init__(self):
+            super().__init__(1, 1)
+            # z' = z + (r - y); u = 0.5 (r - y) + 0.05 z + f
+            self._controller = LTIController(
+                A=np.eye(1), B=np.array([[-1.0, 1.0, 0.0]]), B_u=np.zeros((1, 1)), C=np.array([[0.05]]),
+                D=np.array([[-0.5, 0.5, 1.0]]), C_s=np.zeros((0, 1)), D_s=np.zeros((0, 3)), n_outputs=1,
+            )
+            self._reset()
+
+        def _reset(self):
+            self._feedforward = None
+
+        def _plan(self, n_samples):
+            return TrialPlan(self._controller, self._feedforward)
+
+        def _learn(self, record):
+            previous = 0.0 if self._feedforward is None else self._feedforward
+            self._feedforward = previous + 0.5 * record.errors
+
+    compiled, steps = _both(chem.plant, PIWithLearning, chem.reference, 4, input_disturbance=chem.disturbance)
+    _assert_same(compiled, steps)
+    assert compiled.E[-1] < compiled.E[0]
+
+
+def test_projected_reading_matches_the_normal_equations_where_they_are_accurate(chem):
+    """Reading (b): Omega^-1 sum_m L(m) R alpha^-m u^s(p+m), here with cond(Omega) ~ 1e8."""
+    law = chemical.design(chem, 2, previous_trial="projected")
+    rng = np.random.default_rng(0)
+    filtered = rng.normal(size=(80, 1))
+    columns = law.laguerre.columns(law.Np + 1)
+    direct = np.zeros((80, law.laguerre.n_coefficients))
+    for p in range(80):
+        for m in range(min(law.Np + 1, 80 - p)):
+            direct[p] += columns[m] @ law.gains.R_design @ filtered[p + m] * law.gains.alpha ** (-m)
+    expected = np.linalg.solve(law.Omega, direct.T).T
+    got = law._projected_feedforward(filtered)
+    tolerance = 10 * np.linalg.cond(law.Omega) * np.finfo(float).eps
+    np.testing.assert_allclose(got, expected, rtol=0, atol=tolerance * np.abs(expected).max())
