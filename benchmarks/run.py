@@ -1,50 +1,61 @@
-"""pilc benchmark suite: pilc and a reference, side by side, in one process.
+"""pilc benchmark suite: pilc and what a competent user would write instead, side by side, in one process.
 
 Usage::
 
     python benchmarks/run.py [--quick] [--json]
 
 Every benchmark times pilc and its reference in the same run, repeats each
-to report a median and spread, and prints the ratio reference / pilc (these
-machines are shared and noisy: the ratios are the figures that matter).
-``--json`` prints one object
-``{"benchmarks": [{"name", "pilc_s", "reference_s", "ratio", "unit", ...}]}``.
+to report a median (and p99 where a distribution matters), and prints the
+ratio reference / pilc (these machines are shared and noisy: the ratios are
+the figures that matter). ``--json`` prints one object
+``{"benchmarks": [{"name", "pilc_s", "reference_s", "ratio", "unit", ...}], ...}``.
 
-Benchmarks (targets from the performance issue):
+Benchmarks (targets of the engine issue):
 
 * ``step`` - one predictive ILC step of the robot study (``law.step``) vs a
-  naive step that solves the Omega system of (20) every sample. Target:
-  <= 10 us median, >= 5x.
-* ``trial_sim`` - ``simulate_trials`` of one robot trial, per sample, vs
-  ``control.forced_response`` of a discrete LTI system with the same total
-  state dimension and length. Target: >= 20x.
-* ``norm_optimal`` - the Riccati update vs the lifted solve at T = 4000
-  (each a first update on a fresh law, set-up included; target >= 100x), and
-  the Riccati update alone at T = 100,000 (target < 5 s) with its peak memory.
-* ``design`` - the full predictive design of the robot with Np = 400 vs the
-  same design computed literally from the paper's sums and normal equations.
-  Target: < 50 ms.
-* ``monte_carlo`` - robot-study trials per second on all cores
-  (``pilc.simulate_seeds``) vs the sample-by-sample loop on one core.
-  Target: >= 300 trials per second.
+  numpy step with the precomputed ``K_mpc`` of (23), the observer (25) and
+  the internal-model recursion ``u = u^s / D``. Target >= 2x, median <= 5 us
+  (p99 reported).
+* ``trial_sim_robot`` - ``simulate_trials`` of one robot trial, per sample,
+  vs ``control.forced_response`` and ``scipy.signal.dlsim`` of the same closed
+  loop (plant and the law's first-trial controller, built with python-control,
+  inputs reference and measurement noise). Target >= 20x.
+* ``trial_sim_mimo_n`` - the same on random stable 2x2 plants of order 10, 20
+  and 50 with a predictive law. Targets >= 15x (10, 20), >= 8x (50).
+* ``kernel_peak`` - GFLOP/s of a tight numba dense matrix-vector loop of
+  the robot closed loop's size, against which the engine's GFLOP/s (flops of
+  the realisation it runs, per second of kernel time) are reported.
+* ``monte_carlo`` - 256 seeds x 5 robot trials: ``simulate_seeds`` (all seeds
+  in one kernel call) vs sequential ``simulate_trials`` calls, one process;
+  and ``simulate_seeds`` on two processes. Target >= 3x on one core.
+* ``norm_optimal`` - the Riccati update vs the lifted solve at T = 4000, and
+  the Riccati update alone at T = 100,000 (< 5 s).
+* ``design`` - the robot design with Np = 400 vs the literal sums and
+  normal equations of the paper (< 50 ms).
+* ``compile`` - first-call compile time of the engine with an empty numba
+  cache (a fresh process), and the first call with the cache filled.
 """
 
 import _single_thread_blas  # noqa: F401  (before numpy)
 
 import argparse
-import os
 import json
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 import warnings
 
 import control
+import numba
 import numpy as np
+import scipy.signal
 
 import pilc
-from pilc import kernels
+from pilc import kernels, simulate
 from pilc.studies import robot
 
 
@@ -59,7 +70,8 @@ def timed(function, repeats):
 
 
 def row(name, pilc_s, reference_s, unit, **extra):
-    return {"name": name, "pilc_s": pilc_s, "reference_s": reference_s, "ratio": reference_s / pilc_s, "unit": unit, **extra}
+    return {"name": name, "pilc_s": pilc_s, "reference_s": reference_s, "ratio": reference_s / pilc_s,
+            "unit": unit, **extra}
 
 
 def robot_law(study, **overrides):
@@ -68,88 +80,231 @@ def robot_law(study, **overrides):
         return robot.design(study, **overrides)
 
 
-class NaiveStep:
-    """Eq. (20)-(22) as printed: solve Omega eta = -(Psi x - R_L eta_k) at every sample."""
+class NumpyStep:
+    """Eqs. (22)-(25) as a competent numpy user writes them: precomputed K_mpc, observer, 1/D recursion."""
 
     def __init__(self, law):
-        self.law = law
         aug = law.augmented
-        self.n1, self.m_y, self.gamma = aug.n1, aug.m_y, aug.gamma
+        self.K, self.K_ob = law.K_mpc, law.K_ob
+        self.A, self.B, self.C = aug.model.A, aug.model.B, aug.model.C
         self.d = law.internal_model.coefficients[1:]
+        gamma, m_y, m_u = aug.gamma, aug.m_y, aug.m_u
         self.xs = np.zeros(aug.n1)
-        self.y_past = np.zeros((self.gamma, aug.m_y))
-        self.e_past = np.zeros((self.gamma, aug.m_y))
-        self.u_past = np.zeros((self.gamma, aug.m_u))
-        self.eta_previous = np.zeros(law.laguerre.n_coefficients)
+        self.y_past = np.zeros((gamma, m_y))
+        self.e_past = np.zeros((gamma, m_y))
+        self.u_past = np.zeros((gamma, m_u))
+        self.x = np.zeros(aug.n_states)
+        self.n1, self.m_y = aug.n1, m_y
 
     def step(self, y, r):
-        law, plant = self.law, self.law.augmented.model
-        error = y - r
-        filtered_y = y + self.d @ self.y_past
-        x = np.concatenate([self.xs, error, self.e_past[:-1].ravel()])
-        eta = np.linalg.solve(law.Omega, -(law.Psi @ x - law.R_L @ self.eta_previous))
-        filtered_u = law.laguerre.L0.T @ eta
-        u = filtered_u - self.d @ self.u_past
-        self.xs = plant.A @ self.xs + plant.B @ filtered_u + law.K_ob @ (filtered_y - plant.C @ self.xs)
-        self.y_past = np.vstack([y, self.y_past[:-1]])
-        self.e_past = np.vstack([error, self.e_past[:-1]])
-        self.u_past = np.vstack([u, self.u_past[:-1]])
+        e = y - r
+        x = self.x
+        x[: self.n1] = self.xs
+        x[self.n1 : self.n1 + self.m_y] = e
+        x[self.n1 + self.m_y :] = self.e_past[:-1].ravel()
+        us = -self.K @ x
+        u = us - self.d @ self.u_past
+        ys = y + self.d @ self.y_past
+        self.xs = self.A @ self.xs + self.B @ us + self.K_ob @ (ys - self.C @ self.xs)
+        self.y_past[1:] = self.y_past[:-1]
+        self.y_past[0] = y
+        self.e_past[1:] = self.e_past[:-1]
+        self.e_past[0] = e
+        self.u_past[1:] = self.u_past[:-1]
+        self.u_past[0] = u
         return u
+
+
+def _per_step_times(step, y, r, rounds):
+    times = []
+    for _ in range(rounds):
+        for p in range(r.shape[0]):
+            start = time.perf_counter_ns()
+            step(y[p], r[p])
+            times.append(time.perf_counter_ns() - start)
+    return np.array(times) * 1e-9
 
 
 def bench_step(study, quick):
     law = robot_law(study)
-    naive = NaiveStep(law)
     r = study.reference
-    T = r.shape[0]
-    rng = np.random.default_rng(0)
-    y = r + 1e-3 * rng.standard_normal(r.shape)
+    y = r + 1e-3 * np.random.default_rng(0).standard_normal(r.shape)
+    rounds = 3 if quick else 20
     law.start_trial()
-    law.step(y[0], r[0])  # compile / warm up; reset() below ends this trial
-    per_sample = []
-    rounds = 3 if quick else 10
-    for _ in range(rounds):
+    law.step(y[0], r[0])  # warm up
+    law.reset()
+
+    def pilc_trial_steps():
         law.reset()
         law.start_trial()
-        start = time.perf_counter()
-        for p in range(T):
-            law.step(y[p], r[p])
-        per_sample.append((time.perf_counter() - start) / T)
+        return law.step
+
+    pilc_times, numpy_times = [], []
+    for _ in range(rounds):  # interleaved, so that both see the same machine
+        pilc_times.append(_per_step_times(pilc_trial_steps(), y, r, 1))
         law.end_trial()
-    reference = []
-    for _ in range(rounds):
-        naive = NaiveStep(law)
-        start = time.perf_counter()
-        for p in range(T):
-            naive.step(y[p], r[p])
-        reference.append((time.perf_counter() - start) / T)
-    return row(
-        "step", statistics.median(per_sample), statistics.median(reference), "s per step",
-        pilc_spread=max(per_sample) - min(per_sample), reference_spread=max(reference) - min(reference),
-        target="<= 1e-05 s and ratio >= 5",
+        numpy_times.append(_per_step_times(NumpyStep(law).step, y, r, 1))
+    pilc_times, numpy_times = np.concatenate(pilc_times), np.concatenate(numpy_times)
+    p50, n50 = np.median(pilc_times), np.median(numpy_times)
+    return row("step", p50, n50, "s per step (median)", pilc_p99=float(np.percentile(pilc_times, 99)),
+               reference_p99=float(np.percentile(numpy_times, 99)),
+               reference_note="numpy step with precomputed K_mpc, observer and 1/D recursion",
+               target="ratio >= 2, median <= 5e-06 s")
+
+
+def python_control_loop(law, plant_model):
+    """The first-trial closed loop of ``law`` and ``plant_model`` built with python-control.
+
+    Inputs ``[r; n]`` (reference, measurement noise), outputs ``[y; u]``; the
+    controller is the law's LTI realisation (feedforward zero) as a
+    ``control.ss`` from ``[y_measured; r]`` to ``u``.
+    """
+    c = law.controller
+    m_y = c.n_outputs
+    dt = plant_model.dt
+    controller = control.ss(
+        c.A + c.B_u @ c.C, (c.B + c.B_u @ c.D)[:, : 2 * m_y], c.C, c.D[:, : 2 * m_y], dt,
+        inputs=[f"ym{i}" for i in range(m_y)] + [f"r{i}" for i in range(m_y)],
+        outputs=[f"u{i}" for i in range(c.n_inputs)], name="controller",
     )
+    plant = control.ss(plant_model.A, plant_model.B, plant_model.C, np.zeros((m_y, c.n_inputs)), dt,
+                       inputs=[f"u{i}" for i in range(c.n_inputs)], outputs=[f"y{i}" for i in range(m_y)],
+                       name="plant")
+    sensor = control.ss(np.zeros((0, 0)), np.zeros((0, 2 * m_y)), np.zeros((m_y, 0)),
+                        np.hstack([np.eye(m_y), np.eye(m_y)]), dt,
+                        inputs=[f"y{i}" for i in range(m_y)] + [f"n{i}" for i in range(m_y)],
+                        outputs=[f"ym{i}" for i in range(m_y)], name="sensor")
+    return control.interconnect(
+        [plant, controller, sensor],
+        inplist=[f"r{i}" for i in range(m_y)] + [f"n{i}" for i in range(m_y)],
+        outlist=[f"y{i}" for i in range(m_y)] + [f"u{i}" for i in range(c.n_inputs)],
+    )
+
+
+def _kernel_seconds(plant, law, reference, noise_std, repeats):
+    """Median time of the kernel call alone for one trial (the engine's inner loop)."""
+    structure = simulate._plant_structure(plant)
+    ints, floats = simulate._packed(law.controller, structure)
+    form = structure.form
+    T, m_y = reference.shape
+    m_u, m_f = law.n_inputs, law.controller.n_feedforward
+    noise = np.random.default_rng(0).standard_normal((1, T, m_y)) * noise_std
+    zeros_u, zeros_y = np.zeros((1, T, m_u)), np.zeros((1, T, m_y))
+    out_u, out_y, out_m = np.empty((1, 1, T, m_u)), np.empty((1, 1, T, m_y)), np.empty((1, 1, T, m_y))
+    signals, status = np.empty((1, T, law.controller.n_signals)), np.empty((1, 3), dtype=np.int64)
+    args = (ints, floats, form.delay, form.lower, form.upper, form.quantum, 1e300, reference,
+            np.zeros((1, T, m_f)), zeros_u, zeros_y, noise, np.inf, zeros_u, 0, out_u, out_y, out_m, signals, status)
+    kernels.closed_loop_trial(*args)
+    return timed(lambda: kernels.closed_loop_trial(*args), repeats)[0]
+
+
+def trial_sim_row(name, plant, law, reference, noise_std, quick, target):
+    T = reference.shape[0]
+    simulate_one = lambda: pilc.simulate_trials(plant, law, reference, 1, noise_std=noise_std, seed=0)  # noqa: E731
+    simulate_one()
+    loop = python_control_loop(law, plant.as_linear() if hasattr(plant, "as_linear") else plant.model)
+    noise = np.random.default_rng(0).standard_normal((T, reference.shape[1])) * noise_std
+    U = np.vstack([reference.T, noise.T])
+    A, B, C, D = (np.asarray(loop.A), np.asarray(loop.B), np.asarray(loop.C), np.asarray(loop.D))
+    repeats = 5 if quick else 30
+    pilc_s, forced_s, dlsim_s = [], [], []
+    for _ in range(repeats):  # interleaved
+        pilc_s.append(timed(simulate_one, 1)[0])
+        forced_s.append(timed(lambda: control.forced_response(loop, U=U), 1)[0])
+        dlsim_s.append(timed(lambda: scipy.signal.dlsim((A, B, C, D, loop.dt), U.T), 1)[0])
+    pilc_s, forced_s, dlsim_s = (statistics.median(x) / T for x in (pilc_s, forced_s, dlsim_s))
+    kernel_s = _kernel_seconds(plant, law, reference, noise_std, repeats) / T
+    flops = simulate.engine_flops(plant, law.controller)
+    return row(name, pilc_s, forced_s, "s per sample", dlsim_s=dlsim_s, dlsim_ratio=dlsim_s / pilc_s,
+               kernel_s=kernel_s, overhead_s_per_trial=(pilc_s - kernel_s) * T, flops_per_sample=flops,
+               dense_flops_per_sample=2 * loop.nstates * (loop.nstates + loop.ninputs) + 2 * loop.noutputs * (
+                   loop.nstates + loop.ninputs),
+               kernel_gflops=flops / kernel_s / 1e9, closed_loop_states=loop.nstates,
+               reference_note="control.forced_response of the interconnected closed loop (inputs r, noise)",
+               target=target)
+
+
+def random_mimo_case(order, seed=0):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((order, order))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+    B = rng.standard_normal((order, 2))
+    C = rng.standard_normal((2, order))
+    dt = 0.01
+    model = pilc.DiscreteModel(A, B, C, dt)
+    plant = pilc.PerturbedPlant(model, gain_error=[0.05, -0.05])
+    law = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=6, Np=60, pole_radius=0.9)
+    times = np.arange(300)
+    reference = np.column_stack([np.sin(2 * np.pi * times / 300), np.cos(2 * np.pi * times / 150) - 1]) * 0.1
+    return plant, law, reference
 
 
 def bench_trial_sim(study, quick):
-    law = robot_law(study)
-    r = study.reference
-    T = r.shape[0]
-    simulate = lambda: pilc.simulate_trials(study.plant, law, r, 1, noise_std=study.noise_std, seed=0)  # noqa: E731
-    simulate()  # compile / warm up
-    repeats = 5 if quick else 20
-    pilc_s, pilc_spread = timed(simulate, repeats)
-    aug = law.augmented
-    n_total = study.plant.as_linear().n_states + aug.n1 + 3 * aug.gamma * aug.m_y
+    rows = [trial_sim_row("trial_sim_robot", study.plant, robot_law(study), study.reference, study.noise_std, quick,
+                          "ratio >= 20")]
+    for order, target in ((10, 15), (20, 15), (50, 8)):
+        plant, law, reference = random_mimo_case(order)
+        rows.append(trial_sim_row(f"trial_sim_mimo_n{order}", plant, law, reference, 1e-3, quick,
+                                  f"ratio >= {target}"))
+    return rows
+
+
+@numba.njit(cache=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+def _dense_loop(A, x, y, reps):
+    n = A.shape[0]
+    for _ in range(reps):
+        for i in range(n):
+            total = 0.0
+            for j in range(n):
+                total += A[i, j] * x[j]
+            y[i] = total
+        for i in range(n):
+            x[i] = 0.5 * y[i] / (1.0 + abs(y[i]))
+
+
+def bench_kernel_peak(study, quick):
+    """A tight numba dense matrix-vector loop of the closed loop's size (the machine's reachable GFLOP/s)."""
+    n = study.plant.model.n_states + robot_law(study).controller.n_states
     rng = np.random.default_rng(0)
-    A = rng.standard_normal((n_total, n_total))
-    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
-    system = control.ss(A, rng.standard_normal((n_total, 2)), rng.standard_normal((2, n_total)), np.zeros((2, 2)), robot.DT)
-    U = rng.standard_normal((2, T))
-    reference_s, reference_spread = timed(lambda: control.forced_response(system, U=U), repeats)
-    return row(
-        "trial_sim", pilc_s / T, reference_s / T, "s per sample", pilc_spread=pilc_spread / T,
-        reference_spread=reference_spread / T, state_dimension=n_total, target="ratio >= 20",
-    )
+    A, x, y = rng.standard_normal((n, n)) / n, rng.standard_normal(n), np.zeros(n)
+    reps = 20_000 if quick else 200_000
+    _dense_loop(A, x, y, 10)
+    seconds = timed(lambda: _dense_loop(A, x, y, reps), 3)[0]
+    gflops = 2 * n * n * reps / seconds / 1e9
+    return row("kernel_peak", seconds / reps, seconds / reps, "s per dense matrix-vector product", size=n,
+               gflops=gflops, target="report (the engine's kernel_gflops is compared with this)")
+
+
+def bench_monte_carlo(study, quick):
+    law = robot_law(study)
+    n_seeds, trials = (64, 5) if quick else (256, 5)
+    seeds = list(range(n_seeds))
+    options = dict(noise_std=study.noise_std)
+    pilc.simulate_seeds(study.plant, law, study.reference, 1, seeds=[0, 1], processes=1, **options)
+
+    def sequential():
+        return [pilc.simulate_trials(study.plant, law, study.reference, trials, seed=s, **options) for s in seeds]
+
+    batched_one = lambda: pilc.simulate_seeds(study.plant, law, study.reference, trials, seeds=seeds,  # noqa: E731
+                                              processes=1, **options)
+    batched_two = lambda: pilc.simulate_seeds(study.plant, law, study.reference, trials, seeds=seeds,  # noqa: E731
+                                              processes=2, **options)
+    repeats = 1 if quick else 3
+    one, seq, two = [], [], []
+    for _ in range(repeats):
+        one.append(timed(batched_one, 1)[0])
+        seq.append(timed(sequential, 1)[0])
+        two.append(timed(batched_two, 1)[0])
+    one, seq, two = statistics.median(one), statistics.median(seq), statistics.median(two)
+    runs = n_seeds * trials
+    return [
+        row("monte_carlo_one_process", one / runs, seq / runs, "s per trial", seeds=n_seeds, trials=trials,
+            trials_per_second=runs / one, reference_note="sequential simulate_trials calls, one per seed",
+            target="ratio >= 3"),
+        row("monte_carlo_two_processes", two / runs, seq / runs, "s per trial", seeds=n_seeds, trials=trials,
+            trials_per_second=runs / two, processes=2, reference_note="sequential simulate_trials calls",
+            target="report"),
+    ]
 
 
 def norm_optimal_plant(n=6, seed=0):
@@ -163,7 +318,7 @@ def first_update(method, T, model):
     law = pilc.NormOptimalILC(model, Q=1.0, R=0.1, method=method)
     rng = np.random.default_rng(1)
     u, e = rng.standard_normal((T, 2)), rng.standard_normal((T, 2))
-    return lambda: law._next_input(u, e, None)
+    return lambda: law.update(u, e)
 
 
 def bench_norm_optimal(quick):
@@ -181,7 +336,6 @@ def bench_norm_optimal(quick):
     update()
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    # Reference for the long trial: the lifted cost extrapolated as T^3 from the measured T.
     rows.append(row(f"norm_optimal_riccati_T{long_T}", long_s, lifted * (long_T / T) ** 3, "s per first update",
                     pilc_spread=long_spread, peak_bytes_per_sample=peak / long_T,
                     reference_note="lifted time extrapolated as T^3", target="< 5 s at T = 100000"))
@@ -217,46 +371,72 @@ def bench_design(study, quick):
     reference_s, reference_spread = timed(lambda: literal_design(law), repeats)
     return row("design", pilc_s, reference_s, "s per design (Np = 400)", pilc_spread=pilc_spread,
                reference_spread=reference_spread,
-               reference_note="gain only, from the paper's sums and normal equations (pilc also designs the observer)",
+               reference_note="gain only, from the paper's sums and normal equations (pilc also designs the "
+                              "observer and the controller realisation)",
                target="< 0.05 s")
 
 
-def bench_monte_carlo(study, quick):
-    law = robot_law(study)  # designed once; every run resets it
-    make = lambda seed: law  # noqa: E731
-    n_runs = 100 if quick else 1000
-    trials = 5
-    pilc.simulate_seeds(study.plant, make, study.reference, 1, seeds=[0], processes=1, noise_std=study.noise_std)
-    start = time.perf_counter()
-    pilc.simulate_seeds(study.plant, make, study.reference, trials, seeds=range(n_runs), noise_std=study.noise_std)
-    pilc_s = (time.perf_counter() - start) / (n_runs * trials)
-    n_reference = 4 if quick else 10
-    start = time.perf_counter()
-    for seed in range(n_reference):
-        pilc.simulate_trials(study.plant, make(seed), study.reference, trials, noise_std=study.noise_std, seed=seed, fused=False)
-    reference_s = (time.perf_counter() - start) / (n_reference * trials)
-    return row("monte_carlo", pilc_s, reference_s, "s per trial", trials_per_second=1.0 / pilc_s,
-               processes=os.cpu_count(), reference_note="sample-by-sample loop, one core",
-               target=">= 300 trials per second")
+_COMPILE_SCRIPT = """
+import time, warnings
+start = time.perf_counter()
+import pilc
+from pilc.studies import robot
+study = robot.build()
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    law = robot.design(study)
+ready = time.perf_counter()
+pilc.simulate_trials(study.plant, law, study.reference, 2, noise_std=1e-3, seed=0)
+first = time.perf_counter()
+pilc.simulate_trials(study.plant, law, study.reference, 2, noise_std=1e-3, seed=0)
+second = time.perf_counter()
+print(ready - start, first - ready, second - first)
+"""
+
+
+def bench_compile():
+    """First two-trial robot run in a fresh process: empty numba cache, then filled cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        timings = []
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", _COMPILE_SCRIPT], env=env, capture_output=True, text=True,
+                                 check=True)
+            timings.append([float(v) for v in out.stdout.split()])
+    (_, cold, warm_second), (_, cached, _) = timings
+    return row("compile", cold, cached, "s for the first two-trial robot run of a process", cold_cache_s=cold,
+               filled_cache_s=cached, second_run_s=warm_second,
+               reference_note="reference column: the same first run with the on-disk cache filled",
+               target="report")
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and shorter trials (under 3 minutes)")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and shorter trials")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     study = robot.build()
-    rows = [bench_step(study, args.quick), bench_trial_sim(study, args.quick)]
+    rows = [bench_step(study, args.quick)]
+    rows += bench_trial_sim(study, args.quick)
+    rows += [bench_kernel_peak(study, args.quick)]
+    rows += bench_monte_carlo(study, args.quick)
     rows += bench_norm_optimal(args.quick)
-    rows += [bench_design(study, args.quick), bench_monte_carlo(study, args.quick)]
+    rows += [bench_design(study, args.quick), bench_compile()]
+    meta = {"compiled": kernels.FAST, "python": sys.version.split()[0], "numpy": np.__version__,
+            "numba": numba.__version__, "cores": os.cpu_count(), "load_average": os.getloadavg()}
     if args.json:
-        print(json.dumps({"benchmarks": rows, "fast_kernels": kernels.FAST, "python": sys.version.split()[0]}))
+        print(json.dumps({"benchmarks": rows, **meta}))
         return
-    print(f"pilc {pilc.__version__}, compiled kernels: {kernels.FAST}, {os.cpu_count()} cores")
-    print(f"{'benchmark':<30}{'pilc':>12}{'reference':>12}{'ratio':>9}  unit / target")
+    print(f"pilc {pilc.__version__}, compiled: {kernels.FAST}, {os.cpu_count()} cores, "
+          f"load average {meta['load_average'][0]:.2f}")
+    print(f"{'benchmark':<28} {'pilc':>11} {'reference':>11} {'ratio':>9}  unit; target")
     for entry in rows:
-        print(f"{entry['name']:<30}{entry['pilc_s']:>12.4g}{entry['reference_s']:>12.4g}{entry['ratio']:>9.1f}  "
-              f"{entry['unit']}; target {entry['target']}")
+        print(f"{entry['name']:<28} {entry['pilc_s']:>11.3e} {entry['reference_s']:>11.3e} {entry['ratio']:>9.1f}  "
+              f"{entry['unit']}; {entry['target']}")
+        extras = {k: v for k, v in entry.items() if k in ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample",
+                                                          "dlsim_ratio", "overhead_s_per_trial", "trials_per_second")}
+        if extras:
+            print(" " * 29 + ", ".join(f"{k} {v:.3g}" for k, v in extras.items()))
 
 
 if __name__ == "__main__":

@@ -48,9 +48,12 @@ try:  # pragma: no cover - depends on the environment
     # Reassociation lets the reductions vectorise; NaN and inf keep their meaning so the
     # divergence checks still see them.
     _compile = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+    # Inlined where it is called: a call between compiled functions costs about as much as a
+    # small product (the array arguments are reference counted).
+    _compile_inline = numba.njit(cache=True, nogil=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
     FAST = True
 except ImportError:
-    _compile = _plain
+    _compile = _compile_inline = _plain
     FAST = False
 
 
@@ -59,22 +62,17 @@ except ImportError:
 _U = np.uint64
 
 
-@_compile
+@_compile_inline
 def _mv_one(out, ints, floats, which, x, x0):
     """``out += M x[x0:]`` for packed matrix ``which`` and one seed."""
     h = HEADER * which
     rows, cols = ints[h], ints[h + 1]
-    if ints[h + 3] == 1:
-        band = _U(ints[h + 2])
-        origin = _U(x0)
-        for i in range(min(rows, cols)):
-            out[i] += floats[band + _U(i)] * x[origin + _U(i)]
-        upper = band + _U(rows)
-        for i in range(min(rows, cols - 1)):
-            out[i] += floats[upper + _U(i)] * x[origin + _U(i + 1)]
-        lower = band + _U(2 * rows)
-        for i in range(1, min(rows, cols + 1)):
-            out[i] += floats[lower + _U(i)] * x[origin + _U(i - 1)]
+    for d in range(ints[h + 2]):
+        offset, start = ints[ints[h + 3] + 2 * d], ints[ints[h + 3] + 2 * d + 1]
+        first, last = max(0, -offset), min(rows, cols - offset)
+        values, source = _U(start + first), _U(x0 + offset + first)
+        for i in range(last - first):
+            out[_U(first + i)] += floats[values + _U(i)] * x[source + _U(i)]
     meta = ints[h + 5]
     for block in range(ints[h + 4]):
         m = meta + 6 * block
@@ -95,9 +93,10 @@ def _mv_one(out, ints, floats, which, x, x0):
                 out[row + _U(i)] += total
     entries = ints[h + 7]
     n_entries = ints[h + 6]
-    values = ints[entries + 2 * n_entries]
+    values = _U(ints[entries + 2 * n_entries])
     for e in range(n_entries):
-        out[ints[entries + 2 * e]] += floats[values + e] * x[x0 + ints[entries + 2 * e + 1]]
+        target, origin = _U(ints[entries + 2 * e]), _U(x0 + ints[entries + 2 * e + 1])
+        out[target] += floats[values + _U(e)] * x[origin]
 
 
 @_compile
@@ -105,21 +104,11 @@ def _mv_batch(out, ints, floats, which, x, x0, S):
     """``out += M x[x0:]`` for ``S`` seeds stored seed-minor: a matrix-matrix product, seeds innermost."""
     h = HEADER * which
     rows, cols = ints[h], ints[h + 1]
-    if ints[h + 3] == 1:
-        band = ints[h + 2]
-        for i in range(min(rows, cols)):
-            value = floats[band + i]
-            target, origin = _U(i * S), _U((x0 + i) * S)
-            for s in range(S):
-                out[target + _U(s)] += value * x[origin + _U(s)]
-        for i in range(min(rows, cols - 1)):
-            value = floats[band + rows + i]
-            target, origin = _U(i * S), _U((x0 + i + 1) * S)
-            for s in range(S):
-                out[target + _U(s)] += value * x[origin + _U(s)]
-        for i in range(1, min(rows, cols + 1)):
-            value = floats[band + 2 * rows + i]
-            target, origin = _U(i * S), _U((x0 + i - 1) * S)
+    for d in range(ints[h + 2]):
+        offset, start = ints[ints[h + 3] + 2 * d], ints[ints[h + 3] + 2 * d + 1]
+        for i in range(max(0, -offset), min(rows, cols - offset)):
+            value = floats[start + i]
+            target, origin = _U(i * S), _U((x0 + i + offset) * S)
             for s in range(S):
                 out[target + _U(s)] += value * x[origin + _U(s)]
     meta = ints[h + 5]
@@ -143,7 +132,7 @@ def _mv_batch(out, ints, floats, which, x, x0, S):
             out[target + _U(s)] += value * x[origin + _U(s)]
 
 
-@_compile
+@_compile_inline
 def _mv(out, ints, floats, which, x, x0, S):
     """``out += M x[x0:]`` (seed-minor, ``S`` seeds)."""
     if S == 1:

@@ -4,30 +4,34 @@ The engine's kernel (:mod:`pilc.kernels`) multiplies a few small matrices
 once per sample, so its time follows what it stores and how often it starts
 a loop. :func:`structure` stores a matrix as
 
-* a **band**: the diagonal and the first super- and sub-diagonal (a modal
-  realisation, :func:`pilc.models.modal_form`, lives there);
-* **dense blocks**: rectangles covering runs of nonzeros, found by splitting
-  every row into runs of nonzero columns (bridging a few zeros) and merging
-  consecutive rows with the same run;
-* **single entries**: nonzeros too isolated for a block (a delay line's
-  copies, a filter's taps), stored as ``(row, column, value)``.
+* **diagonals**: whole diagonals at chosen offsets, each multiplied in one
+  vectorised loop (a modal realisation, :func:`pilc.models.modal_form`, lives
+  on the central three; a delay line of ``m`` channels on the one at
+  offset ``-m``);
+* **dense blocks**: rectangles covering runs of the remaining nonzeros, found
+  by splitting every row into runs of nonzero columns (bridging a few zeros)
+  and merging consecutive rows with the same run;
+* **single entries**: nonzeros too isolated for either, stored as
+  ``(row, column, value)``.
 
-It picks between candidate layouts (one block over all nonzeros; row-run
-blocks and single entries; either with a band) by a cost estimate in
-stored-entry equivalents: in the kernel a block costs as much as a few dozen
-stored entries to start, a single entry about two.
+Candidates, with and without the central three diagonals: row-run blocks
+and single entries; one block over everything else; and row-run blocks with
+the well-filled diagonals through the isolated entries stored whole. They are
+compared by a cost estimate in stored-entry equivalents (in the kernel a
+block costs as much as a few dozen stored entries to start, a single entry a
+few).
 
 Layout of :func:`pack`, per matrix ``i``: ``ints[8 i : 8 i + 8] = (rows, cols,
-band_start, has_band, n_blocks, block_start, n_entries, entry_start)``. Block
-``b`` is ``ints[block_start + 6 b : ... + 6] = (row, col, n_rows, n_cols,
-data_start, by_column)``, its values ``floats[data_start : ...]`` row by row,
-or column by column when ``by_column`` (taller than wide: the kernel then
-adds scaled columns, which vectorise, instead of short dot products). Entry
-``e`` is ``ints[entry_start + 2 e : ... + 2] = (row, col)`` with value
-``floats[values_start + e]`` where ``values_start = ints[entry_start + 2 n_entries]``.
-A band holds ``floats[band_start : band_start + 3 rows]`` = diagonal
-(``M[i, i]``), then ``upper[i] = M[i, i + 1]``, then ``lower[i] = M[i, i - 1]``,
-zero where the column does not exist.
+n_diagonals, diagonal_start, n_blocks, block_start, n_entries,
+entry_start)``. Diagonal ``d`` is ``ints[diagonal_start + 2 d : ... + 2] =
+(offset, data_start)`` with ``floats[data_start + i] = M[i, i + offset]`` for
+every row ``i`` (zero where the column does not exist). Block ``b`` is
+``ints[block_start + 6 b : ... + 6] = (row, col, n_rows, n_cols, data_start,
+by_column)``, its values ``floats[data_start : ...]`` row by row, or column by
+column when ``by_column`` (taller than wide: the kernel then adds scaled
+columns instead of short dot products). Entry ``e`` is
+``ints[entry_start + 2 e : ... + 2] = (row, col)`` with value
+``floats[values_start + e]``, ``values_start = ints[entry_start + 2 n_entries]``.
 """
 
 from dataclasses import dataclass
@@ -45,8 +49,11 @@ _BLOCK_COST = 40
 _LINE_COST = 3
 """Cost of one inner loop of a block (a row of a row-major block, a column of a column-major one)."""
 
-_ENTRY_COST = 2
+_ENTRY_COST = 4
 """Cost of one single entry (an indexed multiply-add)."""
+
+_DIAGONAL_COST = 12
+"""Cost of starting one stored diagonal."""
 
 _MIN_BLOCK = 6
 """Blocks with fewer entries are stored as single entries."""
@@ -57,13 +64,13 @@ _GAP = 8
 
 @dataclass(frozen=True)
 class StructuredMatrix:
-    """A matrix as a band, dense blocks and single entries (see the module docstring).
+    """A matrix as diagonals, dense blocks and single entries (see the module docstring).
 
     Attributes
     ----------
     shape : tuple of int
-    band : ndarray or None
-        ``(3, rows)``: diagonal, upper and lower band, or ``None``.
+    diagonals : tuple of (int, ndarray)
+        ``(offset, values)`` with ``values[i] = M[i, i + offset]`` (length ``rows``).
     blocks : tuple of (int, int, ndarray)
         ``(row, col, values)`` rectangles.
     entries : tuple of (int, int, float)
@@ -71,28 +78,23 @@ class StructuredMatrix:
     """
 
     shape: tuple
-    band: object
+    diagonals: tuple
     blocks: tuple
     entries: tuple = ()
 
     @property
     def stored(self):
-        """Entries the kernel multiplies (band entries that are nonzero count once)."""
-        band = 0 if self.band is None else int(np.count_nonzero(self.band))
-        return band + sum(values.size for _, _, values in self.blocks) + len(self.entries)
+        """Products the kernel computes (diagonal entries that are nonzero count once)."""
+        diagonal = sum(int(np.count_nonzero(values)) for _, values in self.diagonals)
+        return diagonal + sum(values.size for _, _, values in self.blocks) + len(self.entries)
 
     def to_dense(self):
         """The matrix as a dense array (for tests)."""
         rows, cols = self.shape
         out = np.zeros((rows, cols))
-        if self.band is not None:
-            for i in range(rows):
-                if i < cols:
-                    out[i, i] += self.band[0, i]
-                if i + 1 < cols:
-                    out[i, i + 1] += self.band[1, i]
-                if 1 <= i <= cols:
-                    out[i, i - 1] += self.band[2, i]
+        for offset, values in self.diagonals:
+            for i in range(max(0, -offset), min(rows, cols - offset)):
+                out[i, i + offset] += values[i]
         for row, col, values in self.blocks:
             out[row : row + values.shape[0], col : col + values.shape[1]] += values
         for row, col, value in self.entries:
@@ -147,28 +149,60 @@ def _bounding_layout(matrix):
     return ((int(r0), int(c0), np.ascontiguousarray(matrix[r0:r1, c0:c1])),), ()
 
 
-def _cost(band, blocks, entries):
-    cost = 0 if band is None else 3 * band.shape[1] + _BLOCK_COST
+def _cost(blocks, entries):
+    cost = _ENTRY_COST * len(entries)
     for _, _, values in blocks:
         cost += values.size + _BLOCK_COST + _LINE_COST * min(values.shape)
-    return cost + _ENTRY_COST * len(entries)
+    return cost
 
 
-def _split_band(matrix):
-    """``(band, rest)``: the three central diagonals and the matrix without them."""
+def _diagonal(matrix, offset):
+    """``values`` with ``values[i] = M[i, i + offset]`` (zero outside) and the valid rows."""
     rows, cols = matrix.shape
-    band = np.zeros((3, rows))
+    index = np.arange(rows)
+    valid = index[(index + offset >= 0) & (index + offset < cols)]
+    values = np.zeros(rows)
+    values[valid] = matrix[valid, valid + offset]
+    return values, valid
+
+
+def _split_diagonals(matrix, offsets):
+    """``(diagonals, rest)``: the given diagonals of ``matrix`` stored whole, and the matrix without them."""
     rest = matrix.copy()
-    diagonal = np.arange(min(rows, cols))
-    upper = np.arange(min(rows, cols - 1))
-    lower = np.arange(1, min(rows, cols + 1))
-    band[0, diagonal] = matrix[diagonal, diagonal]
-    band[1, upper] = matrix[upper, upper + 1]
-    band[2, lower] = matrix[lower, lower - 1]
-    rest[diagonal, diagonal] = 0.0
-    rest[upper, upper + 1] = 0.0
-    rest[lower, lower - 1] = 0.0
-    return band, rest
+    diagonals = []
+    for offset in offsets:
+        values, valid = _diagonal(matrix, offset)
+        if np.any(values):
+            diagonals.append((offset, values))
+            rest[valid, valid + offset] = 0.0
+    return tuple(diagonals), rest
+
+
+def _filled_offsets(matrix):
+    """Offsets of the diagonals of ``matrix`` with at least ``_MIN_BLOCK`` nonzeros filling a quarter of them."""
+    rows, cols = matrix.shape
+    offsets = []
+    for offset in range(-rows + 1, cols):
+        values, valid = _diagonal(matrix, offset)
+        nonzero = int(np.count_nonzero(values))
+        if nonzero >= _MIN_BLOCK and 4 * nonzero >= valid.size:
+            offsets.append(offset)
+    return offsets
+
+
+def _layouts(matrix, base_offsets):
+    """Candidates with the ``base_offsets`` diagonals, then blocks, then diagonals through the isolated entries."""
+    diagonals, rest = _split_diagonals(matrix, base_offsets)
+    blocks, entries = _runs_layout(rest)
+    candidates = [(diagonals, blocks, entries), (diagonals,) + _bounding_layout(rest)]
+    isolated = np.zeros_like(matrix)
+    for row, col, value in entries:
+        isolated[row, col] = value
+    extra = _filled_offsets(isolated)
+    if extra:
+        more, isolated_rest = _split_diagonals(isolated, extra)
+        candidates.append((diagonals + more,) + _runs_layout(rest - isolated + isolated_rest))
+    return candidates
 
 
 def structure(matrix):
@@ -184,13 +218,16 @@ def structure(matrix):
     """
     matrix = np.array(matrix, dtype=float, ndmin=2)
     rows, cols = matrix.shape
-    candidates = [(None,) + _runs_layout(matrix), (None,) + _bounding_layout(matrix)]
+    candidates = _layouts(matrix, ())
     if rows > 0 and cols > 0:
-        band, rest = _split_band(matrix)
-        if np.any(band):
-            candidates += [(band,) + _runs_layout(rest), (band,) + _bounding_layout(rest)]
-    band, blocks, entries = min(candidates, key=lambda candidate: _cost(*candidate))
-    return StructuredMatrix((rows, cols), band, blocks, entries)
+        candidates += _layouts(matrix, (-1, 0, 1))
+
+    def cost(candidate):
+        diagonals, blocks, entries = candidate
+        return sum(_DIAGONAL_COST + rows for _ in diagonals) + _cost(blocks, entries)
+
+    diagonals, blocks, entries = min(candidates, key=cost)
+    return StructuredMatrix((rows, cols), diagonals, blocks, entries)
 
 
 def pack(matrices):
@@ -200,11 +237,11 @@ def pack(matrices):
     tail_start = HEADER * len(matrices)
     for matrix in matrices:
         rows, cols = matrix.shape
-        band_start, has_band = n_floats, 0
-        if matrix.band is not None:
-            floats.append(matrix.band.ravel())
-            n_floats += matrix.band.size
-            has_band = 1
+        diagonal_start = tail_start + len(tail)
+        for offset, values in matrix.diagonals:
+            tail.extend((offset, n_floats))
+            floats.append(values)
+            n_floats += values.size
         block_start = tail_start + len(tail)
         for row, col, values in matrix.blocks:
             by_column = int(values.shape[0] > values.shape[1])
@@ -217,8 +254,8 @@ def pack(matrices):
         tail.append(n_floats)
         floats.append(np.array([value for _, _, value in matrix.entries], dtype=float))
         n_floats += len(matrix.entries)
-        header.extend((rows, cols, band_start, has_band, len(matrix.blocks), block_start, len(matrix.entries),
-                       entry_start))
+        header.extend((rows, cols, len(matrix.diagonals), diagonal_start, len(matrix.blocks), block_start,
+                       len(matrix.entries), entry_start))
     ints = np.array(header + tail, dtype=np.int64)
     values = np.concatenate(floats) if floats else np.zeros(0)
     return ints, np.ascontiguousarray(values, dtype=float)

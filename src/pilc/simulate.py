@@ -364,6 +364,7 @@ def _run_compiled(run, law, noise):
     measured = np.empty((S, K, T, m_y))
     status = np.empty((S, 3), dtype=np.int64)
     stops = [None] * S
+    dead = np.zeros(S, dtype=bool)
     zeros_u = np.zeros((1, T, m_u))
     for k in range(K):
         plan = law.trial_plan(T)
@@ -384,17 +385,19 @@ def _run_compiled(run, law, noise):
             feedforward, run.d_in[k % run.d_in.shape[0]][None], run.d_out[k % run.d_out.shape[0]][None],
             noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals, status,
         )
-        for s in np.flatnonzero(status[:, 0] >= 0):
-            if stops[s] is None:
+        stopped = status[:, 0] >= 0
+        if stopped.any():
+            for s in np.flatnonzero(stopped & ~dead):
                 stops[s] = (k, int(status[s, 0]), int(status[s, 1]))
-        dead = np.array([stop is not None for stop in stops])
-        if dead.all():
-            break
+            dead |= stopped
+            if dead.all():
+                break
         if S == 1:
             record = TrialRecord(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
         else:
-            outputs_k, inputs_k = measured[:, k].copy(), inputs[:, k].copy()
+            outputs_k, inputs_k = measured[:, k], inputs[:, k]
             if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
+                outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
                 outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
             record = TrialRecord(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
         law.complete_trial(record)

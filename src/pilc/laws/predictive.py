@@ -163,10 +163,9 @@ class PredictiveILC(LinearILCLaw):
                 stacklevel=2,
             )
         self._controller = self._feedback_controller()
-        n1, m_y = aug.n1, aug.m_y
-        K_eta = self.gains.K_eta
-        self._K_eta_xi = K_eta[:, :n1] @ self._modal_basis
-        self._K_eta_e = [K_eta[:, n1 + j * m_y : n1 + (j + 1) * m_y] for j in range(aug.gamma)]
+        K_eta = self.gains.K_eta.copy()
+        K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
+        self._K_eta_modal = K_eta
         self._reset()
 
     # Design quantities -------------------------------------------------
@@ -229,8 +228,8 @@ class PredictiveILC(LinearILCLaw):
         so every matrix is sparse. ``u(p)`` enters its delay line through
         ``B_u``.
 
-        Recorded signals: ``xi`` and ``u^s``, from which :meth:`_learn` forms
-        the state (7) and the coefficients (20).
+        Recorded signals: the state (7) with ``xi`` in place of ``x^s``, and
+        ``u^s``, from which :meth:`_learn` forms the coefficients (20).
         """
         aug = self.augmented
         n1, gamma, m_y, m_u = aug.n1, aug.gamma, aug.m_y, aug.m_u
@@ -298,9 +297,19 @@ class PredictiveILC(LinearILCLaw):
             A[past_u(j), past_u(j - 1)] = eye_u
             if j < gamma:
                 A[past_r(j), past_r(j - 1)] = eye_y
-        # Recorded: xi, and u^s.
-        C_s = np.vstack([np.eye(n1, n_c), C_us])
-        D_s = np.vstack([np.zeros((n1, n_v)), D_us])
+        # Recorded: the state (7) in modal coordinates, [xi; e(p); ...; e(p - gamma + 1)], and u^s.
+        n_x = n1 + gamma * m_y
+        C_s = np.zeros((n_x + m_u, n_c))
+        D_s = np.zeros((n_x + m_u, n_v))
+        C_s[:n1, xi] = np.eye(n1)
+        D_s[n1 : n1 + m_y, y_cols] = eye_y
+        D_s[n1 : n1 + m_y, r_cols] = -eye_y
+        for j in range(1, gamma):
+            rows = slice(n1 + j * m_y, n1 + (j + 1) * m_y)
+            C_s[rows, past_y(j)] = eye_y
+            C_s[rows, past_r(j)] = -eye_y
+        C_s[n_x:] = C_us
+        D_s[n_x:] = D_us
         return LTIController(A, B, B_u, C, D, C_s, D_s, m_y)
 
     def closed_loop(self, model=None, injection="reference"):
@@ -353,25 +362,17 @@ class PredictiveILC(LinearILCLaw):
         """Eq. (20) at every sample of the finished trial, then the next trial's feedforward of (22).
 
         ``eta_k(p) = -K_eta x(p) + (this trial's coefficient feedforward)``
-        with the state (7) ``x(p) = [x^s(p); e(p); ...; e(p - gamma + 1)]``,
-        ``x^s = V xi`` from the recorded signals and ``e = y - r`` from the
-        record (zero before the trial starts).
+        with the state (7) recorded by the controller (``x^s = V xi``).
         """
-        n1 = self.augmented.n1
-        errors = record.outputs - record.reference
-        eta = -(record.signals[..., :n1] @ self._K_eta_xi.T)
-        for lag, gain in enumerate(self._K_eta_e):
-            if lag == 0:
-                eta -= errors @ gain.T
-            else:
-                eta[..., lag:, :] -= errors[..., :-lag, :] @ gain.T
+        n_x = self._K_eta_modal.shape[1]
+        eta = -(record.signals[..., :n_x] @ self._K_eta_modal.T)
         if self._coefficient_feedforward is not None:
             eta += self._coefficient_feedforward
         self._eta_previous = eta
         if self.previous_trial == "stored":
             coefficient_feedforward = eta @ self.gains.learn.T
         else:
-            coefficient_feedforward = self._projected_feedforward(record.signals[..., n1:])
+            coefficient_feedforward = self._projected_feedforward(record.signals[..., n_x:])
         self._coefficient_feedforward = coefficient_feedforward
         self._feedforward = coefficient_feedforward @ self.laguerre.L0
 
