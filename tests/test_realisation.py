@@ -13,7 +13,8 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 import pilc
-from pilc.realisation import Realisation, from_transfer_matrix, robot_transfer_matrix, step_responses
+from pilc.realisation import Realisation, from_transfer_matrix, step_responses
+from pilc.studies.robot.data import robot_transfer_matrix
 
 DT = 0.05
 STEP_SAMPLES = 400  # 20 s: the slowest mode (Re p = -0.76) has decayed by 2e-7

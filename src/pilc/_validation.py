@@ -130,3 +130,58 @@ def as_sample(value, name, n_channels):
     if not np.all(np.isfinite(array)):
         raise PilcValueError(f"{name} must be finite (no NaN or inf), got {array}")
     return array
+
+
+def as_choice(value, name, allowed):
+    """Return ``value`` if it is one of the strings ``allowed``."""
+    if not isinstance(value, str):
+        raise PilcTypeError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    if value not in allowed:
+        raise PilcValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def as_positive(value, name):
+    """Return ``value`` as a finite ``float`` above zero."""
+    value = as_float(value, name)
+    if value <= 0:
+        raise PilcValueError(f"{name} must be positive, got {value}")
+    return value
+
+
+def as_real_array(value, name):
+    """Return ``value`` as a float array of any shape (finiteness is the caller's check)."""
+    if isinstance(value, (str, bytes)):
+        raise PilcTypeError(f"{name} must be a real array, got {type(value).__name__}")
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PilcTypeError(f"{name} must be a real array, got {type(value).__name__}") from exc
+    if np.iscomplexobj(np.asarray(value)):
+        raise PilcTypeError(f"{name} must be real, got complex values")
+    return array
+
+
+def as_finite_array(value, name, shape=None, text=None):
+    """Return a finite float array, checking ``shape`` (entries ``None`` are free, ``...`` leads)."""
+    array = as_real_array(value, name)
+    if shape is not None:
+        fixed = [s for s in shape if s is not Ellipsis]
+        leading = shape[0] is Ellipsis
+        dims_ok = array.ndim >= len(fixed) if leading else array.ndim == len(fixed)
+        trailing = array.shape[array.ndim - len(fixed):] if dims_ok else ()
+        if not dims_ok or any(want is not None and got != want for got, want in zip(trailing, fixed)):
+            described = text or "shaped " + _shape_text(tuple("..." if s is Ellipsis else s for s in shape))
+            raise PilcValueError(f"{name} must be {described}, got shape {array.shape}")
+    require_finite(array, name)
+    return array
+
+
+def as_per_item(value, name, length):
+    """A number or ``length`` numbers as a float array of ``length`` (a scalar is repeated)."""
+    array = as_real_array(value, name)
+    if array.ndim == 0:
+        array = np.full(length, float(array))
+    if array.shape != (length,):
+        raise PilcValueError(f"{name} must be a number or have {length} entries, got shape {array.shape}")
+    return array

@@ -112,7 +112,7 @@ def _reproduce_robot(args):
     if args.tables and not args.json:
         _print_robot_tables(robot, study, args.trials or 5, args.seed)
     if args.out is not None:
-        from .studies.robot_figures import write_figures
+        from .studies.robot.figures import write_figures
 
         paths = write_figures(runs, sweep, args.out)
         if not args.json:
@@ -188,7 +188,7 @@ def _reproduce_chemical(args):
     else:
         _print_table(results, integrators, args.seed)
     if args.out is not None:
-        from .studies.chemical_figures import write_figures
+        from .studies.chemical.figures import write_figures
 
         paths = write_figures(results, chemical.build(args.seed), args.out)
         if not args.json:

@@ -13,10 +13,21 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse.csgraph
 
-from ._validation import as_real_matrix
+from ._validation import as_int, as_real_matrix
 from .errors import PilcTypeError, PilcValueError
 
-__all__ = ["DiscreteModel", "as_discrete_model", "zoh", "forced_response", "modal_form", "MODAL_CONDITION_LIMIT"]
+__all__ = [
+    "DiscreteModel",
+    "as_discrete_model",
+    "zoh",
+    "forced_response",
+    "modal_form",
+    "MODAL_CONDITION_LIMIT",
+    "spectral_radius",
+    "markov_parameters",
+    "lifted_matrix",
+    "relative_degree",
+]
 
 
 @dataclass(frozen=True)
@@ -145,6 +156,69 @@ def zoh(system, dt):
     if not control.isctime(system, strict=True):
         raise PilcValueError("system must be continuous-time to be discretised")
     return as_discrete_model(control.c2d(system, dt, method="zoh"), name="system")
+
+
+def spectral_radius(matrix):
+    """Largest eigenvalue modulus of a square matrix (0 for an empty one)."""
+    matrix = np.asarray(matrix)
+    if matrix.size == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(matrix))))
+
+
+def markov_parameters(model, n_samples):
+    """``C A^(t-1) B`` for ``t = 1..n_samples-1`` (index 0 is the zero feedthrough).
+
+    Parameters
+    ----------
+    model : control.StateSpace, (A, B, C[, dt]) or DiscreteModel
+        Discrete strictly proper model.
+    n_samples : int
+        Number of samples ``T``.
+
+    Returns
+    -------
+    ndarray, shape (n_samples, m_y, m_u)
+    """
+    model = as_discrete_model(model)
+    n_samples = as_int(n_samples, "n_samples", 1)
+    out = np.zeros((n_samples, model.n_outputs, model.n_inputs))
+    column = model.B
+    for t in range(1, n_samples):
+        out[t] = model.C @ column
+        column = model.A @ column
+    return out
+
+
+def lifted_matrix(model, n_samples):
+    """Lifted plant ``G`` with ``vec(y) = G vec(u)``, shape ``(T m_y, T m_u)``.
+
+    Block ``(t, tau)`` is ``C A^(t-tau-1) B`` for ``t > tau`` and 0 otherwise
+    (zero initial state, ``y(t) = C x(t)``).
+
+    Parameters
+    ----------
+    model : control.StateSpace, (A, B, C[, dt]) or DiscreteModel
+        Discrete strictly proper model.
+    n_samples : int
+        Trial length ``T``.
+    """
+    h = markov_parameters(model, n_samples)
+    T, m_y, m_u = h.shape
+    G = np.zeros((T, m_y, T, m_u))
+    for lag in range(1, T):
+        rows = np.arange(lag, T)
+        G[rows, :, rows - lag, :] = h[lag]
+    return G.reshape(T * m_y, T * m_u)
+
+
+def relative_degree(model, n_samples):
+    """Index of the first nonzero Markov parameter (samples of delay from u to y)."""
+    h = markov_parameters(model, n_samples)
+    nonzero = [t for t in range(1, n_samples) if np.any(h[t] != 0)]
+    if not nonzero:
+        raise PilcValueError(f"the model's output does not respond to its input within {n_samples} samples")
+    return nonzero[0]
 
 
 def forced_response(model, inputs):

@@ -1,6 +1,6 @@
 """Design mathematics of predictive ILC: D(z), augmentation, Laguerre, gains, observer."""
 
-from .gains import PredictiveGains, lqr_equivalent_gain, predictive_gains, spectral_radius
+from .gains import PredictiveGains, lqr_equivalent_gain, predictive_gains
 from .internal_model import AugmentedModel, InternalModel, augment
 from .laguerre import LaguerreBasis, StackedLaguerre
 from .observer import (
@@ -20,7 +20,6 @@ __all__ = [
     "PredictiveGains",
     "lqr_equivalent_gain",
     "predictive_gains",
-    "spectral_radius",
     "ObserverDesign",
     "KalmanObserver",
     "PoleRadiusObserver",

@@ -14,16 +14,10 @@ import scipy.linalg
 
 from .._validation import as_float
 from ..errors import NotStabilisableError, PilcValueError
+from ..models import spectral_radius
 from .laguerre import StackedLaguerre
 
-__all__ = ["lqr_equivalent_gain", "predictive_gains", "PredictiveGains", "spectral_radius", "check_scaling"]
-
-
-def spectral_radius(matrix):
-    """Largest eigenvalue modulus of a square matrix."""
-    if matrix.size == 0:
-        return 0.0
-    return float(np.max(np.abs(np.linalg.eigvals(matrix))))
+__all__ = ["lqr_equivalent_gain", "predictive_gains", "PredictiveGains", "check_scaling"]
 
 
 def _psd_root(matrix):

@@ -31,7 +31,7 @@ import scipy.signal
 
 from .._validation import as_float, as_weight
 from ..errors import NotStabilisableError, PilcTypeError, PilcValueError
-from .gains import spectral_radius
+from ..models import spectral_radius
 
 __all__ = [
     "ObserverDesign",

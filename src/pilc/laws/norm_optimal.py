@@ -25,7 +25,7 @@ import scipy.linalg
 from .. import kernels
 from .._validation import as_weight
 from ..errors import PilcValueError
-from ..models import as_discrete_model
+from ..models import as_discrete_model, lifted_matrix
 from .feedforward import TrialInputILC
 
 __all__ = ["NormOptimalILC", "riccati_norm_optimal_step"]
@@ -90,8 +90,6 @@ class NormOptimalILC(TrialInputILC):
     def _lifted_factor(self, T):
         key = ("lifted", T)
         if key not in self._cache:
-            from ..analysis import lifted_matrix
-
             G = lifted_matrix(self.model, T)
             GtQ = G.T @ np.kron(np.eye(T), self.Q)
             H = GtQ @ G + np.kron(np.eye(T), self.R + self.S)

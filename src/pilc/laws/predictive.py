@@ -17,12 +17,12 @@ import warnings
 import numpy as np
 
 from .._validation import as_int, as_weight
-from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, spectral_radius
+from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
 from ..design.observer import as_observer, observer_gain
 from ..errors import PilcTypeError, PilcValueError, PoleRadiusWarning
-from ..models import as_discrete_model, modal_form
+from ..models import as_discrete_model, modal_form, spectral_radius
 from .base import LinearILCLaw
 from .description import LTIController, TrialPlan
 

@@ -5,14 +5,9 @@
 as in Bristow, Tharayil and Alleyne (2006), "A survey of iterative learning
 control", IEEE Control Systems Magazine 26(3), eq. (5) with a P-type/phase-lead
 learning function ``L(q) = Gamma q^lead``. ``Q`` is a zero-phase low-pass
-filter: a Butterworth filter ``H`` of the given order and cutoff applied
-forwards, then backwards in time, each pass from zero initial conditions.
-Lifted, that is ``Q = H^T H``: symmetric, positive semidefinite, with
-``||Q||_2 <= max_w |H(e^{jw})| ^ 2 = 1`` and ``Q(e^{jw}) = |H(e^{jw})|^2``.
-(``scipy.signal.filtfilt``'s default odd-extension padding does not have
-this property: on the chemical plant of Sec. 5 its lifted Q has 2-norm 1.52
-and the filtered law diverges slowly, trial-operator spectral radius 1.013
-for gain 0.5, lead 8, cutoff 0.1, T = 400; with ``Q = H^T H`` it is 0.934.)
+filter ``Q = H^T H``: a Butterworth filter ``H`` of the given order and cutoff
+applied forwards, then backwards in time (:class:`pilc.filters.ZeroPhaseLowPass`,
+which explains why not ``scipy.signal.filtfilt``).
 Filtering trades the final error (no longer zero) for robustness: the law
 converges where ``|Q (1 - L G)| < 1``, which a low-pass Q makes easy to meet at
 high frequencies where the model is poor.
@@ -23,47 +18,11 @@ quadratic-criterion ILC ("Q-ILC"), which is the norm-optimal family of
 """
 
 import numpy as np
-import scipy.signal
 
-from .._validation import as_float, as_int
-from ..errors import PilcValueError
+from ..filters import ZeroPhaseLowPass
 from .phase_lead import PhaseLeadILC
 
-__all__ = ["QFilterILC", "ZeroPhaseLowPass"]
-
-
-class ZeroPhaseLowPass:
-    """Zero-phase Butterworth low-pass ``Q = H^T H`` on ``(time, channel)`` signals.
-
-    Forward pass, then a backward pass, each from zero initial conditions
-    (module docstring): symmetric, positive semidefinite, ``||Q||_2 <= 1``.
-
-    Parameters
-    ----------
-    cutoff : float
-        Cutoff as a fraction of the Nyquist frequency, in (0, 1).
-    order : int
-        Butterworth order (the zero-phase filter has twice this order).
-    """
-
-    def __init__(self, cutoff, order=2):
-        cutoff = as_float(cutoff, "cutoff")
-        if not 0.0 < cutoff < 1.0:
-            raise PilcValueError(f"cutoff must be a fraction of the Nyquist frequency in (0, 1), got {cutoff}")
-        self.cutoff = cutoff
-        self.order = as_int(order, "order", 1)
-        self.b, self.a = scipy.signal.butter(self.order, cutoff)
-
-    def __call__(self, signal, axis=0):
-        """Filter along ``axis`` (time)."""
-        forward = scipy.signal.lfilter(self.b, self.a, signal, axis=axis)
-        backward = scipy.signal.lfilter(self.b, self.a, np.flip(forward, axis=axis), axis=axis)
-        return np.flip(backward, axis=axis)
-
-    def response(self, z):
-        """``Q(z) = |H(z)|^2`` on the unit circle."""
-        _, h = scipy.signal.freqz(self.b, self.a, worN=np.angle(np.asarray(z)))
-        return np.abs(h) ** 2
+__all__ = ["QFilterILC"]
 
 
 class QFilterILC(PhaseLeadILC):

@@ -34,6 +34,7 @@ of disturbances that do not repeat.
 import numpy as np
 
 from .._validation import as_float
+from ..filters import ZeroPhaseLowPass
 from ..errors import PilcTypeError, PilcValueError
 from ..models import forced_response
 from .base import LinearILCLaw
@@ -41,7 +42,6 @@ from .description import TrialPlan, Watchdog
 from .feedforward import feedforward_controllers
 from .norm_optimal import NormOptimalILC
 from .predictive import PredictiveILC
-from .qfilter import ZeroPhaseLowPass
 
 __all__ = ["PredictiveWarmStartILC", "FALLBACKS"]
 

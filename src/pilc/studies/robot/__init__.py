@@ -15,7 +15,7 @@ data allow (``docs/reproduction.md``, robot section):
   samples), output quantisation :data:`QUANTISATION` (none), and white
   joint-angle measurement noise of standard deviation :data:`NOISE_STD`
   (1e-3 rad). All are parameters of :func:`build`.
-* **Reference.** :func:`pilc.trajectories.paper_pick_and_place` (straight
+* **Reference.** :func:`pilc.studies.robot.arm.paper_pick_and_place` (straight
   lines pick -> via1 -> via2 -> place and back, minimum-acceleration profiles,
   221 samples), as joint angles relative to the pick pose, where every trial
   starts at rest (the plant's zero state).
@@ -39,19 +39,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis import convergence_report, trial_operator
-from ..design.internal_model import InternalModel
-from ..design.observer import KalmanObserver
-from ..errors import DivergenceError, PoleRadiusWarning
-from ..laws.norm_optimal import NormOptimalILC
-from ..laws.phase_lead import PhaseLeadILC
-from ..laws.predictive import PredictiveILC
-from ..laws.serial import SerialPredictiveILC
-from ..laws.warm_start import PredictiveWarmStartILC
-from ..plants import PerturbedPlant
-from ..realisation import from_transfer_matrix, robot_transfer_matrix
-from ..simulate import simulate_trials
-from ..trajectories import paper_pick_and_place
+from ...analysis import convergence_report, trial_operator
+from ...design.internal_model import InternalModel
+from ...design.observer import KalmanObserver
+from ...errors import DivergenceError, PoleRadiusWarning
+from ...laws.norm_optimal import NormOptimalILC
+from ...laws.phase_lead import PhaseLeadILC
+from ...laws.predictive import PredictiveILC
+from ...laws.serial import SerialPredictiveILC
+from ...laws.warm_start import PredictiveWarmStartILC
+from ...plants import PerturbedPlant
+from ...realisation import from_transfer_matrix
+from .arm import paper_pick_and_place
+from .data import robot_transfer_matrix
+from ...simulate import simulate_trials
 
 __all__ = [
     "DT",
@@ -145,7 +146,7 @@ class RobotStudy:
         The simulated arm.
     reference : ndarray, shape (221, 2)
         Joint-angle reference relative to the pick pose (rad).
-    task : pilc.trajectories.PickAndPlace
+    task : pilc.studies.robot.arm.PickAndPlace
         Geometry and timing of the reference.
     noise_std : float
         Measurement noise standard deviation (rad).
@@ -336,8 +337,8 @@ def harmonics_table(study=None, harmonics=(0, 1, 2, 3, 4), n_trials=5, seed=0):
     Rows for an l whose Riccati equation (36) has no stabilising solution
     carry the error message instead.
     """
-    from ..design.internal_model import harmonic_energy_fraction
-    from ..errors import NotStabilisableError
+    from ...design.internal_model import harmonic_energy_fraction
+    from ...errors import NotStabilisableError
 
     study = build() if study is None else study
     rows = []

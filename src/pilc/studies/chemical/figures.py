@@ -10,7 +10,7 @@ def write_figures(results, study, out_dir):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
+    from ...plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
 
     double, single = results["double_integrator"], results["single_integrator"]
     time = double.time

@@ -10,7 +10,7 @@ def write_figures(runs, sweep, out_dir):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
+    from ...plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
 
     by_label = {run.label: run.result for run in runs if run.result is not None}
     if not by_label:

@@ -27,16 +27,16 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ..compare import Case
-from ..design.internal_model import InternalModel
-from ..laws.norm_optimal import NormOptimalILC
-from ..laws.phase_lead import PhaseLeadILC
-from ..laws.predictive import PredictiveILC
-from ..laws.qfilter import QFilterILC
-from ..laws.serial import SerialPredictiveILC
-from ..laws.warm_start import PredictiveWarmStartILC
-from ..models import DiscreteModel, zoh
-from ..simulate import simulate_trials
+from ...compare import Case
+from ...design.internal_model import InternalModel
+from ...laws.norm_optimal import NormOptimalILC
+from ...laws.phase_lead import PhaseLeadILC
+from ...laws.predictive import PredictiveILC
+from ...laws.qfilter import QFilterILC
+from ...laws.serial import SerialPredictiveILC
+from ...laws.warm_start import PredictiveWarmStartILC
+from ...models import DiscreteModel, zoh
+from ...simulate import simulate_trials
 
 __all__ = [
     "DT",
