@@ -78,12 +78,18 @@ SISO_CASES = [
     (dict(alpha=1.0), PilcValueError, r"^alpha must exceed the spectral radius of the augmented A"),
     (dict(alpha=0.5), PilcValueError, r"^alpha must exceed the spectral radius"),
     (dict(alpha=float("inf")), PilcValueError, r"^alpha must be finite"),
-    (dict(Q=[[1, 0, 0, 0], [1, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), PilcValueError, r"^Q must be symmetric$"),
-    (dict(Q=np.diag([1.0, 1.0, -1.0, 1.0])), PilcValueError, r"^Q must be symmetric positive semidefinite"),
+    (dict(state_weight=[[1, 0, 0, 0], [1, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), PilcValueError,
+     r"^state_weight must be symmetric$"),
+    (dict(state_weight=np.diag([1.0, 1.0, -1.0, 1.0])), PilcValueError,
+     r"^state_weight must be symmetric positive semidefinite"),
+    (dict(state_weight=np.eye(3)), PilcValueError, r"^state_weight must have shape \(4, 4\), got \(3, 3\)"),
+    (dict(state_weight=np.full((4, 4), np.nan)), PilcValueError, r"^state_weight must be finite"),
     (dict(Q=-1.0), PilcValueError, r"^Q must be symmetric positive semidefinite"),
-    (dict(Q=np.eye(3)), PilcValueError, r"^Q must have shape \(4, 4\), got \(3, 3\)"),
-    (dict(Q=np.eye(5)), PilcValueError, r"^Q must have shape \(4, 4\)"),
-    (dict(Q=np.full((4, 4), np.nan)), PilcValueError, r"^Q must be finite"),
+    (dict(Q=np.eye(4)), PilcValueError, r"^Q must have shape \(1, 1\), got \(4, 4\)"),
+    (dict(Q=float("nan")), PilcValueError, r"^Q must be finite"),
+    (dict(Q=1.0, state_weight=np.eye(4)), PilcValueError, r"^give Q \(the error weight\) or state_weight"),
+    (dict(weights="normalized"), PilcValueError, r"^weights must be one of \['absolute', 'normalised'\]"),
+    (dict(weights="normalised"), PilcValueError, r"^weights='normalised' needs reference="),
     (dict(R=0.0), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=-1.0), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=np.eye(2)), PilcValueError, r"^R must have shape \(1, 1\)"),
@@ -135,7 +141,8 @@ MIMO_CASES = [
     (dict(R=[[1.0, 2.0], [2.0, 1.0]]), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=np.zeros((2, 2))), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=np.eye(3)), PilcValueError, r"^R must have shape \(2, 2\)"),
-    (dict(Q=np.eye(2)), PilcValueError, r"^Q must have shape \(4, 4\)"),
+    (dict(Q=np.eye(4)), PilcValueError, r"^Q must have shape \(2, 2\)"),
+    (dict(state_weight=np.eye(2)), PilcValueError, r"^state_weight must have shape \(4, 4\)"),
 ]
 
 
@@ -260,10 +267,11 @@ def test_failed_constructions_leave_no_trace():
     A_before, B_before, C_before = GM.A.copy(), GM.B.copy(), GM.C.copy()
     Q = np.eye(4)
     Q_before = Q.copy()
-    for changes in (dict(a=1.0), dict(Np=0), dict(alpha=1.0), dict(R=0.0), dict(Q=-Q), dict(pole_radius=1.0)):
+    for changes in (dict(a=1.0), dict(Np=0), dict(alpha=1.0), dict(R=0.0), dict(state_weight=-Q),
+                    dict(pole_radius=1.0)):
         law = None
         with pytest.raises(PilcValueError):
-            law = PredictiveILC(GM, im, **_kwargs(Q=changes.pop("Q", Q), **changes))
+            law = PredictiveILC(GM, im, **_kwargs(state_weight=changes.pop("state_weight", Q), **changes))
         assert law is None
     np.testing.assert_array_equal(im.coefficients, coefficients)
     np.testing.assert_array_equal(GM.A, A_before)
@@ -464,7 +472,7 @@ def _law_with(**changes):
 
 
 MALFORMED_LAW_CASES = [
-    ("a=None", _law_with(a=None), r"\ba\b"),
+    ("a=str", _law_with(a="abc"), r"\ba\b"),
     ("R=str", _law_with(R="abc"), r"^R\b"),
     ("Q=str", _law_with(Q="abc"), r"^Q\b"),
     ("frequencies=None", lambda: InternalModel(integrators=1, frequencies=None), r"frequencies"),

@@ -90,7 +90,7 @@ def test_harmonic_energy_fraction_of_a_known_signal():
     assert harmonic_energy_fraction(r, 3) == pytest.approx(1.0, rel=1e-12)
     assert harmonics_for_energy(r, 0.99) == 1
     assert harmonics_for_energy(r, 0.999) == 3
-    model = pilc.InternalModel.from_reference(r, 0.999)
+    model = pilc.InternalModel.from_reference(r, energy_fraction=0.999)
     np.testing.assert_allclose([w for w, _ in model.frequencies], 2 * np.pi * np.arange(1, 4) / T)
 
 

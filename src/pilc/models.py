@@ -27,6 +27,8 @@ __all__ = [
     "markov_parameters",
     "lifted_matrix",
     "relative_degree",
+    "frequency_response",
+    "reference_gain",
 ]
 
 
@@ -219,6 +221,62 @@ def relative_degree(model, n_samples):
     if not nonzero:
         raise PilcValueError(f"the model's output does not respond to its input within {n_samples} samples")
     return nonzero[0]
+
+
+def frequency_response(model, omega):
+    """``G(e^{j omega}) = C (e^{j omega} I - A)^-1 B`` on an array of frequencies (rad/sample).
+
+    Returns an array shaped ``(len(omega), m_y, m_u)``.
+    """
+    model = as_discrete_model(model)
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    eye = np.eye(model.n_states)
+    return np.array([model.C @ np.linalg.solve(np.exp(1j * w) * eye - model.A, model.B) for w in omega])
+
+
+def reference_gain(model, reference):
+    """The gain of ``model`` at the frequencies of ``reference``: the basis of normalised weights.
+
+    ``g^2 = sum_k w_k sigma_max(G(e^{j 2 pi k / T}))^2`` over the DFT bins
+    ``k = 1 .. T // 2`` of one trial, weighted by the reference's power in
+    each bin, ``w_k = |R_k|^2 / sum |R_k|^2`` (all channels, the mean
+    removed; DC is left out, where an integrator has no finite gain and the
+    internal model or the feedback deals with constants). For a sinusoidal
+    reference ``g`` is the model's gain at its frequency.
+
+    Parameters
+    ----------
+    model : control.StateSpace, (A, B, C[, dt]) or DiscreteModel
+        Discrete model.
+    reference : array_like, shape (time,) or (time, m_y)
+        One trial of the reference.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> t = np.arange(200)
+    >>> model = DiscreteModel(np.array([[0.9]]), np.array([[1.0]]), np.array([[0.1]]))
+    >>> omega = 2 * np.pi * 10 / 200
+    >>> g = reference_gain(model, np.sin(omega * t))
+    >>> bool(np.isclose(g, abs(0.1 / (np.exp(1j * omega) - 0.9))))
+    True
+    """
+    from ._validation import as_signal
+
+    model = as_discrete_model(model)
+    r = as_signal(reference, "reference", model.n_outputs)
+    spectrum = np.fft.rfft(r - r.mean(axis=0), axis=0)
+    power = np.sum(np.abs(spectrum) ** 2, axis=1)[1:]
+    if power.size == 0 or power.sum() <= 0:
+        raise PilcValueError("reference is constant: it has no frequency at which to measure the model's gain")
+    bins = np.arange(1, power.size + 1)
+    keep = power > 1e-12 * power.max()
+    response = frequency_response(model, 2 * np.pi * bins[keep] / r.shape[0])
+    sigma = np.linalg.norm(response, ord=2, axis=(1, 2))
+    return float(np.sqrt(np.sum(power[keep] * sigma**2) / np.sum(power[keep])))
 
 
 def forced_response(model, inputs):

@@ -11,13 +11,22 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 from scipy.signal import lfilter
 
 from .._validation import as_float, as_int, as_signal
 from ..errors import PilcTypeError, PilcValueError
 from ..models import DiscreteModel, as_discrete_model
 
-__all__ = ["InternalModel", "AugmentedModel", "augment", "harmonic_energy_fraction", "harmonics_for_energy"]
+__all__ = [
+    "InternalModel",
+    "ReferenceSelection",
+    "AugmentedModel",
+    "augment",
+    "find_period",
+    "harmonic_energy_fraction",
+    "harmonics_for_energy",
+]
 
 
 class InternalModel:
@@ -42,6 +51,9 @@ class InternalModel:
     >>> InternalModel(integrators=2).coefficients
     array([ 1., -2.,  1.])
     """
+
+    selection = None
+    """How :meth:`from_reference` chose this D(z) (a :class:`ReferenceSelection`), else ``None``."""
 
     def __init__(self, integrators=1, frequencies=()):
         self.integrators = as_int(integrators, "integrators", 0)
@@ -92,15 +104,55 @@ class InternalModel:
         return cls(integrators=integrators, frequencies=[i * omega for i in range(1, harmonics + 1)])
 
     @classmethod
-    def from_reference(cls, reference, energy_fraction=0.99, max_harmonics=None, integrators=1):
-        """Fundamental of the trial length and the fewest harmonics holding ``energy_fraction``.
+    def from_reference(cls, reference, dt=None, energy_fraction=0.99, max_harmonics=None, integrators=1, period=None):
+        """D(z) for a repeating reference: its fundamental period and the fewest harmonics holding its energy.
 
-        For a reference that repeats with the trial length ``T`` (Remark 1 and
-        eq. 1 with ``omega = 2 pi / T``); see :func:`harmonics_for_energy`.
+        The period is found from the signal (:func:`find_period`: the first
+        strong peak of the autocorrelation), not assumed to be the trial
+        length; then the smallest ``l`` whose DC + harmonics ``1..l`` of
+        ``2 pi / period`` hold ``energy_fraction`` of the energy
+        (:func:`harmonics_for_energy`) is embedded (Remark 1, eq. 1). What was
+        chosen and why is in the result's :attr:`selection`.
+
+        Parameters
+        ----------
+        reference : array_like, shape (time,) or (time, channel)
+            One trial of the reference (at least 4 samples).
+        dt : float, optional
+            Sampling interval in seconds, only to report the period in seconds.
+        energy_fraction : float, default 0.99
+            Fraction of the energy the embedded frequencies must hold, in (0, 1).
+        max_harmonics : int, optional
+            Upper limit on ``l``.
+        integrators : int, default 1
+            Factors ``1 - z^-1`` (constants).
+        period : float, optional
+            The period in samples, when known (skips the search).
+
+        Returns
+        -------
+        InternalModel
+
+        Examples
+        --------
+        >>> t = np.arange(400)
+        >>> im = InternalModel.from_reference(np.sin(2 * np.pi * t / 100) + 0.3 * np.sin(4 * np.pi * t / 100))
+        >>> round(im.selection.period, 4), im.selection.harmonics
+        (100.0, 2)
         """
         array = as_signal(reference, "reference")
-        harmonics = harmonics_for_energy(array, energy_fraction, max_harmonics)
-        return cls.periodic(array.shape[0], harmonics, integrators=integrators)
+        if array.shape[0] < 4:
+            raise PilcValueError(f"reference must have at least 4 samples to find its period, got {array.shape[0]}")
+        if period is None:
+            period, how = find_period(array)
+        else:
+            period, how = _period_samples(period), "given"
+        harmonics = harmonics_for_energy(array, energy_fraction, max_harmonics, period=period)
+        fraction = harmonic_energy_fraction(array, harmonics, period=period)
+        model = cls.periodic(period, harmonics, integrators=integrators)
+        seconds = None if dt is None else period * as_float(dt, "dt")
+        model.selection = ReferenceSelection(period, seconds, harmonics, fraction, float(energy_fraction), how)
+        return model
 
     @property
     def coefficients(self):
@@ -139,37 +191,144 @@ class InternalModel:
         return f"InternalModel(integrators={self.integrators}, frequencies=[{freqs}])"
 
 
-def harmonic_energy_fraction(reference, harmonics):
-    """Fraction of the reference's energy at DC and harmonics ``1..harmonics`` of ``2 pi / T``.
+@dataclass(frozen=True)
+class ReferenceSelection:
+    """What :meth:`InternalModel.from_reference` found and chose.
 
-    Computed from the DFT over one trial (all channels together):
-    ``sum_{|i| <= l} |X_i|^2 / sum_i |X_i|^2``.
+    Attributes
+    ----------
+    period : float
+        Fundamental period in samples.
+    period_seconds : float or None
+        The same in seconds, when ``dt`` was given.
+    harmonics : int
+        Harmonics ``l`` of the fundamental embedded (eq. 1).
+    energy_fraction : float
+        Fraction of the reference's energy at DC and those harmonics.
+    target_fraction : float
+        The fraction asked for.
+    period_from : str
+        How the period was found: ``"autocorrelation"``, ``"trial"`` (no
+        shorter period; the trial repeats), ``"trial - 1"`` (the same, with
+        the last sample equal to the first) or ``"given"``.
+    """
+
+    period: float
+    period_seconds: object
+    harmonics: int
+    energy_fraction: float
+    target_fraction: float
+    period_from: str
+
+    def __str__(self):
+        seconds = "" if self.period_seconds is None else f" ({self.period_seconds:.6g} s)"
+        return (
+            f"period {self.period:.6g} samples{seconds} ({self.period_from}); {self.harmonics} harmonic(s) "
+            f"hold {self.energy_fraction:.4f} of the energy (asked for {self.target_fraction:g})"
+        )
+
+
+_PERIODICITY = 0.9
+"""Normalised autocorrelation a lag must reach to count as a period in :func:`find_period`."""
+
+
+def find_period(reference):
+    """The fundamental period of a reference, in samples, and how it was found.
+
+    The unbiased autocorrelation of the reference (mean removed, channels
+    summed) is normalised to 1 at lag 0; the first local maximum at a lag of
+    3 to ``T / 2`` samples that reaches 0.9, after the autocorrelation has
+    dipped at least 0.5 below it (a separate peak, not the slow decay of a
+    smooth signal), is the period to the nearest sample, then refined to a fraction of a sample as the period within one
+    sample of it whose DC and first three harmonics fit the reference best
+    (least squares, :func:`harmonic_energy_fraction`).
+    Without such a peak the trial is one period: ``T`` samples, or ``T - 1``
+    when the last sample equals the first (a trajectory that returns to its
+    start, so that ``r(T - 1) = r(0)`` is the next period's first sample).
+
+    Parameters
+    ----------
+    reference : array_like, shape (time,) or (time, channel)
+
+    Returns
+    -------
+    period : float
+    how : {"autocorrelation", "trial", "trial - 1"}
+    """
+    array = as_signal(reference, "reference")
+    T = array.shape[0]
+    centred = array - array.mean(axis=0)
+    energy = np.sum(centred**2)
+    scale = max(1.0, float(np.max(np.abs(array))))
+    returns = bool(np.all(np.abs(array[-1] - array[0]) <= 1e-9 * scale))
+    if energy <= 0 or T < 8:
+        return (float(T - 1) if returns and T > 4 else float(T)), ("trial - 1" if returns and T > 4 else "trial")
+    spectrum = np.fft.rfft(centred, n=2 * T, axis=0)
+    correlation = np.fft.irfft(np.sum(np.abs(spectrum) ** 2, axis=1), n=2 * T)[:T]
+    correlation = correlation / (T - np.arange(T)) / (correlation[0] / T)
+    for lag in range(3, T // 2 + 1):
+        if (correlation[lag] >= _PERIODICITY and correlation[lag] >= correlation[lag - 1]
+                and correlation[lag] >= correlation[lag + 1]
+                and correlation[1:lag].min() <= correlation[lag] - 0.5):
+            harmonics = max(1, min(3, int(np.ceil(lag / 2.0)) - 2))
+            fit = scipy.optimize.minimize_scalar(
+                lambda period: -harmonic_energy_fraction(array, harmonics, period=period),
+                bounds=(lag - 1.0, lag + 1.0), method="bounded", options={"xatol": 1e-6},
+            )
+            return float(fit.x), "autocorrelation"
+    return (float(T - 1), "trial - 1") if returns else (float(T), "trial")
+
+
+def _fourier_basis(n_samples, harmonics, period):
+    """Columns 1, cos(i w p), sin(i w p) for i = 1..harmonics, w = 2 pi / period."""
+    p = np.arange(n_samples)
+    columns = [np.ones(n_samples)]
+    for i in range(1, harmonics + 1):
+        angle = 2.0 * np.pi * i * p / period
+        columns += [np.cos(angle), np.sin(angle)]
+    return np.column_stack(columns)
+
+
+def harmonic_energy_fraction(reference, harmonics, period=None):
+    """Fraction of the reference's energy at DC and harmonics ``1..harmonics`` of ``2 pi / period``.
+
+    With ``period`` the trial length (the default) this is the DFT over one
+    trial (all channels together): ``sum_{|i| <= l} |X_i|^2 / sum_i |X_i|^2``.
+    For another period it is the energy of the least-squares fit of DC and
+    those harmonics (the same number when the trial holds whole periods).
     """
     array = as_signal(reference, "reference")
     harmonics = as_int(harmonics, "harmonics", 0)
-    power = np.sum(np.abs(np.fft.rfft(array, axis=0)) ** 2, axis=1)
-    weights = np.full(power.shape, 2.0)
-    weights[0] = 1.0
-    if array.shape[0] % 2 == 0:
-        weights[-1] = 1.0
-    energy = weights * power
-    total = energy.sum()
+    total = float(np.sum(array**2))
     if total == 0:
         raise PilcValueError("reference is identically zero; it has no harmonics to embed")
-    return float(energy[: harmonics + 1].sum() / total)
+    T = array.shape[0]
+    if period is None or abs(float(period) - T) < 1e-12:
+        power = np.sum(np.abs(np.fft.rfft(array, axis=0)) ** 2, axis=1)
+        weights = np.full(power.shape, 2.0)
+        weights[0] = 1.0
+        if T % 2 == 0:
+            weights[-1] = 1.0
+        energy = weights * power
+        return float(energy[: harmonics + 1].sum() / energy.sum())
+    basis = _fourier_basis(T, harmonics, _period_samples(period))
+    fit = basis @ np.linalg.lstsq(basis, array, rcond=None)[0]
+    return float(min(1.0, np.sum(fit**2) / total))
 
 
-def harmonics_for_energy(reference, energy_fraction=0.99, max_harmonics=None):
+def harmonics_for_energy(reference, energy_fraction=0.99, max_harmonics=None, period=None):
     """Smallest ``l`` whose DC + harmonics ``1..l`` hold ``energy_fraction`` of the energy.
 
     Parameters
     ----------
     reference : array_like, shape (time,) or (time, channel)
-        One trial of a reference that repeats with the trial length.
+        One trial of the reference.
     energy_fraction : float
         Target fraction in (0, 1).
     max_harmonics : int, optional
         Upper limit on ``l`` (default: the highest harmonic below Nyquist).
+    period : float, optional
+        Fundamental period in samples (default: the trial length).
 
     Returns
     -------
@@ -180,10 +339,13 @@ def harmonics_for_energy(reference, energy_fraction=0.99, max_harmonics=None):
     fraction = as_float(energy_fraction, "energy_fraction")
     if not 0.0 < fraction < 1.0:
         raise PilcValueError(f"energy_fraction must lie in (0, 1), got {fraction}")
-    highest = (array.shape[0] - 1) // 2
+    period = float(array.shape[0]) if period is None else _period_samples(period)
+    highest = int(np.ceil(period / 2.0)) - 1
     limit = highest if max_harmonics is None else min(as_int(max_harmonics, "max_harmonics", 1), highest)
+    if limit < 1:
+        raise PilcValueError(f"a period of {period:g} samples has no harmonic below the Nyquist frequency")
     for harmonics in range(1, limit + 1):
-        if harmonic_energy_fraction(array, harmonics) >= fraction:
+        if harmonic_energy_fraction(array, harmonics, period=period) >= fraction:
             return harmonics
     return limit
 
@@ -193,11 +355,15 @@ def _signal(signal):
     return array, np.ndim(signal) == 1
 
 
-def _period_to_frequency(period):
+def _period_samples(period):
     period = as_float(period, "period")
     if period <= 2.0:
         raise PilcValueError(f"period must exceed 2 samples (below Nyquist), got {period}")
-    return 2.0 * np.pi / period
+    return period
+
+
+def _period_to_frequency(period):
+    return 2.0 * np.pi / _period_samples(period)
 
 
 def _parse_frequencies(frequencies):

@@ -27,6 +27,7 @@ from .._validation import as_weight
 from ..errors import PilcValueError
 from ..models import as_discrete_model, lifted_matrix
 from .feedforward import TrialInputILC
+from .weights import normalisation
 
 __all__ = ["NormOptimalILC", "riccati_norm_optimal_step"]
 
@@ -52,14 +53,22 @@ class NormOptimalILC(TrialInputILC):
         Weight ``S`` on the input itself (symmetric positive semidefinite).
     first_input : {"zeros", "reference"} or array_like
         Input of the first trial (NOTES item 24).
+    weights : {"absolute", "normalised"}
+        ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
+        reference's frequencies (:mod:`pilc.laws.weights`): the law uses
+        ``Q / g^2``, so that ``Q = R`` removes about half of the error per
+        trial at those frequencies on any plant. Needs ``reference``.
+    reference : array_like, optional
+        One trial of the reference, only for ``weights="normalised"``.
     """
 
-    def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros"):
+    def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
+                 weights="absolute", reference=None):
         model = as_discrete_model(model)
         if method not in METHODS:
             raise PilcValueError(f"method must be one of {METHODS}, got {method!r}")
         self.model = model
-        self.Q = as_weight(Q, model.n_outputs, "Q", definite=False)
+        self.Q = as_weight(Q, model.n_outputs, "Q", definite=False) / normalisation(weights, model, reference) ** 2
         self.R = as_weight(R, model.n_inputs, "R", definite=True)
         self.S = (
             np.zeros((model.n_inputs, model.n_inputs))

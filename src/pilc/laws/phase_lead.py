@@ -15,7 +15,9 @@ import numpy as np
 
 from .._validation import as_int, as_real_matrix
 from ..errors import PilcValueError
+from ..models import as_discrete_model
 from .feedforward import TrialInputILC
+from .weights import normalisation
 
 __all__ = ["PhaseLeadILC", "DTypeILC", "as_gain_matrix"]
 
@@ -85,10 +87,26 @@ class PhaseLeadILC(TrialInputILC):
         Input of the first trial (NOTES item 24).
     allow_negative : bool
         Accept non-positive gains.
+    weights : {"absolute", "normalised"}
+        ``"normalised"``: ``gain`` is relative to the gain ``g`` of ``model``
+        at the reference's frequencies (:mod:`pilc.laws.weights`): the law
+        uses ``gain / g``, so that ``gain = 1`` would cancel the error at
+        those frequencies in one trial on a plant equal to ``model``. Needs
+        ``model`` and ``reference``.
+    model : control.StateSpace or (A, B, C[, dt]), optional
+        Design model, only for ``weights="normalised"`` (the law itself uses
+        no model).
+    reference : array_like, optional
+        One trial of the reference, only for ``weights="normalised"``.
     """
 
-    def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False):
+    def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False,
+                 weights="absolute", model=None, reference=None):
         self.gain = as_gain_matrix(gain, channels, allow_negative)
+        if weights != "absolute":
+            if model is None:
+                raise PilcValueError("weights='normalised' needs model= (the design model) to find its gain")
+            self.gain = self.gain / normalisation(weights, as_discrete_model(model), reference)
         self.lead = as_int(lead, "lead", 0)
         m_u, m_y = self.gain.shape
         super().__init__(m_u, m_y, first_input)
@@ -122,12 +140,14 @@ class DTypeILC(PhaseLeadILC):
     lead : int, default 1
         Shift of the differenced error, at least 1 (1 suits plants of relative
         degree one).
-    channels, first_input, allow_negative
+    channels, first_input, allow_negative, weights, model, reference
         As for :class:`PhaseLeadILC`.
     """
 
-    def __init__(self, gain, lead=1, channels=None, first_input="zeros", allow_negative=False):
-        super().__init__(gain, as_int(lead, "lead", 1), channels, first_input, allow_negative)
+    def __init__(self, gain, lead=1, channels=None, first_input="zeros", allow_negative=False,
+                 weights="absolute", model=None, reference=None):
+        super().__init__(gain, as_int(lead, "lead", 1), channels, first_input, allow_negative, weights, model,
+                         reference)
 
     def _learning_signal(self, e):
         return _shift(e, self.lead) - _shift(e, self.lead - 1)

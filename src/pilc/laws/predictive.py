@@ -21,12 +21,21 @@ from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
 from ..design.observer import as_observer, observer_gain
+from ..design.suggest import suggest_design
+from .weights import normalisation
 from ..errors import PilcTypeError, PilcValueError, PoleRadiusWarning
 from ..models import as_discrete_model, modal_form, spectral_radius
 from .base import LinearILCLaw
 from .description import LTIController, TrialPlan
 
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
+
+
+def _settling_time(pole_radius, dt):
+    """The 2% settling time (s) of a pole of this radius: inverse of the rule in :mod:`pilc.design.suggest`."""
+    radius = float(pole_radius)
+    step = dt if isinstance(dt, float) else 1.0
+    return step * np.log(0.02) / np.log(radius) if 0.0 < radius < 1.0 else None
 
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
@@ -41,18 +50,33 @@ class PredictiveILC(LinearILCLaw):
         Discrete, strictly proper design model ``(A_m, B_m, C_m)`` of eq. (2).
     internal_model : InternalModel
         D(z) of eq. (1), embedded by :func:`pilc.augment` (eq. 4).
-    a : float or sequence of float
+    a : float or sequence of float, optional
         Laguerre scaling factor(s) ``0 <= a < 1``, one per input or common.
-    N : int or sequence of int
+    N : int or sequence of int, optional
         Number of Laguerre terms, one per input or common (eq. 9).
-    Np : int
-        Prediction horizon ``N_p >= 1`` of (15).
-    Q : array_like, optional
-        State weight on the augmented state, symmetric positive semidefinite
-        ``n x n``; default ``C^T C`` of the augmented model (the error).
+    Np : int, optional
+        Prediction horizon ``N_p >= 1`` of (15). Any of ``a``, ``N``, ``Np``
+        left out is taken from :meth:`suggest` (for ``pole_radius`` when
+        given, else for the model's dominant time constant).
+    Q : float or array_like, optional
+        Weight on the error (the output of the augmented model),
+        ``m_y x m_y`` symmetric positive semidefinite (a scalar means
+        ``Q I``); the state weight of (15) is then ``C^T Q C``. Default
+        ``I``: the paper's ``Q = C^T C``. The same meaning as in every pilc
+        law.
     R : float or array_like, default 1.0
         Weight on the trial-to-trial change of the filtered input (15);
         symmetric positive definite ``m_u x m_u`` (a scalar means ``R I``).
+    state_weight : array_like, optional
+        The weight on the augmented state itself, ``n x n`` symmetric positive
+        semidefinite, instead of ``C^T Q C`` (give ``Q`` or this, not both).
+    weights : {"absolute", "normalised"}
+        ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
+        reference's frequencies (:func:`pilc.models.reference_gain`): the
+        design uses ``Q / g^2``, so that ``Q = R`` weighs error and input
+        alike whatever the plant's units. Needs ``reference``.
+    reference : array_like, optional
+        One trial of the reference, only for ``weights="normalised"``.
     pole_radius : float, optional
         ``lambda`` of Sec. 4 in (0, 1). With it, the gain comes from the
         prescribed-degree-of-stability procedure (36)-(38) and its limit puts
@@ -107,15 +131,18 @@ class PredictiveILC(LinearILCLaw):
         self,
         model,
         internal_model,
-        a,
-        N,
-        Np,
+        a=None,
+        N=None,
+        Np=None,
         Q=None,
         R=1.0,
         pole_radius=None,
         alpha=None,
         observer=None,
         previous_trial="stored",
+        state_weight=None,
+        weights="absolute",
+        reference=None,
     ):
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
@@ -125,12 +152,26 @@ class PredictiveILC(LinearILCLaw):
             raise PilcValueError(f"previous_trial must be one of {PREVIOUS_TRIAL_READINGS}, got {previous_trial!r}")
         aug = augment(model, internal_model)
         n, m_u, m_y = aug.n_states, aug.m_u, aug.m_y
+        if Q is not None and state_weight is not None:
+            raise PilcValueError("give Q (the error weight) or state_weight (the augmented-state weight), not both")
+        output_weight = as_weight(1.0 if Q is None else Q, m_y, "Q", definite=False)
+        output_weight = output_weight / normalisation(weights, aug.model, reference) ** 2
+        if a is None or N is None or Np is None:
+            settling = None if pole_radius is None else _settling_time(pole_radius, aug.model.dt)
+            suggestion = suggest_design(aug.model, internal_model, settling_time=settling,
+                                        dt=None if isinstance(aug.model.dt, float) else 1.0)
+            a = suggestion.a if a is None else a
+            N = suggestion.N if N is None else N
+            Np = suggestion.Np if Np is None else Np
         bases = as_bases(a, N, m_u)
         Np = as_int(Np, "Np", 1)
         for basis in bases:
             if basis.a == 0.0 and basis.N > Np + 1:
                 raise PilcValueError(f"with a = 0 (pulse functions) N must not exceed Np + 1 = {Np + 1}, got {basis.N}")
-        Q = aug.C.T @ aug.C if Q is None else as_weight(Q, n, "Q", definite=False)
+        if state_weight is None:
+            state_weight = aug.C.T @ output_weight @ aug.C
+        else:
+            state_weight = as_weight(state_weight, n, "state_weight", definite=False)
         R = as_weight(R, m_u, "R", definite=True)
         if alpha is None and pole_radius is not None:
             alpha = 1.1 * max(1.0, spectral_radius(aug.A))
@@ -143,14 +184,15 @@ class PredictiveILC(LinearILCLaw):
         self.bases = tuple(bases)
         self.laguerre = StackedLaguerre(bases)
         self.Np = Np
-        self.Q = Q
+        self.Q = output_weight
+        self.state_weight = state_weight
         self.R = R
         self.pole_radius = pole_radius
         self.alpha = alpha
         self.previous_trial = previous_trial
         self.observer = observer_design
 
-        self.gains = predictive_gains(aug.A, aug.B, Q, R, self.laguerre, Np, pole_radius, alpha)
+        self.gains = predictive_gains(aug.A, aug.B, state_weight, R, self.laguerre, Np, pole_radius, alpha)
         self.K_ob = observer_gain(observer_design, aug.model.A, aug.model.C)
         self.achieved_pole_radius = spectral_radius(aug.A - aug.B @ self.gains.K_mpc)
         if pole_radius is not None and self.achieved_pole_radius > pole_radius:
@@ -167,6 +209,30 @@ class PredictiveILC(LinearILCLaw):
         K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
         self._K_eta_modal = K_eta
         self._reset()
+
+    @staticmethod
+    def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
+        """Suggested ``a``, ``N``, ``Np``, ``pole_radius``, ``alpha`` (:func:`pilc.design.suggest.suggest_design`).
+
+        Parameters
+        ----------
+        model : control.StateSpace, (A, B, C[, dt]) or DiscreteModel
+            The design model.
+        internal_model : InternalModel
+        settling_time : float, optional
+            Desired 2% settling time along the trial, seconds.
+        dt : float, optional
+            Sampling interval when the model has none.
+        Q, R : optional
+            The weights the design will use.
+
+        Returns
+        -------
+        DesignSuggestion
+            ``.parameters`` are keyword arguments of this class; printing it
+            says why each was chosen.
+        """
+        return suggest_design(model, internal_model, settling_time=settling_time, dt=dt, Q=Q, R=R)
 
     # Design quantities -------------------------------------------------
     @property
@@ -346,7 +412,7 @@ class PredictiveILC(LinearILCLaw):
         """The gain ``K_mpc`` tends to as N, Np grow: (26)-(27), or (36) with ``pole_radius``."""
         if self.gains.riccati_K is not None and self.pole_radius is not None:
             return self.gains.riccati_K
-        K, _ = lqr_equivalent_gain(self.augmented.A, self.augmented.B, self.Q, self.R, self.pole_radius)
+        K, _ = lqr_equivalent_gain(self.augmented.A, self.augmented.B, self.state_weight, self.R, self.pole_radius)
         return K
 
     # Trial plan and learning -----------------------------------------------

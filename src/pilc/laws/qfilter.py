@@ -39,14 +39,15 @@ class QFilterILC(PhaseLeadILC):
         frequency, in (0, 1).
     order : int, default 2
         Butterworth order (the zero-phase Q has twice this order).
-    channels, first_input, allow_negative
+    channels, first_input, allow_negative, weights, model, reference
         As for :class:`~pilc.PhaseLeadILC`.
     """
 
-    def __init__(self, gain, lead=0, cutoff=0.2, order=2, channels=None, first_input="zeros", allow_negative=False):
+    def __init__(self, gain, lead=0, cutoff=0.2, order=2, channels=None, first_input="zeros", allow_negative=False,
+                 weights="absolute", model=None, reference=None):
         self._lowpass = ZeroPhaseLowPass(cutoff, order)
         self.cutoff, self.order = self._lowpass.cutoff, self._lowpass.order
-        super().__init__(gain, lead, channels, first_input, allow_negative)
+        super().__init__(gain, lead, channels, first_input, allow_negative, weights, model, reference)
 
     def _filter(self, signal):
         return self._lowpass(signal, axis=-2)

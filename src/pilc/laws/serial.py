@@ -65,6 +65,11 @@ class SerialPredictiveILC(LinearILCLaw):
         Where ``w`` enters (module docstring).
     method : {"riccati", "lifted"}
         Norm-optimal implementation (:class:`pilc.NormOptimalILC`).
+    weights : {"absolute", "normalised"}
+        As for :class:`pilc.NormOptimalILC`, relative to the gain of the
+        closed loop ``G_cl`` at the reference's frequencies.
+    reference : array_like, optional
+        One trial of the reference, only for ``weights="normalised"``.
 
     Attributes
     ----------
@@ -74,7 +79,8 @@ class SerialPredictiveILC(LinearILCLaw):
         The norm-optimal update on ``closed_loop_model``.
     """
 
-    def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati"):
+    def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati",
+                 weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
         if injection not in INJECTIONS:
@@ -82,7 +88,8 @@ class SerialPredictiveILC(LinearILCLaw):
         self.feedback = feedback
         self.injection = injection
         self.closed_loop_model = feedback.closed_loop(injection=injection)
-        self.learning = NormOptimalILC(self.closed_loop_model, Q=Q, R=R, method=method, input_weight=input_weight)
+        self.learning = NormOptimalILC(self.closed_loop_model, Q=Q, R=R, method=method, input_weight=input_weight,
+                                       weights=weights, reference=reference)
         super().__init__(feedback.n_inputs, feedback.n_outputs)
         controller = feedback.controller
         m_y = feedback.n_outputs
@@ -110,4 +117,4 @@ class SerialPredictiveILC(LinearILCLaw):
         current = self._learned
         if current is None:
             current = np.zeros(record.outputs.shape[:-1] + (self.learning.n_inputs,))
-        self._learned = self.learning._update(current, record.errors)
+        self._learned = self.learning.update(current, record.errors)

@@ -74,6 +74,10 @@ class PredictiveWarmStartILC(LinearILCLaw):
         the trial-1 input before learning starts (``None``: none).
     method : {"riccati", "lifted"}
         Norm-optimal implementation.
+    weights : {"absolute", "normalised"}
+        As for :class:`pilc.NormOptimalILC` (relative to the learning model's gain).
+    reference : array_like, optional
+        One trial of the reference, only for ``weights="normalised"``.
 
     Attributes
     ----------
@@ -84,7 +88,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
     """
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
-                 fallback="zeros", smoothing=None, method="riccati"):
+                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
         if fallback not in FALLBACKS:
@@ -100,7 +104,8 @@ class PredictiveWarmStartILC(LinearILCLaw):
         self.error_limit = np.inf if error_limit is None else error_limit
         self.fallback = fallback
         design_model = feedback.augmented.model if model is None else model
-        self.learning = NormOptimalILC(design_model, Q=Q, R=R, method=method, input_weight=input_weight)
+        self.learning = NormOptimalILC(design_model, Q=Q, R=R, method=method, input_weight=input_weight,
+                                       weights=weights, reference=reference)
         if (self.learning.n_inputs, self.learning.n_outputs) != (feedback.n_inputs, feedback.n_outputs):
             raise PilcValueError("model must have the feedback's numbers of inputs and outputs")
         super().__init__(feedback.n_inputs, feedback.n_outputs)
@@ -126,14 +131,14 @@ class PredictiveWarmStartILC(LinearILCLaw):
 
     def _learn(self, record):
         if self._input is not None:
-            self._input = self.learning._update(record.inputs, record.errors)
+            self._input = self.learning.update(record.inputs, record.errors)
             return
         tripped = np.asarray(record.tripped_at if record.tripped_at is not None else -1) >= 0
         applied, errors = record.inputs, record.errors
         if self.smoothing is not None:
             smooth = self.smoothing(applied, axis=-2)
             applied, errors = smooth, errors + forced_response(self.learning.model, record.inputs - smooth)
-        learned = self.learning._update(applied, errors)
+        learned = self.learning.update(applied, errors)
         fallback = record.reference if self.fallback == "reference" else np.zeros_like(record.inputs)
         if np.any(tripped):
             self.watchdog_fired = True
