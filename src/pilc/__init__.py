@@ -43,13 +43,14 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
+from .io import load
 from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
 from . import analysis, studies  # noqa: E402  (after the names they use)
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "AugmentedModel",
@@ -86,6 +87,7 @@ __all__ = [
     "as_discrete_model",
     "zoh",
     "TrialResult",
+    "load",
     "LinearPlant",
     "PerturbedPlant",
     "Plant",

@@ -49,6 +49,10 @@ class ZeroPhaseLowPass:
         backward = scipy.signal.lfilter(self.b, self.a, np.flip(forward, axis=axis), axis=axis)
         return np.flip(backward, axis=axis)
 
+    def describe(self):
+        """``{"cutoff", "order"}``."""
+        return {"cutoff": self.cutoff, "order": self.order}
+
     def response(self, z):
         """``Q(z) = |H(z)|^2`` on the unit circle."""
         _, h = scipy.signal.freqz(self.b, self.a, worN=np.angle(np.asarray(z)))

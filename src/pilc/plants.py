@@ -123,6 +123,9 @@ class LinearPlant(Plant):
     def engine_form(self):
         return PlantForm(self.model)
 
+    def __repr__(self):
+        return f"LinearPlant(n={self.model.n_states}, inputs={self.n_inputs}, outputs={self.n_outputs})"
+
 
 def as_plant(plant):
     """A :class:`Plant` from a plant or a discrete LTI model."""

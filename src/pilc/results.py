@@ -5,7 +5,7 @@ channel)`` arrays; one trial's are ``(time, channel)``. Trial ``k`` of the
 paper (1-based) is index ``k - 1``.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,9 @@ class TrialResult:
         Why the run stopped early (``simulate_trials(..., on_divergence="flag")``);
         the stopped trial's samples from the stop on, and every later trial,
         are then NaN, and so is their ``E``.
+    metadata : dict
+        JSON types describing the run: the law (:meth:`pilc.ILCLaw.describe`),
+        the noise seed and level, the engine, the pilc version.
     """
 
     reference: np.ndarray
@@ -44,6 +47,7 @@ class TrialResult:
     dt: object = None
     label: str = ""
     diverged: object = None
+    metadata: dict = field(default_factory=dict)
 
     @property
     def n_trials(self):
@@ -70,6 +74,27 @@ class TrialResult:
         """Sample times ``p * dt`` (or sample indices when ``dt`` is unknown)."""
         step = self.dt if isinstance(self.dt, float) else 1.0
         return np.arange(self.reference.shape[0]) * step
+
+    def save(self, path):
+        """Write the result to ``path``: ``.npz`` (numpy, no extra needed) or ``.nc`` (netCDF).
+
+        Every array and the metadata round-trip through :func:`pilc.load`.
+        netCDF needs the ``netcdf`` extra (xarray and h5netcdf); see
+        :mod:`pilc.io`.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+        """
+        from .io import save
+
+        save(self, path)
+
+    def to_xarray(self):
+        """The result as an ``xarray.Dataset`` with named dimensions ``(trial, time, output | input)``."""
+        from .io import to_xarray
+
+        return to_xarray(self)
 
     def plot_error_norms(self, ax=None, **kwargs):
         """Plot E_k against trial (as the paper's Figure 6). Returns the axes."""

@@ -135,6 +135,20 @@ class _Run:
     def dt(self):
         return getattr(self.plant, "dt", None)
 
+    def metadata(self, seed):
+        """JSON types describing the run, stored with the result."""
+        from . import __version__
+
+        return {
+            "law": self.law.describe(),
+            "seed": seed if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None,
+            "noise_std": self.std.tolist(),
+            "n_trials": self.n_trials,
+            "engine": "compiled" if self.form is not None else "steps",
+            "plant": repr(self.plant),
+            "pilc_version": __version__,
+        }
+
 
 def simulate_trials(
     plant,
@@ -218,7 +232,8 @@ def simulate_trials(
         diverged = _divergence_message(stop, run.limit)
         if run.on_divergence == "raise":
             raise DivergenceError(diverged)
-    return TrialResult(run.reference, measured, true_outputs, inputs, dt=run.dt(), label=label, diverged=diverged)
+    return TrialResult(run.reference, measured, true_outputs, inputs, dt=run.dt(), label=label, diverged=diverged,
+                       metadata=run.metadata(seed))
 
 
 def _divergence_message(stop, limit):
@@ -443,7 +458,7 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
         if diverged is not None and on_divergence == "raise":
             raise DivergenceError(f"seed {seeds[s]}: {diverged}")
         results.append(TrialResult(run.reference, measured[s], true_outputs[s], inputs[s], dt=run.dt(),
-                                   label=label, diverged=diverged))
+                                   label=label, diverged=diverged, metadata=run.metadata(seeds[s])))
     return results
 
 

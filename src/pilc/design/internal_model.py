@@ -184,6 +184,14 @@ class InternalModel:
         out = lfilter([1.0], self._coefficients, array, axis=0)
         return out[:, 0] if squeeze else out
 
+    def describe(self):
+        """``{"integrators", "frequencies": [[omega, multiplicity], ...], "coefficients"}``."""
+        return {
+            "integrators": self.integrators,
+            "frequencies": [[omega, multiplicity] for omega, multiplicity in self.frequencies],
+            "coefficients": self._coefficients.tolist(),
+        }
+
     def __repr__(self):
         freqs = ", ".join(
             f"{omega:.6g}" if mult == 1 else f"({omega:.6g}, {mult})" for omega, mult in self.frequencies

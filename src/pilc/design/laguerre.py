@@ -70,6 +70,10 @@ class LaguerreBasis:
             vector = self._A_L @ vector
         return out
 
+    def describe(self):
+        """``{"a": a, "N": N}``."""
+        return {"a": self.a, "N": self.N}
+
     def __repr__(self):
         return f"LaguerreBasis(a={self.a}, N={self.N})"
 

@@ -48,6 +48,23 @@ def _is_clean(value, n_channels):
     return type(value) is np.ndarray and value.shape == (n_channels,) and value.dtype == np.float64
 
 
+def jsonable(value):
+    """``value`` with numpy arrays and scalars, tuples and pilc design objects as plain JSON types."""
+    if isinstance(value, dict):
+        return {str(key): jsonable(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if hasattr(value, "describe"):
+        return jsonable(value.describe())
+    return repr(value)
+
+
 class ILCLaw:
     """Base class of pilc's ILC laws (the step protocol).
 
@@ -66,6 +83,9 @@ class ILCLaw:
         Samples per trial, fixed by the first completed trial.
     """
 
+    _described = ()
+    """Attribute names :meth:`describe` reports (each class adds its own)."""
+
     def __init__(self, n_inputs, n_outputs):
         self.n_inputs = int(n_inputs)
         self.n_outputs = int(n_outputs)
@@ -73,6 +93,22 @@ class ILCLaw:
         self.trial_length = None
         self._in_trial = False
         self._sample = 0
+
+    def describe(self):
+        """The law and its parameters as JSON types: ``{"law": class name, parameter: value, ...}``.
+
+        Stored with every result (:attr:`pilc.TrialResult.metadata`), so a
+        saved run says which law produced it. A law's parameters do not
+        change after construction, so the description is computed once.
+        """
+        cached = self.__dict__.get("_description")
+        if cached is None:
+            names = []
+            for cls in reversed(type(self).__mro__):
+                names += [name for name in cls.__dict__.get("_described", ()) if name not in names]
+            cached = {"law": type(self).__name__, **{name: jsonable(getattr(self, name)) for name in names}}
+            self.__dict__["_description"] = cached
+        return dict(cached)
 
     def reset(self):
         """Forget everything learnt; the next trial is a first trial."""

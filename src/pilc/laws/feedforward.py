@@ -55,6 +55,8 @@ class TrialInputILC(LinearILCLaw):
         I, NOTES item 24), or a ``(time, m_u)`` array.
     """
 
+    _described = ("first_input",)
+
     def __init__(self, n_inputs, n_outputs, first_input="zeros"):
         super().__init__(n_inputs, n_outputs)
         if isinstance(first_input, str):

@@ -62,6 +62,8 @@ class NormOptimalILC(TrialInputILC):
         One trial of the reference, only for ``weights="normalised"``.
     """
 
+    _described = ("Q", "R", "S", "method")
+
     def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
                  weights="absolute", reference=None):
         model = as_discrete_model(model)

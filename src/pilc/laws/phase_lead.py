@@ -100,6 +100,8 @@ class PhaseLeadILC(TrialInputILC):
         One trial of the reference, only for ``weights="normalised"``.
     """
 
+    _described = ("gain", "lead")
+
     def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False,
                  weights="absolute", model=None, reference=None):
         self.gain = as_gain_matrix(gain, channels, allow_negative)

@@ -127,6 +127,9 @@ class PredictiveILC(LinearILCLaw):
     True
     """
 
+    _described = ("internal_model", "bases", "Np", "Q", "R", "pole_radius", "alpha", "observer", "previous_trial",
+                  "achieved_pole_radius")
+
     def __init__(
         self,
         model,

@@ -43,6 +43,8 @@ class QFilterILC(PhaseLeadILC):
         As for :class:`~pilc.PhaseLeadILC`.
     """
 
+    _described = ("cutoff", "order")
+
     def __init__(self, gain, lead=0, cutoff=0.2, order=2, channels=None, first_input="zeros", allow_negative=False,
                  weights="absolute", model=None, reference=None):
         self._lowpass = ZeroPhaseLowPass(cutoff, order)

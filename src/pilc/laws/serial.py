@@ -79,6 +79,8 @@ class SerialPredictiveILC(LinearILCLaw):
         The norm-optimal update on ``closed_loop_model``.
     """
 
+    _described = ("feedback", "injection", "learning")
+
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati",
                  weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):

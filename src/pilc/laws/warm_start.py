@@ -87,6 +87,8 @@ class PredictiveWarmStartILC(LinearILCLaw):
         Whether trial 1 of the current run fell back.
     """
 
+    _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
+
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
                  fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):

@@ -1,0 +1,165 @@
+"""Saving and loading results: ``.npz`` always, netCDF with the ``netcdf`` extra.
+
+A :class:`~pilc.TrialResult` is written with every array and its metadata
+(label, ``dt``, divergence flag, the law's description, the seed, the pilc
+version) and read back equal (:func:`load`):
+
+* ``.npz`` (``numpy.savez``): no dependency beyond numpy; the metadata is a
+  JSON string in the archive.
+* ``.nc`` (netCDF-4 through ``xarray`` and ``h5netcdf``, ``pip install
+  "pilc[netcdf]"``): named dimensions ``trial``, ``time``, ``output``,
+  ``input`` (:func:`to_xarray`); readable by any netCDF tool. The metadata is
+  a JSON string attribute.
+
+Format version 1: variables ``reference (time, output)``, ``outputs``,
+``true_outputs (trial, time, output)``, ``inputs (trial, time, input)``,
+``E``, ``E_true (trial)``; attributes ``label``, ``dt`` (NaN when unknown),
+``diverged`` (empty when not), ``metadata`` (JSON), ``pilc_version``,
+``format_version``.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PilcTypeError, PilcValueError
+
+__all__ = ["save", "load", "to_xarray", "from_xarray", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+
+_ARRAYS = ("reference", "outputs", "true_outputs", "inputs")
+
+
+def _attributes(result):
+    from . import __version__
+
+    dt = float(result.dt) if isinstance(result.dt, (int, float)) and not isinstance(result.dt, bool) else float("nan")
+    return {
+        "label": result.label,
+        "dt": dt,
+        "diverged": result.diverged or "",
+        "metadata": json.dumps(result.metadata),
+        "pilc_version": __version__,
+        "format_version": FORMAT_VERSION,
+    }
+
+
+def _result(arrays, attributes):
+    from .results import TrialResult
+
+    version = int(attributes.get("format_version", -1))
+    if version != FORMAT_VERSION:
+        raise PilcValueError(f"unsupported result format version {version}; this pilc reads version {FORMAT_VERSION}")
+    dt = float(attributes["dt"])
+    return TrialResult(
+        reference=arrays["reference"], outputs=arrays["outputs"], true_outputs=arrays["true_outputs"],
+        inputs=arrays["inputs"], dt=None if np.isnan(dt) else dt, label=str(attributes["label"]),
+        diverged=str(attributes["diverged"]) or None, metadata=json.loads(str(attributes["metadata"])),
+    )
+
+
+def _suffix(path):
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".npz", ".nc"):
+        raise PilcValueError(f"path must end in .npz or .nc, got {str(path)!r}")
+    return path, suffix
+
+
+def save(result, path):
+    """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``).
+
+    Parameters
+    ----------
+    result : TrialResult
+    path : str or pathlib.Path
+    """
+    from .results import TrialResult
+
+    if not isinstance(result, TrialResult):
+        raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
+    path, suffix = _suffix(path)
+    if suffix == ".npz":
+        np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
+                 attributes=np.array(json.dumps(_attributes(result))))
+    else:
+        to_xarray(result).to_netcdf(path, engine="h5netcdf")
+
+
+def load(path):
+    """Read a result written by :func:`save` (or :meth:`pilc.TrialResult.save`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+
+    Returns
+    -------
+    TrialResult
+    """
+    path, suffix = _suffix(path)
+    if not path.exists():
+        raise PilcValueError(f"no such file: {str(path)!r}")
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in _ARRAYS}
+            attributes = json.loads(str(archive["attributes"]))
+        return _result(arrays, attributes)
+    xarray = _xarray()
+    with xarray.open_dataset(path, engine="h5netcdf") as dataset:
+        return from_xarray(dataset.load())
+
+
+def _xarray():
+    try:
+        import xarray
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise PilcValueError('netCDF needs the netcdf extra: pip install "pilc[netcdf]"') from exc
+    return xarray
+
+
+def to_xarray(result):
+    """``result`` as an ``xarray.Dataset`` (module docstring: variables and attributes).
+
+    Parameters
+    ----------
+    result : TrialResult
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    xarray = _xarray()
+    n_trials, n_samples, m_y = result.outputs.shape
+    step = result.dt if isinstance(result.dt, float) else 1.0
+    coords = {
+        "trial": np.arange(1, n_trials + 1),
+        "time": np.arange(n_samples) * step,
+        "output": np.arange(m_y),
+        "input": np.arange(result.inputs.shape[2]),
+    }
+    variables = {
+        "reference": (("time", "output"), result.reference),
+        "outputs": (("trial", "time", "output"), result.outputs),
+        "true_outputs": (("trial", "time", "output"), result.true_outputs),
+        "inputs": (("trial", "time", "input"), result.inputs),
+        "E": (("trial",), result.E),
+        "E_true": (("trial",), result.E_true),
+    }
+    return xarray.Dataset(variables, coords=coords, attrs=_attributes(result))
+
+
+def from_xarray(dataset):
+    """The TrialResult stored in a dataset made by :func:`to_xarray`.
+
+    Parameters
+    ----------
+    dataset : xarray.Dataset
+
+    Returns
+    -------
+    TrialResult
+    """
+    return _result({name: np.asarray(dataset[name].values) for name in _ARRAYS}, dict(dataset.attrs))
