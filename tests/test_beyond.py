@@ -103,8 +103,7 @@ def test_robot_trial_three_and_noise_floor_targets(robot_runs, arm):
 
 
 def test_chemical_trial_three_target(chem):
-    laws = chemical.comparison_laws(0)
-    comparison = pilc.compare.compare(chemical.case, laws, 3)
+    comparison = pilc.run_experiment(chemical.experiment("compare", n_trials=3))
     baselines = [label for label in comparison.labels if label not in ("predictive_warm_start", "predictive_serial")]
     best_third = min(comparison.E(label)[2] for label in baselines)
     assert comparison.E("predictive_warm_start")[2] <= 2.0 * best_third

@@ -28,6 +28,6 @@ def test_reproduce_chemical_table_and_figures(tmp_path, capsys):
 
 
 def test_bad_trial_count_is_rejected(capsys):
-    with pytest.raises(SystemExit):
-        main(["reproduce", "chemical", "--trials", "0"])
-    assert "--trials" in capsys.readouterr().err
+    assert main(["reproduce", "chemical", "--trials", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--trials" in err and len(err.strip().splitlines()) == 1

@@ -162,7 +162,7 @@ def test_the_same_seed_is_bit_identical_and_a_new_seed_changes_only_the_noise(st
     """Noise is drawn before the first trial; the seed changes the noise and nothing else."""
     def go(seed):
         law = pilc.NormOptimalILC(study.model, Q=100.0, R=1.0, first_input="reference")
-        return robot._simulate(study, law, 3, seed, "seed")
+        return pilc.simulate_trials(study.plant, law, study.reference, 3, noise_std=study.noise_std, seed=seed)
 
     first, again, other = go(0), go(0), go(1)
     np.testing.assert_array_equal(first.E, again.E)

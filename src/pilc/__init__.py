@@ -43,6 +43,7 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
+from .experiment import Experiment, LawSpec, run_experiment
 from .io import load
 from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
@@ -88,6 +89,9 @@ __all__ = [
     "zoh",
     "TrialResult",
     "load",
+    "Experiment",
+    "LawSpec",
+    "run_experiment",
     "LinearPlant",
     "PerturbedPlant",
     "Plant",

@@ -1,86 +1,212 @@
 """Command line.
 
-* ``pilc reproduce chemical [--trials 6] [--seed 0] [--out DIR] [--json]``
-* ``pilc reproduce robot [--trials 5] [--seed 0] [--out DIR] [--json]
-  [--gain-error G1 G2] [--delay D] [--noise-std S] [--quantisation Q]``
-* ``pilc compare chemical [--trials 10] [--seeds 0 ...] [--out DIR] [--json]``
+* ``pilc reproduce chemical [--trials 6] [--seed 0] [--out DIR] [--json] [--previous-trial R]``
+* ``pilc reproduce robot [--trials 5] [--seed 0] [--out DIR] [--json] [--tables]
+  [--gain-error G1 G2] [--delay D] [--noise-std S] [--quantisation Q] [--mismatch-grid]``
+* ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json]``
+* ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--json]``
+
+Every failure is one line on standard error and exit status 2 (argparse's
+own errors included); output folders are created and checked before any
+work; with ``--json`` standard output is exactly one JSON object (warnings go
+to standard error).
 """
 
 import argparse
 import json
 import sys
+import tempfile
+import warnings
 from pathlib import Path
+
+from .errors import PilcError
 
 __all__ = ["main"]
 
 
 def _positive_int(text):
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
     return value
 
 
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
+    return value
+
+
+def _finite(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return value
+
+
+def _non_negative(text):
+    value = _finite(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _seeds(texts):
+    """``["0-9"]`` or ``["0", "3"]`` -> list of int."""
+    seeds = []
+    for text in texts:
+        if "-" in text.strip("-"):
+            first, last = (_seed(part) for part in text.split("-", 1))
+            if last < first:
+                raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
+            seeds.extend(range(first, last + 1))
+        else:
+            seeds.append(_seed(text))
+    return seeds
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with exit status 2 and one line on stderr (its usage line dropped)."""
+
+    def error(self, message):
+        raise SystemExit(_fail(f"{message} (see: {self.prog} --help)"))
+
+
+def _fail(message):
+    print(f"pilc: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _common(parser, trials_help, json_help="print one JSON object and nothing else"):
+    parser.add_argument("--trials", type=_positive_int, default=None, help=trials_help)
+    parser.add_argument("--out", type=Path, default=None, help="folder for figures and results (created)")
+    parser.add_argument("--json", action="store_true", help=json_help)
+
+
 def _parser():
-    parser = argparse.ArgumentParser(prog="pilc", description="Predictive iterative learning control")
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="pilc", description="Predictive iterative learning control")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     reproduce = commands.add_parser("reproduce", help="reproduce a case study of the paper")
-    reproduce.add_argument("case", choices=["chemical", "robot"], help="which study (Sec. 5 chemical, Sec. 6 robot)")
-    reproduce.add_argument("--trials", type=_positive_int, default=None, help="number of trials (chemical 6, robot 5)")
-    reproduce.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    reproduce.add_argument("--out", type=Path, default=None, help="directory for the PNG figures")
-    reproduce.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
-    reproduce.add_argument(
-        "--previous-trial",
-        choices=["stored", "projected"],
-        default="stored",
-        help="reading of the previous-trial term eta_k (NOTES item 11; default stored)",
-    )
-    robot_group = reproduce.add_argument_group("robot plant (defaults in pilc.studies.robot)")
-    robot_group.add_argument("--gain-error", type=float, nargs=2, default=None, metavar=("G1", "G2"),
-                             help="relative gain error per joint (default 0.05 -0.05)")
-    robot_group.add_argument("--delay", type=int, default=None, help="extra input delay in samples (default 0)")
-    robot_group.add_argument("--noise-std", type=float, default=None, help="joint-angle noise std in rad (default 1e-3)")
-    robot_group.add_argument("--quantisation", type=float, default=None, help="encoder resolution in rad (default 0)")
-    robot_group.add_argument("--tables", action="store_true",
-                             help="also print E against the number of harmonics l and the pole radius against N, Np")
-    robot_group.add_argument("--mismatch-grid", action="store_true",
-                             help="instead, print E_1 and E_last of every run over gain error 0/5/30%%, delay 0/1/2, noise off/on")
+    cases = reproduce.add_subparsers(dest="case", required=True, parser_class=_Parser)
+
+    chemical = cases.add_parser("chemical", help="Sec. 5: the chemical-process simulation")
+    _common(chemical, "number of trials (default 6)")
+    chemical.add_argument("--seed", type=_seed, default=0, help="disturbance noise seed (default 0)")
+    chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
+                          help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
+
+    robot = cases.add_parser("robot", help="Sec. 6: the two-joint robot, simulated")
+    _common(robot, "number of trials (default 5)")
+    robot.add_argument("--seed", type=_seed, default=0, help="measurement noise seed (default 0)")
+    robot.add_argument("--gain-error", type=_finite, nargs=2, default=None, metavar=("G1", "G2"),
+                       help="relative gain error per joint (default 0.05 -0.05)")
+    robot.add_argument("--delay", type=_seed, default=None, help="extra input delay in samples (default 0)")
+    robot.add_argument("--noise-std", type=_non_negative, default=None,
+                       help="joint-angle noise std in rad (default 1e-3)")
+    robot.add_argument("--quantisation", type=_non_negative, default=None,
+                       help="encoder resolution in rad (default 0)")
+    robot.add_argument("--tables", action="store_true",
+                       help="also print E against the number of harmonics l and the pole radius against N, Np")
+    robot.add_argument("--mismatch-grid", action="store_true",
+                       help="instead, run every law over gain error 0/5/30%%, delay 0/1/2, noise off/on")
+
     comparison = commands.add_parser("compare", help="run every ILC law on one case study")
-    comparison.add_argument("case", choices=["chemical"], help="which study")
-    comparison.add_argument("--trials", type=_positive_int, default=10, help="number of trials (default 10)")
-    comparison.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds to average over (default 0)")
-    comparison.add_argument("--out", type=Path, default=None, help="directory for the E_k figure")
-    comparison.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+    comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
+    _common(comparison, "number of trials (default 10)")
+    comparison.add_argument("--seeds", nargs="+", default=["0"], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
+
+    run = commands.add_parser("run", help="run an experiment file (TOML)")
+    run.add_argument("file", type=Path, help="the experiment file")
+    _common(run, "number of trials (default: the file's)")
+    run.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
+    run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
     return parser
 
 
-def _compare(args):
-    from .compare import compare
-    from .studies import chemical
+def _prepare_folder(folder):
+    """Create ``folder`` and check it is writable, before any work."""
+    if folder is None:
+        return None
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(f"--out {folder} exists and is not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=folder):
+        pass
+    return folder
 
-    result = compare(chemical.case, chemical.comparison_laws, args.trials, seeds=args.seeds)
+
+def _figure_backend():
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
+def _compare(args):
+    from .experiment import run_experiment
+    from .studies import chemical, robot
+
+    seeds = _seeds(args.seeds)
+    folder = _prepare_folder(args.out)
+    trials = args.trials or 10
+    if args.case == "chemical":
+        experiment = chemical.experiment("compare", n_trials=trials, seeds=seeds)
+    else:
+        experiment = robot.experiment(n_trials=trials, seeds=seeds)
+    result = run_experiment(experiment)
     if args.json:
         print(result.to_json())
     else:
-        print(f"Comparison on the {result.case} study, seeds {list(result.seeds)}: E_k per trial")
         print(result.table())
-    if args.out is not None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        args.out.mkdir(parents=True, exist_ok=True)
+    if folder is not None:
+        _figure_backend()
         axes = result.plot()
-        path = args.out / f"compare_{result.case}.png"
+        path = folder / f"compare_{result.name}.png"
         axes.figure.tight_layout()
         axes.figure.savefig(path, dpi=100)
         if not args.json:
             print(f"\nwrote {path}")
 
 
+def _run(args):
+    from .experiment import run_experiment
+    from .experiment_file import read_experiment
+
+    experiment, output = read_experiment(args.file, trials=args.trials,
+                                         seeds=None if args.seeds is None else _seeds(args.seeds))
+    folder = _prepare_folder(args.out or output.get("folder"))
+    suffix = "." + (args.format or output.get("format", "npz"))
+    if suffix not in (".npz", ".nc"):
+        raise PilcError(f"{args.file} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
+    result = run_experiment(experiment)
+    if folder is not None:
+        result.save(folder, suffix=suffix)
+        _figure_backend()
+        axes = result.plot()
+        axes.figure.tight_layout()
+        axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
+    if args.json:
+        print(result.to_json())
+    else:
+        print(result.table())
+        if folder is not None:
+            print(f"\nwrote the runs, summary.json and {result.name}.png to {folder}")
+
+
 def _reproduce_robot(args):
     from .studies import robot
 
+    folder = _prepare_folder(args.out)
     mismatch = {
         "gain_error": robot.GAIN_ERROR if args.gain_error is None else tuple(args.gain_error),
         "delay": robot.DELAY if args.delay is None else args.delay,
@@ -88,7 +214,14 @@ def _reproduce_robot(args):
         "quantisation": robot.QUANTISATION if args.quantisation is None else args.quantisation,
     }
     if args.mismatch_grid:
-        _print_mismatch_grid(robot.mismatch_grid(n_trials=args.trials or 5, seed=args.seed))
+        given = [name for name in ("gain_error", "delay", "noise_std", "quantisation") if getattr(args, name) is not None]
+        if given or args.tables or folder is not None:
+            raise PilcError("--mismatch-grid runs its own grid; it takes only --trials, --seed and --json")
+        rows = robot.mismatch_grid(n_trials=args.trials or 5, seed=args.seed)
+        if args.json:
+            print(json.dumps({"case": "robot", "grid": rows}))
+        else:
+            _print_mismatch_grid(rows)
         return
     study = robot.build(**mismatch)
     runs, sweep = robot.run(n_trials=args.trials or 5, seed=args.seed, study=study)
@@ -111,12 +244,12 @@ def _reproduce_robot(args):
         _print_robot(runs, sweep, study, mismatch, args.seed)
     if args.tables and not args.json:
         _print_robot_tables(robot, study, args.trials or 5, args.seed)
-    if args.out is not None:
+    if folder is not None:
         from .studies.robot.figures import write_figures
 
-        paths = write_figures(runs, sweep, args.out)
+        paths = write_figures(runs, sweep, folder)
         if not args.json:
-            print(f"\nwrote {len(paths)} figures to {args.out}")
+            print(f"\nwrote {len(paths)} figures to {folder}")
 
 
 def _print_robot(runs, sweep, study, mismatch, seed):
@@ -163,20 +296,21 @@ def _print_robot_tables(robot, study, n_trials, seed):
 
 
 def _print_mismatch_grid(rows):
-    labels = list(rows[0]["runs"])
+    labels = [run["label"] for run in rows[0]["runs"]]
     print("E_1 / E_last per run over the mismatch grid ('div' = diverged)")
     print(f"{'gain':>5}{'delay':>6}{'noise':>7} " + " ".join(f"{label:>21}" for label in labels))
     for row in rows:
         cells = []
-        for label in labels:
-            value = row["runs"][label]
-            cells.append(f"{'div':>21}" if value is None else f"{value[0]:>10.3g}/{value[1]:<10.3g}")
-        print(f"{row['gain_error']:>5g}{row['delay']:>6d}{row['noise_std']:>7g} " + " ".join(cells))
+        for run in row["runs"]:
+            E = run["E"]
+            cells.append(f"{'div':>21}" if E is None else f"{E[0]:>10.3g}/{E[-1]:<10.3g}")
+        print(f"{row['gain_error']:>5g}{row['delay']:>6d}{str(row['noise']):>7} " + " ".join(cells))
 
 
 def _reproduce_chemical(args):
     from .studies import chemical
 
+    folder = _prepare_folder(args.out)
     results = chemical.run(n_trials=args.trials or 6, seed=args.seed, previous_trial=args.previous_trial)
     integrators = dict(chemical.DESIGNS)
     if args.json:
@@ -187,12 +321,12 @@ def _reproduce_chemical(args):
         print(json.dumps({"case": "chemical", "runs": runs}))
     else:
         _print_table(results, integrators, args.seed)
-    if args.out is not None:
+    if folder is not None:
         from .studies.chemical.figures import write_figures
 
-        paths = write_figures(results, chemical.build(args.seed), args.out)
+        paths = write_figures(results, chemical.build(args.seed), folder)
         if not args.json:
-            print(f"\nwrote {len(paths)} figures to {args.out}")
+            print(f"\nwrote {len(paths)} figures to {folder}")
 
 
 def _print_table(results, integrators, seed):
@@ -209,14 +343,32 @@ def _print_table(results, integrators, seed):
 
 
 def main(argv=None):
-    """Entry point of the ``pilc`` console script."""
-    args = _parser().parse_args(argv)
-    if args.command == "reproduce" and args.case == "chemical":
-        _reproduce_chemical(args)
-    elif args.command == "reproduce" and args.case == "robot":
-        _reproduce_robot(args)
-    elif args.command == "compare":
-        _compare(args)
+    """Entry point of the ``pilc`` console script; returns the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+    """
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exit_:
+        return exit_.code if isinstance(exit_.code, int) else 2
+    commands = {
+        ("reproduce", "chemical"): _reproduce_chemical,
+        ("reproduce", "robot"): _reproduce_robot,
+    }
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            if args.command == "reproduce":
+                commands[(args.command, args.case)](args)
+            elif args.command == "compare":
+                _compare(args)
+            else:
+                _run(args)
+    except (PilcError, OSError) as exc:
+        return _fail(str(exc))
     return 0
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-__all__ = ["plot_error_norms", "plot_trials", "plot_inputs", "save_numbered_figures"]
+__all__ = ["plot_error_norms", "plot_trials", "plot_inputs", "plot_experiment", "save_numbered_figures"]
 
 
 def _pyplot():
@@ -82,6 +82,24 @@ def plot_inputs(result, trials=None, ax=None):
     ax.set_ylabel("input")
     ax.grid(alpha=0.3)
     ax.legend()
+    return ax
+
+
+def plot_experiment(result, ax=None):
+    """E_k against trial for every law of an experiment (log scale, mean over seeds). Returns the axes."""
+    plt = _pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4.5))
+    markers = "osd^v<>ph*"
+    for index, label in enumerate(result.labels):
+        E = result.E(label)
+        ax.plot(np.arange(1, len(E) + 1), E, marker=markers[index % len(markers)], label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("trial k")
+    ax.set_ylabel(r"$E_k$")
+    ax.set_title(f"{result.name}: E_k per law")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
     return ax
 
 

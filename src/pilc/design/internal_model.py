@@ -243,8 +243,10 @@ _PERIODICITY = 0.9
 def find_period(reference):
     """The fundamental period of a reference, in samples, and how it was found.
 
-    The unbiased autocorrelation of the reference (mean removed, channels
-    summed) is normalised to 1 at lag 0; the first local maximum at a lag of
+    The correlation coefficient between the reference and itself shifted by
+    a lag (mean removed, channels together, each overlap normalised by its
+    own energy, so that it is 1 exactly for a signal that repeats with that
+    lag) is computed for every lag; the first local maximum at a lag of
     3 to ``T / 2`` samples that reaches 0.9, after the autocorrelation has
     dipped at least 0.5 below it (a separate peak, not the slow decay of a
     smooth signal), is the period to the nearest sample, then refined to a fraction of a sample as the period within one
@@ -272,8 +274,11 @@ def find_period(reference):
     if energy <= 0 or T < 8:
         return (float(T - 1) if returns and T > 4 else float(T)), ("trial - 1" if returns and T > 4 else "trial")
     spectrum = np.fft.rfft(centred, n=2 * T, axis=0)
-    correlation = np.fft.irfft(np.sum(np.abs(spectrum) ** 2, axis=1), n=2 * T)[:T]
-    correlation = correlation / (T - np.arange(T)) / (correlation[0] / T)
+    cross = np.fft.irfft(np.sum(np.abs(spectrum) ** 2, axis=1), n=2 * T)[:T]
+    power = np.cumsum(np.sum(centred**2, axis=1))
+    head = power[::-1]  # energy of samples 0 .. T-1-lag
+    tail = power[-1] - np.concatenate([[0.0], power[:-1]])  # energy of samples lag .. T-1
+    correlation = cross / np.sqrt(np.maximum(head * tail, 1e-300))
     for lag in range(3, T // 2 + 1):
         if (correlation[lag] >= _PERIODICITY and correlation[lag] >= correlation[lag - 1]
                 and correlation[lag] >= correlation[lag + 1]

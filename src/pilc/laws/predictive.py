@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 
-from .._validation import as_int, as_weight
+from .._validation import as_float, as_int, as_weight
 from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
@@ -56,8 +56,10 @@ class PredictiveILC(LinearILCLaw):
         Number of Laguerre terms, one per input or common (eq. 9).
     Np : int, optional
         Prediction horizon ``N_p >= 1`` of (15). Any of ``a``, ``N``, ``Np``
-        left out is taken from :meth:`suggest` (for ``pole_radius`` when
-        given, else for the model's dominant time constant).
+        left out is taken from :meth:`suggest`, for ``pole_radius`` when it
+        is given; with none of the four given the suggestion's pole radius
+        (a closed loop settling in the model's dominant time constant) is used
+        too, so ``PredictiveILC(model, internal_model)`` is a complete design.
     Q : float or array_like, optional
         Weight on the error (the output of the augmented model),
         ``m_y x m_y`` symmetric positive semidefinite (a scalar means
@@ -160,9 +162,12 @@ class PredictiveILC(LinearILCLaw):
         output_weight = as_weight(1.0 if Q is None else Q, m_y, "Q", definite=False)
         output_weight = output_weight / normalisation(weights, aug.model, reference) ** 2
         if a is None or N is None or Np is None:
-            settling = None if pole_radius is None else _settling_time(pole_radius, aug.model.dt)
+            settling = None if pole_radius is None else _settling_time(as_float(pole_radius, "pole_radius"),
+                                                                       aug.model.dt)
             suggestion = suggest_design(aug.model, internal_model, settling_time=settling,
-                                        dt=None if isinstance(aug.model.dt, float) else 1.0)
+                                        dt=None if isinstance(aug.model.dt, float) else 1.0, Q=Q, R=R)
+            if a is None and N is None and Np is None and pole_radius is None:
+                pole_radius = suggestion.pole_radius
             a = suggestion.a if a is None else a
             N = suggestion.N if N is None else N
             Np = suggestion.Np if Np is None else Np

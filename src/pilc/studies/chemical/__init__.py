@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ...compare import Case
 from ...design.internal_model import InternalModel
+from ...experiment import Experiment, run_experiment
 from ...laws.norm_optimal import NormOptimalILC
 from ...laws.phase_lead import PhaseLeadILC
 from ...laws.predictive import PredictiveILC
@@ -36,7 +36,7 @@ from ...laws.qfilter import QFilterILC
 from ...laws.serial import SerialPredictiveILC
 from ...laws.warm_start import PredictiveWarmStartILC
 from ...models import DiscreteModel, zoh
-from ...simulate import simulate_trials
+from ...signals import filtered_square, piecewise_linear
 
 __all__ = [
     "DT",
@@ -50,7 +50,7 @@ __all__ = [
     "design",
     "run",
     "DESIGNS",
-    "case",
+    "experiment",
     "comparison_laws",
     "beyond_laws",
 ]
@@ -88,9 +88,7 @@ def model_transfer_function():
 
 def reference(dt=DT, duration=DURATION):
     """Ramp-and-constant reference, shape ``(n_samples, 1)``."""
-    times = np.arange(int(round(duration / dt))) * dt
-    knots_t, knots_r = zip(*REFERENCE_KNOTS)
-    return np.interp(times, knots_t, knots_r)[:, None]
+    return piecewise_linear(dt, duration, REFERENCE_KNOTS)
 
 
 def disturbance(seed=0, dt=DT, duration=DURATION):
@@ -101,17 +99,8 @@ def disturbance(seed=0, dt=DT, duration=DURATION):
     seed : int
         Seed of the white noise (the paper reports seeds 0 and 6).
     """
-    n_samples = int(round(duration / dt))
-    times = np.arange(n_samples) * dt
-    square = SQUARE_AMPLITUDE * np.sign(np.sin(2.0 * np.pi * times / SQUARE_PERIOD) + 1e-12)
-    pole = np.exp(-dt / FILTER_TIME_CONSTANT)
-    filtered = np.empty(n_samples)
-    state = 0.0
-    for p in range(n_samples):
-        filtered[p] = state
-        state = pole * state + (1.0 - pole) * square[p]
-    noise = np.random.default_rng(seed).normal(0.0, np.sqrt(NOISE_VARIANCE), n_samples)
-    return (filtered + noise)[:, None]
+    return filtered_square(dt, duration, SQUARE_AMPLITUDE, SQUARE_PERIOD, FILTER_TIME_CONSTANT, NOISE_VARIANCE,
+                           noise="after", seed=seed)
 
 
 @dataclass(frozen=True)
@@ -148,7 +137,8 @@ def design(study, integrators, **overrides):
 
     Parameters
     ----------
-    study : ChemicalStudy
+    study : ChemicalStudy or Experiment
+        Anything with the design ``model``.
     integrators : int
         1 or 2 in the paper.
     **overrides
@@ -157,6 +147,35 @@ def design(study, integrators, **overrides):
     """
     parameters = {**DESIGN_PARAMETERS, **overrides}
     return PredictiveILC(study.model, InternalModel(integrators=integrators), **parameters)
+
+
+def experiment(laws="paper", n_trials=6, seeds=(0,), **overrides):
+    """The study as a :class:`pilc.Experiment`: the disturbance's noise is drawn from each seed.
+
+    Parameters
+    ----------
+    laws : {"paper", "compare"}
+        The paper's two designs (:data:`DESIGNS`), or every law of the
+        comparison (:func:`comparison_laws`).
+    n_trials : int
+    seeds : sequence of int
+        Seeds of the disturbance noise (the paper reports 0 and 6).
+    **overrides
+        Passed to :func:`design` for the paper's designs (e.g. ``previous_trial``).
+    """
+    study = build(0)
+    if laws == "paper":
+        named = {label: (lambda ex, i=integrators: design(ex, i, **overrides)) for label, integrators in DESIGNS}
+    elif laws == "compare":
+        named = {label: (lambda ex, label=label: comparison_laws_for(ex)[label]) for label in COMPARISON_LABELS}
+    else:
+        raise ValueError(f"laws must be 'paper' or 'compare', got {laws!r}")
+    return Experiment(
+        "chemical", study.model, study.plant, study.reference, named, n_trials=n_trials, seeds=tuple(seeds),
+        input_disturbance=disturbance, description="Sec. 5: chemical process, disturbance on the input",
+        settings={"study": "chemical", "disturbance": "input", **{k: v for k, v in overrides.items()
+                                                                 if isinstance(v, (str, int, float))}},
+    )
 
 
 def run(n_trials=6, seed=0, **overrides):
@@ -170,20 +189,8 @@ def run(n_trials=6, seed=0, **overrides):
     **overrides
         Passed to :func:`design`.
     """
-    study = build(seed)
-    results = {}
-    for label, integrators in DESIGNS:
-        law = design(study, integrators, **overrides)
-        results[label] = simulate_trials(
-            study.plant, law, study.reference, n_trials, input_disturbance=study.disturbance, label=label
-        )
-    return results
-
-
-def case(seed=0):
-    """The study as a :class:`pilc.compare.Case` (disturbance noise from ``seed``)."""
-    study = build(seed)
-    return Case("chemical", study.plant, study.reference, input_disturbance=study.disturbance)
+    result = run_experiment(experiment("paper", n_trials, (seed,), **overrides))
+    return {label: runs[0] for label, runs in result.runs.items()}
 
 
 CLASSIC_TUNING = dict(
@@ -205,9 +212,20 @@ plant; ``tests/test_compare.py`` checks these statements.
 """
 
 
+COMPARISON_LABELS = (
+    "predictive_double_integrator", "predictive_single_integrator", "norm_optimal_R1", "norm_optimal_R001",
+    "phase_lead", "q_filter", "predictive_warm_start", "predictive_serial",
+)
+"""Labels of :func:`comparison_laws`, in order."""
+
+
 def comparison_laws(seed=0):
     """Every law of the comparison, freshly built: ``{label: law}``."""
-    study = build(seed)
+    return comparison_laws_for(build(seed))
+
+
+def comparison_laws_for(study):
+    """Every law of the comparison on ``study`` (anything with the design ``model``): ``{label: law}``."""
     laws = {f"predictive_{label}": design(study, integrators) for label, integrators in DESIGNS}
     for label in ("norm_optimal_R1", "norm_optimal_R001"):
         laws[label] = NormOptimalILC(study.model, **CLASSIC_TUNING[label])

@@ -42,7 +42,8 @@ import numpy as np
 from ...analysis import convergence_report, trial_operator
 from ...design.internal_model import InternalModel
 from ...design.observer import KalmanObserver
-from ...errors import DivergenceError, PoleRadiusWarning
+from ...errors import PoleRadiusWarning
+from ...experiment import Experiment, run_experiment
 from ...laws.norm_optimal import NormOptimalILC
 from ...laws.phase_lead import PhaseLeadILC
 from ...laws.predictive import PredictiveILC
@@ -52,7 +53,6 @@ from ...plants import PerturbedPlant
 from ...realisation import from_transfer_matrix
 from .arm import paper_pick_and_place
 from .data import robot_transfer_matrix
-from ...simulate import simulate_trials
 
 __all__ = [
     "DT",
@@ -74,6 +74,8 @@ __all__ = [
     "design",
     "run",
     "RobotRun",
+    "experiment",
+    "paper_laws",
     "phase_lead_sweep",
     "harmonics_table",
     "pole_radius_table",
@@ -242,17 +244,71 @@ class RobotRun:
         return None if self.result is None else self.result.E
 
 
-def _simulate(study, law, n_trials, seed, label):
-    return simulate_trials(
-        study.plant, law, study.reference, n_trials, noise_std=study.noise_std, seed=seed, label=label
-    )
+def _quiet_design(study, harmonics=HARMONICS, **overrides):
+    with warnings.catch_warnings():
+        # Table 1 misses lambda = 0.7 with harmonics embedded; the radius is reported instead.
+        warnings.simplefilter("ignore", PoleRadiusWarning)
+        return design(study, harmonics, **overrides)
 
 
-def _named_run(study, law, n_trials, seed, label, pole_radius, parameters):
-    try:
-        return RobotRun(label, _simulate(study, law, n_trials, seed, label), pole_radius, parameters)
-    except DivergenceError as exc:
-        return RobotRun(label, None, pole_radius, parameters, diverged=str(exc))
+def _phase_lead(gain, lead=PHASE_LEAD_LEAD):
+    return lambda experiment: PhaseLeadILC([gain, gain], lead=lead, first_input="reference")
+
+
+def paper_laws(study, harmonics=HARMONICS, phase_lead_gain=0.5):
+    """The runs of Sec. 6 as experiment laws: ``{label: factory}`` in :func:`run`'s order.
+
+    Parameters
+    ----------
+    study : RobotStudy
+    harmonics : int
+        Harmonics in D(z).
+    phase_lead_gain : float
+        Gain of the ``phase_lead_best`` run.
+    """
+    laws = {label: (lambda ex, o=overrides: _quiet_design(study, harmonics, **o))
+            for label, overrides in PREDICTIVE_RUNS.items()}
+    for label, weight in NORM_OPTIMAL_RUNS.items():
+        laws[label] = lambda ex, w=weight: NormOptimalILC(study.model, Q=w, R=1.0, first_input="reference")
+    laws["phase_lead_best"] = _phase_lead(phase_lead_gain)
+    for label in ("predictive_warm_start", "predictive_serial"):
+        laws[label] = lambda ex, label=label: beyond_laws(study, harmonics)[label]
+    return laws
+
+
+def experiment(study=None, laws=None, n_trials=5, seeds=(0,), harmonics=HARMONICS, phase_lead_gain=0.5):
+    """The robot study as a :class:`pilc.Experiment`.
+
+    Parameters
+    ----------
+    study : RobotStudy, optional
+        Default :func:`build` (the default mismatch).
+    laws : dict, optional
+        ``label -> factory`` (default :func:`paper_laws`).
+    n_trials : int
+    seeds : sequence of int
+        Seeds of the measurement noise.
+    harmonics : int
+        Harmonics in D(z) of the predictive designs.
+    phase_lead_gain : float
+        Gain of the ``phase_lead_best`` run.
+    """
+    study = build() if study is None else study
+    laws = paper_laws(study, harmonics, phase_lead_gain) if laws is None else laws
+    plant = study.plant
+    settings = {
+        "study": "robot", "gain_error": plant.gain_error.tolist(), "delay": plant.delay,
+        "quantisation": plant.quantisation, "noise_std": study.noise_std, "harmonics": harmonics,
+    }
+    return Experiment("robot", study.model, plant, study.reference, laws, n_trials=n_trials, seeds=tuple(seeds),
+                      noise_std=study.noise_std, description="Sec. 6: two-joint robot, simulated",
+                      settings=settings)
+
+
+def _robot_run(label, result, pole_radius, parameters):
+    if result.diverged is not None:
+        return RobotRun(label, None, pole_radius, parameters, diverged=result.diverged)
+    return RobotRun(label, result, pole_radius, parameters)
 
 
 def phase_lead_sweep(study, n_trials=5, seed=0, gains=PHASE_LEAD_GAINS, lead=PHASE_LEAD_LEAD):
@@ -262,19 +318,18 @@ def phase_lead_sweep(study, n_trials=5, seed=0, gains=PHASE_LEAD_GAINS, lead=PHA
     diverged), ``diverged`` and the spectral radius of the lifted
     trial-to-trial operator on the plant (when the plant is linear).
     """
-    rows = []
+    laws = {f"phase_lead_{gain:g}": _phase_lead(gain, lead) for gain in gains}
+    result = run_experiment(experiment(study, laws, n_trials, (seed,)))
     linear = study.plant.as_linear() if study.plant.quantisation == 0 else None
-    for gain in gains:
-        law = PhaseLeadILC([gain, gain], lead=lead, first_input="reference")
-        try:
-            E = _simulate(study, law, n_trials, seed, f"phase_lead_{gain:g}").E
-            diverged = False
-        except DivergenceError:
-            E, diverged = None, True
+    rows = []
+    for gain, label in zip(gains, laws):
+        run = result.runs[label][0]
         radius = None
         if linear is not None:
+            law = PhaseLeadILC([gain, gain], lead=lead, first_input="reference")
             radius = convergence_report(trial_operator(law, linear, study.reference.shape[0])).spectral_radius
-        rows.append({"gain": float(gain), "E": None if E is None else [float(e) for e in E], "diverged": diverged, "spectral_radius": radius})
+        E = None if run.diverged else [float(e) for e in run.E]
+        rows.append({"gain": float(gain), "E": E, "diverged": run.diverged is not None, "spectral_radius": radius})
     return rows
 
 
@@ -293,25 +348,25 @@ def run(n_trials=5, seed=0, study=None, harmonics=HARMONICS):
         The phase-lead sweep (:func:`phase_lead_sweep`).
     """
     study = build() if study is None else study
-    runs = []
-    for label, overrides in PREDICTIVE_RUNS.items():
-        with warnings.catch_warnings():
-            # Table 1 misses lambda = 0.7 with harmonics embedded; the radius is reported instead.
-            warnings.simplefilter("ignore", PoleRadiusWarning)
-            law = design(study, harmonics, **overrides)
-        runs.append(
-            _named_run(study, law, n_trials, seed, label, float(law.achieved_pole_radius), {**TABLE1, **overrides})
-        )
-    for label, weight in NORM_OPTIMAL_RUNS.items():
-        law = NormOptimalILC(study.model, Q=weight, R=1.0, first_input="reference")
-        runs.append(_named_run(study, law, n_trials, seed, label, None, {"Q": weight, "R": 1.0}))
     sweep = phase_lead_sweep(study, n_trials, seed)
     finished = [row for row in sweep if row["E"] is not None]
     best_gain = min(finished, key=lambda row: min(row["E"]))["gain"] if finished else min(PHASE_LEAD_GAINS)
-    law = PhaseLeadILC([best_gain] * 2, lead=PHASE_LEAD_LEAD, first_input="reference")
-    runs.append(_named_run(study, law, n_trials, seed, "phase_lead_best", None, {"gain": best_gain, "lead": PHASE_LEAD_LEAD}))
-    for label, law in beyond_laws(study, harmonics).items():
-        runs.append(_named_run(study, law, n_trials, seed, label, float(law.feedback.achieved_pole_radius), {}))
+    result = run_experiment(experiment(study, None, n_trials, (seed,), harmonics, best_gain))
+    runs = []
+    for label in result.labels:
+        trial_result = result.runs[label][0]
+        law = trial_result.metadata["law"]
+        feedback = law.get("feedback", law)
+        radius = feedback.get("achieved_pole_radius")
+        if label in PREDICTIVE_RUNS:
+            parameters = {**TABLE1, **PREDICTIVE_RUNS[label]}
+        elif label in NORM_OPTIMAL_RUNS:
+            parameters = {"Q": NORM_OPTIMAL_RUNS[label], "R": 1.0}
+        elif label == "phase_lead_best":
+            parameters = {"gain": best_gain, "lead": PHASE_LEAD_LEAD}
+        else:
+            parameters = {}
+        runs.append(_robot_run(label, trial_result, radius, parameters))
     return runs, sweep
 
 
@@ -322,9 +377,7 @@ def beyond_laws(study, harmonics=HARMONICS):
     :data:`BEYOND_TUNING` and :data:`WARM_START`; ``predictive_serial``:
     :class:`pilc.SerialPredictiveILC` with :data:`BEYOND_TUNING`.
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PoleRadiusWarning)
-        feedback = design(study, harmonics)
+    feedback = _quiet_design(study, harmonics)
     return {
         "predictive_warm_start": PredictiveWarmStartILC(feedback, **BEYOND_TUNING, **WARM_START),
         "predictive_serial": SerialPredictiveILC(feedback, **BEYOND_TUNING),
@@ -345,13 +398,16 @@ def harmonics_table(study=None, harmonics=(0, 1, 2, 3, 4), n_trials=5, seed=0):
     for l in harmonics:
         row = {"harmonics": l, "energy_fraction": harmonic_energy_fraction(study.reference[:-1], l)}
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", PoleRadiusWarning)
-                law = design(study, l)
-            E = _simulate(study, law, n_trials, seed, f"l={l}").E
-            row.update(E_first=float(E[0]), E_last=float(E[-1]), pole_radius=float(law.achieved_pole_radius))
-        except (NotStabilisableError, DivergenceError) as exc:
+            law = _quiet_design(study, l)
+        except NotStabilisableError as exc:
             row.update(error=str(exc))
+            rows.append(row)
+            continue
+        run = run_experiment(experiment(study, {f"l={l}": law}, n_trials, (seed,))).runs[f"l={l}"][0]
+        if run.diverged:
+            row.update(error=run.diverged)
+        else:
+            row.update(E_first=float(run.E[0]), E_last=float(run.E[-1]), pole_radius=float(law.achieved_pole_radius))
         rows.append(row)
     return rows
 
@@ -362,22 +418,20 @@ def pole_radius_table(study=None, Ns=(8, 10, 12, 14, 16), Nps=(100, 400), harmon
     table = {}
     for N in Ns:
         for Np in Nps:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", PoleRadiusWarning)
-                table[(N, Np)] = float(design(study, harmonics, N=N, Np=Np).achieved_pole_radius)
+            table[(N, Np)] = float(_quiet_design(study, harmonics, N=N, Np=Np).achieved_pole_radius)
     return table
 
 
 def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NOISE_STD), n_trials=5, seed=0):
-    """E_1 and E_last of every run over a grid of plant mismatch (docs/reproduction.md).
+    """Every run over a grid of plant mismatch (docs/reproduction.md).
 
     ``gain_errors`` are applied as ``(+g, -g)`` to the two joints.
 
     Returns
     -------
     list of dict
-        ``gain_error``, ``delay``, ``noise_std`` and ``runs``: label ->
-        ``(E_1, E_last)`` or ``None`` when the run diverged.
+        ``gain_error``, ``delay``, ``noise`` (bool), ``noise_std`` and
+        ``runs``: ``[{"label", "E": [...] or None, "diverged": None or str}]``.
     """
     rows = []
     for gain in gain_errors:
@@ -385,6 +439,8 @@ def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NO
             for noise_std in noise:
                 study = build(gain_error=(gain, -gain), delay=delay, noise_std=noise_std)
                 runs, _ = run(n_trials, seed, study)
-                summary = {r.label: None if r.E is None else (float(r.E[0]), float(r.E[-1])) for r in runs}
-                rows.append({"gain_error": gain, "delay": delay, "noise_std": noise_std, "runs": summary})
+                summary = [{"label": r.label, "E": None if r.E is None else [float(e) for e in r.E],
+                            "diverged": r.diverged} for r in runs]
+                rows.append({"gain_error": gain, "delay": delay, "noise": bool(noise_std > 0),
+                             "noise_std": noise_std, "runs": summary})
     return rows

@@ -1,4 +1,4 @@
-"""pilc.compare and ``pilc compare chemical``: the classic laws against predictive ILC (paper Sec. 5-6).
+"""The experiment harness and ``pilc compare``: every law on equal terms (paper Sec. 5-6).
 
 Equal terms: every law sees the same plant, reference, disturbance and noise
 realisation per seed. The classic tuning of the chemical study
@@ -11,11 +11,13 @@ import json
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import scipy.signal
 
-from pilc import NormOptimalILC, PhaseLeadILC, QFilterILC, simulate_trials
+import pilc
+from pilc import Experiment, LawSpec, NormOptimalILC, PhaseLeadILC, QFilterILC, run_experiment, simulate_trials
 from pilc.cli import main
-from pilc.compare import Case, Comparison, compare
+from pilc.experiment import ExperimentResult
 from pilc.studies import chemical
 
 PLANT = (np.array([[0.5]]), np.array([[1.0]]), np.array([[1.0]]), 1.0)
@@ -26,8 +28,9 @@ DISTURBANCE = 0.05 * np.cos(0.3 * np.arange(N))[:, None]
 NOISE = 0.01
 
 
-def _case(seed=0):
-    return Case("small", PLANT, REFERENCE, input_disturbance=DISTURBANCE, noise_std=NOISE)
+def _experiment(laws, n_trials=4, seeds=(0,)):
+    return Experiment("small", MODEL, PLANT, REFERENCE, laws, n_trials=n_trials, seeds=seeds,
+                      input_disturbance=DISTURBANCE, noise_std=NOISE)
 
 
 def _direct(law, seed, n_trials=4):
@@ -40,68 +43,113 @@ def test_identical_laws_see_identical_conditions():
     """Two identical laws give bit-identical E; each equals a direct simulate_trials run with that seed."""
     laws = {
         "a": PhaseLeadILC(0.5, lead=1),
-        "b": PhaseLeadILC(0.5, lead=1),
-        "no": NormOptimalILC(MODEL, 1.0, 0.1),
+        "b": lambda experiment: PhaseLeadILC(0.5, lead=1),
+        "no": LawSpec("norm_optimal", {"Q": 1.0, "R": 0.1}),
     }
-    result = compare(_case(), laws, 4, seeds=(3,))
-    assert result.case == "small" and result.labels == ["a", "b", "no"]
+    result = run_experiment(_experiment(laws, seeds=(3,)))
+    assert result.name == "small" and result.labels == ["a", "b", "no"]
     np.testing.assert_array_equal(result.E("a"), result.E("b"))
     np.testing.assert_array_equal(result.E("a"), _direct(PhaseLeadILC(0.5, lead=1), 3))
     np.testing.assert_array_equal(result.E("no"), _direct(NormOptimalILC(MODEL, 1.0, 0.1), 3))
     assert not np.array_equal(result.E("a"), result.E("no"))
 
 
-def test_factory_and_callable_case_and_seed_average():
-    """A law factory gives the instance's result; several seeds are averaged (noise differs per seed)."""
+def test_seeded_factories_and_seed_average():
+    """A (experiment, seed) factory sees each seed; several seeds are averaged (the noise differs per seed)."""
     seen = []
 
-    def factory(seed):
+    def factory(experiment, seed):
         seen.append(seed)
         return PhaseLeadILC(0.5, lead=1)
 
-    result = compare(_case, {"inst": PhaseLeadILC(0.5, lead=1), "fact": factory}, 4, seeds=(0, 1))
+    result = run_experiment(_experiment({"inst": PhaseLeadILC(0.5, lead=1), "fact": factory}, seeds=(0, 1)))
     assert seen == [0, 1]
     np.testing.assert_array_equal(result.E("inst"), result.E("fact"))
     E0, E1 = _direct(PhaseLeadILC(0.5, lead=1), 0), _direct(PhaseLeadILC(0.5, lead=1), 1)
     assert not np.array_equal(E0, E1)
     np.testing.assert_allclose(result.E("fact"), 0.5 * (E0 + E1), rtol=1e-14)
     assert result.seeds == (0, 1) and len(result.runs["fact"]) == 2
+    np.testing.assert_array_equal(result.E_per_seed("fact"), np.array([E0, E1]))
 
 
-def test_table_contains_every_label():
-    result = compare(_case(), {"first_law": PhaseLeadILC(0.5, lead=1), "second": NormOptimalILC(MODEL)}, 3)
+def test_a_seeded_disturbance_is_drawn_for_each_seed():
+    drawn = []
+
+    def disturbance(seed):
+        drawn.append(seed)
+        return np.random.default_rng(seed).normal(0.0, 0.05, (N, 1))
+
+    experiment = Experiment("seeded", MODEL, PLANT, REFERENCE, {"p": PhaseLeadILC(0.5, lead=1)}, n_trials=2,
+                            seeds=(4, 5), input_disturbance=disturbance)
+    result = run_experiment(experiment)
+    assert drawn == [4, 5]
+    direct = simulate_trials(PLANT, PhaseLeadILC(0.5, lead=1), REFERENCE, 2, input_disturbance=disturbance(5), seed=5)
+    np.testing.assert_array_equal(result.runs["p"][1].E, direct.E)
+
+
+def test_table_contains_every_label_and_fits_in_100_columns():
+    result = run_experiment(_experiment({"first_law": PhaseLeadILC(0.5, lead=1),
+                                         "second": LawSpec("norm_optimal")}, n_trials=3))
     table = result.table()
     assert "first_law" in table and "second" in table
     assert len([line for line in table.splitlines() if line.split()[:1] in (["1"], ["2"], ["3"])]) == 3
+    assert max(len(line) for line in table.splitlines()) <= 100
 
 
 def _fake(E_by_label):
-    runs = {label: [SimpleNamespace(E=np.asarray(E, dtype=float))] for label, E in E_by_label.items()}
-    return Comparison("fake", runs, (0,))
+    runs = {label: [SimpleNamespace(E=np.asarray(E, dtype=float), inputs=np.zeros((1, 2, 1)))]
+            for label, E in E_by_label.items()}
+    experiment = SimpleNamespace(name="fake", seeds=(0,), n_trials=len(next(iter(E_by_label.values()))))
+    return ExperimentResult(experiment, runs, dict.fromkeys(runs, 0.0))
 
 
-def test_trials_to_within_and_best_at():
-    result = _fake({"x": [10.0, 5.0, 1.015, 1.0, 1.5], "y": [8.0, 6.0, 0.5, 2.0, 3.0]})
+def test_trials_to_within_and_best_at_with_ties():
+    result = _fake({"x": [10.0, 5.0, 1.015, 1.0, 1.5], "y": [8.0, 6.0, 0.5, 2.0, 3.0], "z": [8.0, 7.0, 9.0, 9.0, 9.0]})
     assert result.trials_to_within("x") == 3  # 1.015 <= 1.02 * 1.0
     assert result.trials_to_within("x", fraction=0.01) == 4
     assert result.trials_to_within("y") == 3
-    assert result.best_at(1) == "y"
-    assert result.best_at(2) == "x"
-    assert result.best_at(3) == "y"
-    assert result.best_at(4) == "x"
+    assert result.best_at(1) == ["y", "z"]  # a tie is a tie
+    assert result.best_at(2) == ["x"]
+    assert result.best_at(3) == ["y"]
+    assert result.best_at(4) == ["x"]
 
 
 def test_to_dict_schema():
-    result = compare(_case(), {"p": PhaseLeadILC(0.5, lead=1), "n": NormOptimalILC(MODEL)}, 3)
+    result = run_experiment(_experiment({"p": PhaseLeadILC(0.5, lead=1), "n": LawSpec("norm_optimal")}, n_trials=3))
     d = result.to_dict()
-    assert set(d) == {"case", "laws"} and d["case"] == "small"
+    assert {"case", "laws", "seeds"} <= set(d) and d["case"] == "small"
     assert [law["label"] for law in d["laws"]] == ["p", "n"]
     for law in d["laws"]:
-        assert set(law) == {"label", "E"}
-        assert isinstance(law["label"], str)
+        assert {"label", "E", "law", "diverged"} <= set(law)
         assert len(law["E"]) == 3 and all(type(e) is float for e in law["E"])
         assert law["E"] == list(result.E(law["label"]))
+        assert law["diverged"] == [None]
+    assert d["laws"][1]["law"]["law"] == "NormOptimalILC"
     assert json.loads(result.to_json()) == d
+
+
+def test_a_diverging_law_is_flagged_and_the_others_run():
+    result = run_experiment(_experiment({"wild": PhaseLeadILC(40.0, lead=0), "calm": PhaseLeadILC(0.5, lead=1)},
+                                        n_trials=12))
+    assert result.diverged("wild")[0] is not None and result.diverged("calm") == [None]
+    assert np.isnan(result.E("wild")[-1]) and np.all(np.isfinite(result.E("calm")))
+    assert result.to_dict()["laws"][0]["E"][-1] is None
+
+
+def test_experiment_results_save_every_run(tmp_path):
+    result = run_experiment(_experiment({"p": PhaseLeadILC(0.5, lead=1)}, n_trials=2, seeds=(0, 1)))
+    paths = result.save(tmp_path)
+    assert sorted(path.name for path in paths) == ["p_seed0.npz", "p_seed1.npz", "summary.json"]
+    np.testing.assert_array_equal(pilc.load(tmp_path / "p_seed1.npz").E, result.runs["p"][1].E)
+
+
+def test_bad_experiments_are_refused():
+    with pytest.raises(pilc.PilcTypeError, match=r"^laws must be a non-empty dict"):
+        _experiment({})
+    with pytest.raises(pilc.PilcValueError, match=r"^unknown law label"):
+        run_experiment(_experiment({"p": PhaseLeadILC(0.5)}), laws=["q"])
+    with pytest.raises(pilc.PilcValueError, match=r"^law kind must be one of"):
+        run_experiment(_experiment({"x": LawSpec("fuzzy")}))
 
 
 def test_cli_compare_chemical_json(capsys):
@@ -110,13 +158,17 @@ def test_cli_compare_chemical_json(capsys):
     payload = json.loads(out)  # fails on any extra text
     assert payload["case"] == "chemical"
     labels = [law["label"] for law in payload["laws"]]
-    assert sorted(labels) == sorted([
-        "predictive_double_integrator", "predictive_single_integrator",
-        "norm_optimal_R1", "norm_optimal_R001", "phase_lead", "q_filter",
-        "predictive_warm_start", "predictive_serial",
-    ])
+    assert labels == list(chemical.COMPARISON_LABELS)
     for law in payload["laws"]:
         assert len(law["E"]) == 3 and np.all(np.isfinite(law["E"]))
+
+
+def test_cli_compare_robot_json(capsys):
+    assert main(["compare", "robot", "--trials", "2", "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["case"] == "robot"
+    labels = [law["label"] for law in payload["laws"]]
+    assert "predictive" in labels and "norm_optimal_Q100" in labels and "predictive_warm_start" in labels
 
 
 # ------------------------------------------------ CLASSIC_TUNING docstring claims
