@@ -1,13 +1,19 @@
-"""Docstrings: every public name has a numpydoc docstring, and the examples run."""
+"""Docstrings: every public name has a numpydoc docstring, and the examples run; so does the tutorial."""
 
 import doctest
 import importlib
 import inspect
 import pkgutil
+import re
+from pathlib import Path
 
+import matplotlib
 import pytest
 
 import pilc
+
+matplotlib.use("Agg")
+ROOT = Path(__file__).resolve().parents[1]
 
 MODULES = [
     importlib.import_module(info.name)
@@ -50,3 +56,19 @@ def test_public_functions_document_parameters():
 
 def issubclass_safe(obj, cls):
     return inspect.isclass(obj) and issubclass(obj, cls)
+
+
+def test_the_tutorial_runs_as_written(monkeypatch):
+    """docs/tutorial.md: every code block, in order, in one namespace, from the repository's root."""
+    monkeypatch.chdir(ROOT)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "tutorial.md").read_text(), flags=re.S)
+    assert len(blocks) >= 8
+    namespace = {}
+    for number, block in enumerate(blocks, start=1):
+        exec(compile(block, f"docs/tutorial.md block {number}", "exec"), namespace)
+    result = namespace["result"]
+    uncontrolled = float((namespace["reference"] ** 2).sum())
+    for label in ("predictive", "norm_optimal"):
+        assert result.E(label)[-1] <= uncontrolled / 100
+    assert result.E("norm_optimal")[4] < result.E("predictive")[4] < result.E("norm_optimal")[3]
+    assert namespace["law"].trials_completed == 1

@@ -44,6 +44,7 @@ from .laws import (
     TrialInputILC,
 )
 from .experiment import Experiment, LawSpec, run_experiment
+from .experiment_file import load_experiment
 from .io import load
 from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
@@ -92,6 +93,7 @@ __all__ = [
     "Experiment",
     "LawSpec",
     "run_experiment",
+    "load_experiment",
     "LinearPlant",
     "PerturbedPlant",
     "Plant",
