@@ -80,9 +80,9 @@ def as_discrete_model(model, name="model", dt=None):
 
     Parameters
     ----------
-    model : control.StateSpace, control.TransferFunction, DiscreteModel or tuple
+    model : control.StateSpace, control.TransferFunction, DiscreteModel, tuple or list
         A discrete-time LTI system with zero feedthrough, or ``(A, B, C)``
-        or ``(A, B, C, dt)`` arrays.
+        or ``(A, B, C, dt)`` arrays (a list of them is read the same way).
     name : str
         Parameter name used in error messages.
     dt : float, optional
@@ -101,6 +101,8 @@ def as_discrete_model(model, name="model", dt=None):
     """
     if isinstance(model, DiscreteModel):
         return model
+    if isinstance(model, list) and len(model) in (3, 4) and all(np.ndim(item) == 2 for item in model[:3]):
+        model = tuple(model)
     if isinstance(model, tuple):
         if len(model) not in (3, 4):
             raise PilcTypeError(f"{name} as a tuple must be (A, B, C) or (A, B, C, dt), got {len(model)} items")

@@ -22,6 +22,16 @@ condition number near 1e13. :func:`from_transfer_matrix` instead
 5. discretises the full and the reduced models with a zero-order hold.
 
 All entries must be asymptotically stable and strictly proper.
+
+Why pilc balances by itself rather than with slycot (``control.hsvd``,
+``control.balred``): the truncation alone is the same (without the DC match
+the reduced models agree with ``control.balred`` to 1e-10 in frequency
+response, ``tests/test_realisation.py``), but deciding the minimal order needs
+the smallest Hankel singular values, and slycot's lose accuracy: on the robot
+model (39) they agree with pilc's to 1e-14 at the top, 2e-3 relative at the
+36th and are complex at the 40th, so the minimal-order count would be 43
+instead of 44. pilc's square-root balancing of well-scaled per-entry
+realisations keeps all 44 real and decreasing (``tests/test_realisation.py``).
 """
 
 from dataclasses import dataclass
