@@ -58,7 +58,7 @@ _DIAGONAL_COST = 12
 _MIN_BLOCK = 6
 """Blocks with fewer entries are stored as single entries."""
 
-_GAP = 8
+_GAP = 4
 """Zeros inside a row run that are stored rather than splitting the run."""
 
 

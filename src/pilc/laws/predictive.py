@@ -293,17 +293,25 @@ class PredictiveILC(LinearILCLaw):
             u(p)      = u^s(p) - sum_{j>=1} d_j u(p - j)
             x^s(p+1)  = A_m x^s + B_m u^s + K_ob (D(q^-1) y(p) - C_m x^s).
 
-        Realised with the controller state ``z = [xi; y(p-1..p-gamma);
-        r(p-1..p-gamma+1); u(p-1..p-gamma)]`` (past samples, most recent
-        first) where ``xi`` is ``x^s`` in modal coordinates of
-        ``F = A_m - K_ob C_m - B_m K_x`` (``x^s = V xi``,
-        :func:`pilc.models.modal_form`; ``V = I`` when that is not well
-        conditioned): the delay lines are copies and ``F`` is block-diagonal,
-        so every matrix is sparse. ``u(p)`` enters its delay line through
-        ``B_u``.
+        Realised so that every matrix is sparse (the engine's cost follows
+        its nonzeros), with the controller state
+        ``z = [xi; s_1..s_gamma; t_1..t_(gamma-1); e_1..e_(gamma-1); q_1..q_gamma]``:
 
-        Recorded signals: the state (7) with ``xi`` in place of ``x^s``, and
-        ``u^s``, from which :meth:`_learn` forms the coefficients (20).
+        * ``xi``: ``x^s`` in modal coordinates of ``F = A_m - K_ob C_m - B_m K_x``
+          (``x^s = V xi``, :func:`pilc.models.modal_form`; ``V = I`` when that
+          is not well conditioned), so ``F`` becomes block-diagonal;
+        * ``s``: the filter ``D(q^-1) y = y + s_1`` in transposed direct form,
+          ``s_j(p+1) = d_j y(p) + s_(j+1)(p)``;
+        * ``t``: ``sum_{j>=1} K_ej e(p - j) = t_1`` in transposed form,
+          ``t_j(p+1) = K_ej e(p) + t_(j+1)(p)``;
+        * ``e_j = e(p - j)``: the past errors of (7), kept for the record;
+        * ``q``: ``-sum_{j>=1} d_j u(p - j) = q_1`` in transposed form, fed by
+          the controller's own output through ``B_u``.
+
+        Each chain is stored stage by stage, so its shifts lie on one
+        diagonal. Recorded signals: the state (7) with ``xi`` in place of
+        ``x^s``, and ``u^s``, from which :meth:`_learn` forms the coefficients
+        (20).
         """
         aug = self.augmented
         n1, gamma, m_y, m_u = aug.n1, aug.gamma, aug.m_y, aug.m_u
@@ -318,73 +326,65 @@ class PredictiveILC(LinearILCLaw):
         V_inv = np.linalg.inv(V)
         self._modal_basis = V
 
-        y0, r0 = n1, n1 + gamma * m_y
-        u0 = r0 + (gamma - 1) * m_y
-        n_c = u0 + gamma * m_u
+        starts = np.cumsum([n1, gamma * m_y, (gamma - 1) * m_u, (gamma - 1) * m_y, gamma * m_u])
+        s0, t0, e0, q0, n_c = (int(v) for v in starts)
 
-        def past_y(j):
-            return slice(y0 + (j - 1) * m_y, y0 + j * m_y)
-
-        def past_r(j):
-            return slice(r0 + (j - 1) * m_y, r0 + j * m_y)
-
-        def past_u(j):
-            return slice(u0 + (j - 1) * m_u, u0 + j * m_u)
+        def stage(start, width, j):
+            return slice(start + (j - 1) * width, start + j * width)
 
         y_cols, r_cols, f_cols = slice(0, m_y), slice(m_y, 2 * m_y), slice(2 * m_y, 2 * m_y + m_u)
         n_v = 2 * m_y + m_u
         xi = slice(0, n1)
-        # u^s = C_us z + D_us v
-        C_us = np.zeros((m_u, n_c))
-        D_us = np.zeros((m_u, n_v))
-        C_us[:, xi] = -K_x @ V
-        for j in range(1, gamma):
-            C_us[:, past_y(j)] = -K_e[j]
-            C_us[:, past_r(j)] = K_e[j]
-        D_us[:, y_cols] = -K_e[0]
-        D_us[:, r_cols] = K_e[0]
-        D_us[:, f_cols] = np.eye(m_u)
-        # u = u^s - sum_j d_j u(p - j)
-        C = C_us.copy()
-        for j in range(1, gamma + 1):
-            C[:, past_u(j)] = -d[j] * np.eye(m_u)
-        D = D_us
+        eye_y, eye_u = np.eye(m_y), np.eye(m_u)
         A = np.zeros((n_c, n_c))
         B = np.zeros((n_c, n_v))
         B_u = np.zeros((n_c, m_u))
-        # xi' = V^-1 ((A_m - K_ob C_m) x^s + B_m u^s + K_ob D(q^-1) y) = F_xi xi + V^-1 (B_m (u^s + K_x x^s) + K_ob y^s)
-        observer_input = V_inv @ B_m
-        A[xi] = observer_input @ C_us
-        A[xi, xi] = F_xi
-        B[xi] = observer_input @ D_us
-        B[xi, y_cols] += V_inv @ K_ob
-        for j in range(1, gamma + 1):
-            A[xi, past_y(j)] += d[j] * (V_inv @ K_ob)
-        # Delay lines.
-        eye_y, eye_u = np.eye(m_y), np.eye(m_u)
-        B[past_y(1), y_cols] = eye_y
+        # u^s = f - K_x V xi - K_e0 (y - r) - t_1;  u = u^s + q_1
+        C_us = np.zeros((m_u, n_c))
+        D_us = np.zeros((m_u, n_v))
+        C_us[:, xi] = -K_x @ V
         if gamma > 1:
-            B[past_r(1), r_cols] = eye_y
-        B_u[past_u(1)] = eye_u
-        for j in range(2, gamma + 1):
-            A[past_y(j), past_y(j - 1)] = eye_y
-            A[past_u(j), past_u(j - 1)] = eye_u
+            C_us[:, stage(t0, m_u, 1)] = -eye_u
+        D_us[:, y_cols] = -K_e[0]
+        D_us[:, r_cols] = K_e[0]
+        D_us[:, f_cols] = eye_u
+        C = C_us.copy()
+        C[:, stage(q0, m_u, 1)] = eye_u
+        # xi' = F_xi xi + V^-1 (-B_m t_1 + K_ob s_1 + (K_ob - B_m K_e0) y + B_m K_e0 r + B_m f)
+        A[xi, xi] = F_xi
+        A[xi, stage(s0, m_y, 1)] = V_inv @ K_ob
+        if gamma > 1:
+            A[xi, stage(t0, m_u, 1)] = -V_inv @ B_m
+        B[xi, y_cols] = V_inv @ (K_ob - B_m @ K_e[0])
+        B[xi, r_cols] = V_inv @ B_m @ K_e[0]
+        B[xi, f_cols] = V_inv @ B_m
+        for j in range(1, gamma + 1):
+            B[stage(s0, m_y, j), y_cols] = d[j] * eye_y
+            B_u[stage(q0, m_u, j)] = -d[j] * eye_u
             if j < gamma:
-                A[past_r(j), past_r(j - 1)] = eye_y
-        # Recorded: the state (7) in modal coordinates, [xi; e(p); ...; e(p - gamma + 1)], and u^s.
+                A[stage(s0, m_y, j), stage(s0, m_y, j + 1)] = eye_y
+                A[stage(q0, m_u, j), stage(q0, m_u, j + 1)] = eye_u
+        for j in range(1, gamma):
+            B[stage(t0, m_u, j), y_cols] = K_e[j]
+            B[stage(t0, m_u, j), r_cols] = -K_e[j]
+            if j < gamma - 1:
+                A[stage(t0, m_u, j), stage(t0, m_u, j + 1)] = eye_u
+            if j == 1:
+                B[stage(e0, m_y, 1), y_cols] = eye_y
+                B[stage(e0, m_y, 1), r_cols] = -eye_y
+            else:
+                A[stage(e0, m_y, j), stage(e0, m_y, j - 1)] = eye_y
+        # Recorded: the state (7) in modal coordinates, [xi; e(p); e_1; ...; e_(gamma-1)], and u^s.
         n_x = n1 + gamma * m_y
         C_s = np.zeros((n_x + m_u, n_c))
         D_s = np.zeros((n_x + m_u, n_v))
         C_s[:n1, xi] = np.eye(n1)
         D_s[n1 : n1 + m_y, y_cols] = eye_y
         D_s[n1 : n1 + m_y, r_cols] = -eye_y
-        for j in range(1, gamma):
-            rows = slice(n1 + j * m_y, n1 + (j + 1) * m_y)
-            C_s[rows, past_y(j)] = eye_y
-            C_s[rows, past_r(j)] = -eye_y
+        C_s[n1 + m_y : n_x, e0:q0] = np.eye((gamma - 1) * m_y)
         C_s[n_x:] = C_us
         D_s[n_x:] = D_us
-        return LTIController(A, B, B_u, C, D, C_s, D_s, m_y)
+        return LTIController(A, B, B_u, C, D_us, C_s, D_s, m_y)
 
     def closed_loop(self, model=None, injection="reference"):
         """The first-trial closed loop of this controller around ``model`` as a :class:`~pilc.DiscreteModel`.
