@@ -50,6 +50,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
+from .sweeps import open_sweep, sweep
 from . import analysis, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
@@ -99,6 +100,8 @@ __all__ = [
     "Plant",
     "simulate_trials",
     "simulate_seeds",
+    "sweep",
+    "open_sweep",
     "analysis",
     "studies",
 ]

@@ -5,6 +5,9 @@
   [--gain-error G1 G2] [--delay D] [--noise-std S] [--quantisation Q] [--mismatch-grid]``
 * ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json]``
 * ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--json]``
+* ``pilc sweep EXPERIMENT.toml --axis NAME=V1,V2,... [--seeds 0-99] [--trials K] --store OUT.nc
+  [--resume] [--scheduler ADDRESS|local] [--workers N] [--batch N] [--json]``
+* ``pilc plot-sweep OUT.nc [--trial K] [--x AXIS] [--y AXIS] [--at NAME=VALUE ...] [--out DIR] [--json]``
 
 Every failure is one line on standard error and exit status 2 (argparse's
 own errors included); output folders are created and checked before any
@@ -116,7 +119,8 @@ def _parser():
     robot.add_argument("--tables", action="store_true",
                        help="also print E against the number of harmonics l and the pole radius against N, Np")
     robot.add_argument("--mismatch-grid", action="store_true",
-                       help="instead, run every law over gain error 0/5/30%%, delay 0/1/2, noise off/on")
+                       help="instead, run every law over gain error 0/5/30%%, delay 0/1/2, noise off/on (a sweep)")
+    _sweep_options(robot, "with --mismatch-grid: ")
 
     comparison = commands.add_parser("compare", help="run every ILC law on one case study")
     comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
@@ -128,7 +132,39 @@ def _parser():
     _common(run, "number of trials (default: the file's)")
     run.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
+
+    sweep = commands.add_parser("sweep", help="run an experiment file over a grid of axes and seeds, into a store")
+    sweep.add_argument("file", type=Path, help="the experiment file")
+    sweep.add_argument("--axis", action="append", default=[], metavar="NAME=V1,V2,...",
+                       help="an axis: law, gain_error, delay, quantisation, input_limits, noise_std or LABEL.PARAMETER; "
+                            "values V1,V2,..., START:STOP:COUNT[:log] or a JSON list (repeat for more axes)")
+    sweep.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0-99; default: the file's)")
+    sweep.add_argument("--trials", type=_positive_int, default=None, help="trials per run (default: the file's)")
+    _sweep_options(sweep, "", store_required=True)
+    sweep.add_argument("--json", action="store_true", help="print one JSON object at the end and nothing else")
+
+    plot = commands.add_parser("plot-sweep", help="heat maps and convergence bands of a sweep store (PNG, SVG)")
+    plot.add_argument("store", type=Path, help="the sweep's .nc store")
+    plot.add_argument("--trial", type=_positive_int, default=None, help="trial of the heat maps (default: the last)")
+    plot.add_argument("--x", default=None, help="axis along x (default: the first with several values)")
+    plot.add_argument("--y", default=None, help="axis along y (default: the next)")
+    plot.add_argument("--at", action="append", default=[], metavar="NAME=VALUE",
+                      help="value of an axis not drawn (default: its first)")
+    plot.add_argument("--out", type=Path, default=None, help="folder for the figures (default: the store's)")
+    plot.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     return parser
+
+
+def _sweep_options(parser, prefix, store_required=False):
+    parser.add_argument("--store", type=Path, required=store_required, default=None,
+                        help=prefix + "netCDF store of every run (OUT.nc), written as it goes")
+    parser.add_argument("--resume", action="store_true", help=prefix + "continue the store: run only missing cells")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
+                        help=prefix + "run on a Dask cluster (an address, or 'local' for a LocalCluster here)")
+    parser.add_argument("--workers", type=_positive_int, default=None,
+                        help=prefix + "worker processes (default: all cores)")
+    parser.add_argument("--batch", type=_positive_int, default=None,
+                        help=prefix + "runs between submission and the store: what a kill can lose")
 
 
 def _prepare_folder(folder):
@@ -211,16 +247,17 @@ def _reproduce_robot(args):
         "noise_std": robot.NOISE_STD if args.noise_std is None else args.noise_std,
         "quantisation": robot.QUANTISATION if args.quantisation is None else args.quantisation,
     }
+    sweep_options = [f"--{name}" for name in ("store", "resume", "scheduler", "workers", "batch") if getattr(args, name)]
     if args.mismatch_grid:
         given = [name for name in ("gain_error", "delay", "noise_std", "quantisation") if getattr(args, name) is not None]
-        if given or args.tables or folder is not None:
-            raise PilcError("--mismatch-grid runs its own grid; it takes only --trials, --seed and --json")
-        rows = robot.mismatch_grid(n_trials=args.trials or 5, seed=args.seed)
-        if args.json:
-            print(json.dumps({"case": "robot", "grid": rows}))
-        else:
-            _print_mismatch_grid(rows)
-        return
+        if given or args.tables or folder is not None or args.batch is not None:
+            raise PilcError("--mismatch-grid runs its own grid; it takes only --trials, --seed, --store, --resume, "
+                            "--scheduler, --workers and --json")
+        from .sweeps.commands import run_mismatch_grid
+
+        return run_mismatch_grid(args, _print_mismatch_grid)
+    if sweep_options:
+        raise PilcError(f"{', '.join(sweep_options)} apply to --mismatch-grid only")
     study = robot.build(**mismatch)
     runs, sweep = robot.run(n_trials=args.trials or 5, seed=args.seed, study=study)
     if args.json:
@@ -360,14 +397,25 @@ def main(argv=None):
         with warnings.catch_warnings():
             warnings.simplefilter("default")
             if args.command == "reproduce":
-                commands[(args.command, args.case)](args)
+                status = commands[(args.command, args.case)](args)
             elif args.command == "compare":
-                _compare(args)
+                status = _compare(args)
+            elif args.command == "sweep":
+                from .sweeps.commands import run_sweep
+
+                status = run_sweep(args, None if args.seeds is None else _seeds(args.seeds))
+            elif args.command == "plot-sweep":
+                from .sweeps.commands import run_plot_sweep
+
+                _figure_backend()
+                status = run_plot_sweep(args)
             else:
-                _run(args)
+                status = _run(args)
+    except argparse.ArgumentTypeError as exc:
+        return _fail(f"--seeds: {exc}")
     except (PilcError, OSError) as exc:
         return _fail(str(exc))
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":

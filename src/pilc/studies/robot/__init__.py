@@ -422,10 +422,13 @@ def pole_radius_table(study=None, Ns=(8, 10, 12, 14, 16), Nps=(100, 400), harmon
     return table
 
 
-def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NOISE_STD), n_trials=5, seed=0):
-    """Every run over a grid of plant mismatch (docs/reproduction.md).
+def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NOISE_STD), n_trials=5, seed=0,
+                  **sweep_options):
+    """Every law of the grid (:data:`pilc.studies.robot.grid.GRID_LAWS`) over plant mismatch, as a sweep.
 
     ``gain_errors`` are applied as ``(+g, -g)`` to the two joints.
+    ``sweep_options`` (``store``, ``resume``, ``executor``, ``progress``) go
+    to :func:`pilc.sweep` (:func:`pilc.studies.robot.grid.grid_sweep`).
 
     Returns
     -------
@@ -433,14 +436,6 @@ def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NO
         ``gain_error``, ``delay``, ``noise`` (bool), ``noise_std`` and
         ``runs``: ``[{"label", "E": [...] or None, "diverged": None or str}]``.
     """
-    rows = []
-    for gain in gain_errors:
-        for delay in delays:
-            for noise_std in noise:
-                study = build(gain_error=(gain, -gain), delay=delay, noise_std=noise_std)
-                runs, _ = run(n_trials, seed, study)
-                summary = [{"label": r.label, "E": None if r.E is None else [float(e) for e in r.E],
-                            "diverged": r.diverged} for r in runs]
-                rows.append({"gain_error": gain, "delay": delay, "noise": bool(noise_std > 0),
-                             "noise_std": noise_std, "runs": summary})
-    return rows
+    from .grid import grid_rows, grid_sweep
+
+    return grid_rows(grid_sweep(gain_errors, delays, noise, n_trials, seed, **sweep_options))

@@ -1,0 +1,391 @@
+"""Sweep benchmarks (issue 15): overhead per cell, 1,000 robot cells, kills, Dask, scale, the grid.
+
+Usage::
+
+    python benchmarks/sweep.py overhead|robot|dask|kill|scale|grid|all [--json] [options]
+
+* ``overhead`` - per-cell cost of the sweep beyond the cell's own compute:
+  the same runs as a plain loop of ``simulate_trials`` calls (what a user
+  writes without pilc's sweep; the law designed once), as a
+  ``ProcessPoolExecutor.map`` over the cells with chunks and no store (the
+  user's parallel version), and through ``pilc.sweep`` in this process
+  (``executor="serial"``) and on the pool, both with a store. Overhead per
+  cell = ``workers * wall / cells - loop time per cell``.
+* ``robot`` - 1,000 cells x 10 robot trials (``examples/robot.toml``): wall
+  time on the pool with a store, and how busy the cores were (CPU seconds of
+  the workers / (wall x cores)).
+* ``dask`` - the same sweep on ``dask_executor("local")`` (a LocalCluster with
+  one single-threaded worker per core) and on the pool: times, and the
+  largest difference between the two stores.
+* ``kill`` - the 1,000-cell sweep in a child process, SIGKILLed at random
+  moments and resumed each time, then finished: runs lost per kill (<= one
+  batch), runs redone (0), and the final store against an uninterrupted run.
+* ``scale`` - a 10^4-cell robot sweep: wall time, store size, peak memory of
+  the parent, times of the store operations; the basis of the 10^6 plan.
+* ``grid`` - ``pilc reproduce robot --mismatch-grid``: the sweep (this
+  code) as the command runs, and, with ``--before``, the loop it replaced
+  (``studies.robot.run`` per cell) with today's and with one BLAS thread.
+"""
+
+import argparse
+import json
+import os
+import random
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+ROBOT_FILE = ROOT / "examples" / "robot.toml"
+ROBOT_AXES = {"law": ["predictive", "norm_optimal_Q100"], "gain_error": [0.0, 0.05, 0.1, 0.2, 0.3], "delay": [0, 1]}
+ROBOT_COMMAND = ("pilc sweep examples/robot.toml --axis law=predictive,norm_optimal_Q100 "
+                 "--axis gain_error=0,0.05,0.1,0.2,0.3 --axis delay=0,1 --seeds 0-49 --trials 10 --store OUT.nc")
+
+
+def _load():
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy (benchmarks/_single_thread_blas.py)
+    import pilc
+
+    return pilc
+
+
+def _uptime():
+    try:
+        return Path("/proc/loadavg").read_text().split()[:3]
+    except OSError:
+        return None
+
+
+def _children_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _tiny_experiment(pilc, samples=30, trials=1):
+    A = np.array([[0.8, 0.2], [0.0, 0.6]])
+    model = (A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), 0.1)
+    laws = {"phase_lead": pilc.LawSpec("phase_lead", {"gain": 0.5, "lead": 1})}
+    reference = np.sin(np.linspace(0.0, np.pi, samples)) ** 2
+    return pilc.Experiment("tiny", model, model, reference, laws, n_trials=trials, noise_std=1e-3)
+
+
+_USER_CELLS = None
+
+
+def _user_cell(index):
+    experiment, law, gains, n_seeds = _USER_CELLS
+    from pilc import PerturbedPlant, simulate_trials
+
+    gain, seed = gains[index // n_seeds], index % n_seeds
+    plant = PerturbedPlant(experiment.plant.model, gain_error=gain)
+    return float(simulate_trials(plant, law, experiment.reference, experiment.n_trials, seed=seed,
+                                 noise_std=experiment.noise_std).E[-1])
+
+
+def overhead(args):
+    """Per-cell overhead (module docstring)."""
+    global _USER_CELLS
+    pilc = _load()
+    from pilc.sweeps import sweep
+
+    experiment = _tiny_experiment(pilc)
+    n_gains, n_seeds = args.cells // 10, 10
+    gains = [float(g) for g in np.linspace(0.0, 0.5, n_gains)]
+    law = experiment.build("phase_lead", 0)
+    _USER_CELLS = (experiment, law, gains, n_seeds)
+    cells = n_gains * n_seeds
+    workers = os.cpu_count() or 1
+    best = {}
+
+    def keep(name, seconds):
+        best[name] = min(best.get(name, float("inf")), seconds)
+
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        for index in range(cells):
+            _user_cell(index)
+        keep("loop", time.perf_counter() - start)
+        start = time.perf_counter()
+        with ProcessPoolExecutor(workers) as pool:
+            list(pool.map(_user_cell, range(cells), chunksize=max(1, cells // (8 * workers))))
+        keep("user_pool", time.perf_counter() - start)
+        for name, executor, group in (("sweep_serial", "serial", 1), ("sweep_pool", None, 1),
+                                      ("sweep_pool_group8", None, 8)):
+            with tempfile.TemporaryDirectory() as folder:
+                start = time.perf_counter()
+                sweep(experiment, axes={"gain_error": gains}, seeds=range(n_seeds), store=Path(folder) / "s.nc",
+                      executor=executor, seed_group=group, progress=False)
+                keep(name, time.perf_counter() - start)
+    per_cell = best["loop"] / cells
+    result = {
+        "cells": cells, "workers": workers, "load": _uptime(),
+        "loop_ms_per_cell": per_cell * 1e3,
+        "wall_s": best,
+        "overhead_ms_per_cell": {
+            "user_pool (no store)": (workers * best["user_pool"] / cells - per_cell) * 1e3,
+            "sweep_serial (store)": (best["sweep_serial"] / cells - per_cell) * 1e3,
+            "sweep_pool (store)": (workers * best["sweep_pool"] / cells - per_cell) * 1e3,
+            "sweep_pool_group8 (store)": (workers * best["sweep_pool_group8"] / cells - per_cell) * 1e3,
+        },
+    }
+    return result
+
+
+def _robot_experiment(pilc, trials=10):
+    return pilc.load_experiment(ROBOT_FILE, trials=trials)
+
+
+def robot(args, executor=None, store=None):
+    """1,000 cells x 10 robot trials on the pool (module docstring)."""
+    pilc = _load()
+    from pilc.sweeps import sweep
+
+    experiment = _robot_experiment(pilc)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(store) if store else Path(folder) / "robot.nc"
+        cpu = _children_cpu()
+        start = time.perf_counter()
+        result = sweep(experiment, axes=ROBOT_AXES, seeds=range(50), store=path, executor=executor, progress=False)
+        wall = time.perf_counter() - start
+        workers_cpu = _children_cpu() - cpu
+        size = path.stat().st_size
+    cells = int(result["done"].size)
+    return {
+        "command": ROBOT_COMMAND, "cells": cells, "trials": 10, "wall_s": wall, "runs_per_s": cells / wall,
+        "executor": result.attrs["last_session_executor"], "store_bytes": size,
+        "cores_busy": workers_cpu / (wall * (os.cpu_count() or 1)) if executor is None else None,
+        "diverged": int(result["diverged"].sum()), "load": _uptime(), "dataset": result,
+    }
+
+
+def dask(args):
+    """The 1,000-cell sweep on a LocalCluster and on the pool (module docstring)."""
+    pilc = _load()
+    from pilc.sweeps import dask_executor
+
+    pool = robot(args)
+    start = time.perf_counter()
+    with dask_executor("local") as executor:
+        up = time.perf_counter() - start
+        on_dask = robot(args, executor=executor)
+    a, b = pool.pop("dataset"), on_dask.pop("dataset")
+    differences = {}
+    for name in ("E", "E_true"):
+        x, y = a[name].values, b[name].values
+        same_nan = bool(np.array_equal(np.isnan(x), np.isnan(y)))
+        finite = np.isfinite(x) & np.isfinite(y)
+        relative = np.abs(x[finite] - y[finite]) / np.maximum(np.abs(y[finite]), 1e-300)
+        differences[name] = {"same_nan": same_nan, "max_relative": float(relative.max(initial=0.0))}
+    flags = all(np.array_equal(a[n].values, b[n].values) for n in ("diverged", "failed", "reason"))
+    return {"pool_wall_s": pool["wall_s"], "dask_wall_s": on_dask["wall_s"], "dask_cluster_start_s": up,
+            "differences": differences, "flags_equal": flags, "load": _uptime(), "pilc": pilc.__version__}
+
+
+_KILL_CHILD = """
+import os, sys
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import pilc
+from pilc.sweeps import sweep
+axes = {axes!r}
+def report(done, total, diverged):
+    print(done, total, flush=True)
+sweep(pilc.load_experiment({file!r}, trials=10), axes=axes, seeds=range(50), store={store!r}, batch={batch},
+      progress=report)
+print("finished", flush=True)
+"""
+
+
+def kill(args):
+    """SIGKILL at random moments, resume, finish; compare with an uninterrupted run (module docstring)."""
+    pilc = _load()
+    from pilc.sweeps import open_sweep
+
+    rng = random.Random(args.seed)
+    clean = robot(args).pop("dataset")
+    expected_wall = float(clean.attrs["last_session_seconds"])
+    batch = args.batch
+    kills = []
+    with tempfile.TemporaryDirectory() as folder:
+        store = Path(folder) / "killed.nc"
+        script = Path(folder) / "child.py"
+        script.write_text(_KILL_CHILD.format(axes=ROBOT_AXES, file=str(ROBOT_FILE), store=str(store), batch=batch))
+        total_runs = int(clean["done"].size)
+        for attempt in range(args.kills + 1):
+            stored_before = int(open_sweep(store)["done"].sum()) if store.exists() else 0
+            child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                     text=True)
+            first = child.stdout.readline().split()
+            session_total = int(first[1]) if len(first) == 2 else None
+            if attempt == args.kills:
+                rest = child.stdout.read()
+                child.wait()
+                finished = "finished" in rest
+                break
+            delay = rng.uniform(0.0, 0.8 * expected_wall * (total_runs - stored_before) / total_runs)
+            time.sleep(delay)
+            child.send_signal(signal.SIGKILL)
+            rest = child.stdout.read()
+            child.wait()
+            reports = [int(line.split()[0]) for line in [" ".join(first)] + rest.splitlines()
+                       if line.split() and line.split()[0].isdigit()]
+            reported = max(reports, default=0)
+            stored_after = int(open_sweep(store)["done"].sum()) if store.exists() else 0
+            kills.append({"after_s": delay, "stored_before": stored_before, "session_runs": session_total,
+                          "redone": None if session_total is None else session_total - (total_runs - stored_before),
+                          "finished_in_session": reported, "stored_in_session": stored_after - stored_before,
+                          "lost": reported - (stored_after - stored_before)})
+        final = open_sweep(store)
+        worst = 0.0
+        for name in ("E", "E_true"):
+            x, y = final[name].values, clean[name].values
+            finite = np.isfinite(y)
+            assert np.array_equal(np.isnan(x), np.isnan(y))
+            worst = max(worst, float((np.abs(x[finite] - y[finite]) / np.abs(y[finite])).max(initial=0.0)))
+        flags = all(np.array_equal(final[n].values, clean[n].values) for n in ("diverged", "failed", "done", "reason"))
+    return {"batch": batch, "kills": kills, "final_session_runs": session_total, "finished": finished,
+            "max_lost": max(k["lost"] for k in kills), "max_redone": max((k["redone"] or 0) for k in kills),
+            "final_max_relative_difference": worst, "flags_equal": flags, "load": _uptime(), "pilc": pilc.__version__}
+
+
+def scale(args):
+    """A 10^4-cell robot sweep: time, size, memory, store operations (module docstring)."""
+    pilc = _load()
+    from pilc.sweeps import open_sweep, sweep
+    from pilc.sweeps import store as store_module
+
+    experiment = _robot_experiment(pilc)
+    axes = {"law": ["predictive", "norm_optimal_Q100"], "gain_error": [float(g) for g in np.linspace(0, 0.3, 10)],
+            "delay": [0, 1]}
+    seeds = range(args.cells // 40)
+    timings = {"part_write_s": [], "consolidate_s": []}
+    write, consolidate = store_module.SweepStore.write, store_module.SweepStore.consolidate
+
+    def timed_write(self, arrays):
+        start = time.perf_counter()
+        write(self, arrays)
+        timings["part_write_s"].append(time.perf_counter() - start)
+
+    def timed_consolidate(self):
+        start = time.perf_counter()
+        consolidate(self)
+        timings["consolidate_s"].append(time.perf_counter() - start)
+
+    store_module.SweepStore.write, store_module.SweepStore.consolidate = timed_write, timed_consolidate
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "scale.nc"
+            start = time.perf_counter()
+            result = sweep(experiment, axes=axes, seeds=seeds, store=path, progress=False)
+            wall = time.perf_counter() - start
+            start = time.perf_counter()
+            open_sweep(path)
+            read = time.perf_counter() - start
+            size = path.stat().st_size
+    finally:
+        store_module.SweepStore.write, store_module.SweepStore.consolidate = write, consolidate
+    cells = int(result["done"].size)
+    return {
+        "cells": cells, "trials": 10, "wall_s": wall, "runs_per_s": cells / wall, "store_bytes": size,
+        "bytes_per_cell": size / cells, "parent_peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "parts": len(timings["part_write_s"]), "part_write_ms_median": 1e3 * float(np.median(timings["part_write_s"])),
+        "runs_per_part": cells / max(1, len(timings["part_write_s"])),
+        "consolidations": len(timings["consolidate_s"]), "final_consolidate_s": timings["consolidate_s"][-1],
+        "open_sweep_s": read, "diverged": int(result["diverged"].sum()), "load": _uptime(),
+        "command": ("pilc sweep examples/robot.toml --axis law=predictive,norm_optimal_Q100 "
+                    "--axis gain_error=0:0.3:10 --axis delay=0,1 --seeds 0-249 --trials 10 --store OUT.nc"),
+    }
+
+
+def _old_grid(n_trials=5, seed=0):
+    """The grid as it was computed before it became a sweep: ``studies.robot.run`` per cell."""
+    from pilc.studies import robot
+
+    rows = []
+    for gain in (0.0, 0.05, 0.3):
+        for delay in (0, 1, 2):
+            for noise_std in (0.0, robot.NOISE_STD):
+                study = robot.build(gain_error=(gain, -gain), delay=delay, noise_std=noise_std)
+                runs, _ = robot.run(n_trials, seed, study)
+                rows.append({"gain_error": gain, "delay": delay, "noise": bool(noise_std > 0),
+                             "runs": [{"label": r.label, "E": None if r.E is None else [float(e) for e in r.E],
+                                       "diverged": r.diverged} for r in runs]})
+    return rows
+
+
+def _grid_command(trials):
+    command = [sys.executable, "-m", "pilc.cli", "reproduce", "robot", "--mismatch-grid", "--json"]
+    if trials:
+        command += ["--trials", str(trials)]
+    start = time.perf_counter()
+    out = subprocess.run(command, capture_output=True, text=True, check=True, env={
+        k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}).stdout
+    return time.perf_counter() - start, json.loads(out)
+
+
+def grid(args):
+    """The mismatch grid: the sweep as the command runs it; with --before, the old loop (module docstring)."""
+    walls, rows = [], None
+    for _ in range(args.repeats):
+        wall, payload = _grid_command(args.trials)
+        walls.append(wall)
+        rows = payload["grid"]
+    result = {"command": "pilc reproduce robot --mismatch-grid --json", "trials": args.trials or 5,
+              "after_wall_s": walls, "load": _uptime()}
+    if args.before:
+        script = ("import json, sys, time; sys.path.insert(0, {!r}); import sweep as b; t = time.perf_counter(); "
+                  "rows = b._old_grid({}); print(json.dumps({{'s': time.perf_counter() - t, 'rows': rows}}))"
+                  ).format(str(Path(__file__).parent), args.trials or 5)
+        for name, env in (("before_loop_default_blas_s", {}), ("before_loop_one_blas_thread_s", {"OPENBLAS_NUM_THREADS": "1"})):
+            environment = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+            out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                                 env={**environment, **env}).stdout
+            payload = json.loads(out.splitlines()[-1])
+            result[name] = payload["s"]
+            worst = 0.0
+            for old, new in zip(payload["rows"], rows):
+                for a, b in zip(old["runs"], new["runs"]):
+                    assert a["label"] == b["label"] and (a["E"] is None) == (b["E"] is None), (a, b)
+                    if a["E"] is not None:
+                        scale = max(abs(e) for e in a["E"])
+                        worst = max(worst, max(abs(x - y) for x, y in zip(a["E"], b["E"])) / scale)
+            result[name.replace("_s", "_max_difference_relative_to_max_E")] = worst
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("which", choices=["overhead", "robot", "dask", "kill", "scale", "grid", "all"])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--cells", type=int, default=None, help="overhead: 4000; scale: 10000")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--kills", type=int, default=8)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--trials", type=int, default=None)
+    parser.add_argument("--before", action="store_true", help="grid: also time the loop it replaced (slow)")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    names = ["overhead", "robot", "dask", "kill", "scale", "grid"] if args.which == "all" else [args.which]
+    results = {}
+    for name in names:
+        args.cells = args.cells or {"overhead": 4000, "scale": 10000}.get(name)
+        outcome = globals()[name](args)
+        outcome.pop("dataset", None)
+        results[name] = outcome
+        args.cells = None
+        if not args.json:
+            print(json.dumps({name: outcome}, indent=1, default=str))
+    if args.json:
+        print(json.dumps(results, default=str))
+
+
+if __name__ == "__main__":
+    main()

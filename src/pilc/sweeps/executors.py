@@ -1,0 +1,190 @@
+"""Where tasks run: the default process pool, in this process, any Executor, or a Dask cluster.
+
+* ``None`` - a process pool over all cores. Workers are forked where the
+  system can (Linux), after the sweep is registered in the parent, so a task
+  carries only its indices and any experiment works (law factories that are
+  lambdas included); elsewhere they are spawned and the sweep is pickled.
+  Workers run with one BLAS thread and exit when the parent dies
+  (:mod:`pilc.sweeps.processes`).
+* ``"serial"`` - in this process, one task after another.
+* any :class:`concurrent.futures.Executor` - the sweep travels pickled
+  (cloudpickle when installed, so lambdas work; else pickle). A thread pool
+  shares this process's sweep.
+* a Dask cluster - :func:`dask_executor` (``"local"`` for a ``LocalCluster``
+  on this machine, or a scheduler address), or a ``distributed.Client``: its
+  executor interface (``Client.get_executor``), with the pickled sweep
+  scattered to every worker once.
+"""
+
+import contextlib
+import logging
+import multiprocessing
+import os
+import pickle
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass
+
+from ..errors import PilcTypeError, PilcValueError
+from .processes import init_pool_worker, single_threaded_blas
+from .worker import register, run_chunk, unregister
+
+__all__ = ["dask_executor", "executing", "Execution"]
+
+
+class _Serial(Executor):
+    """Runs each submitted call at once, in this process."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = Future()
+        try:
+            with single_threaded_blas():
+                future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            future.set_exception(exc)
+        return future
+
+
+@dataclass
+class Execution:
+    """An executor ready for a sweep: ``submit(indices) -> Future``, its worker count and a name."""
+
+    executor: object
+    payload: tuple
+    workers: int
+    name: str
+    pin: bool = True
+
+    def submit(self, indices):
+        return self.executor.submit(run_chunk, self.payload, indices, self.pin)
+
+
+def _pickled(spec):
+    try:
+        import cloudpickle
+
+        dumps = cloudpickle.dumps
+    except ImportError:
+        dumps = pickle.dumps
+    try:
+        return dumps(spec)
+    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing here
+        raise PilcTypeError(
+            f"this sweep cannot be sent to the executor's workers ({type(exc).__name__}: {exc}); use the "
+            "default pool (executor=None), install cloudpickle (it comes with the dask extra), or give the "
+            "laws as LawSpec and disturbances as arrays"
+        ) from exc
+
+
+def _dask_client_type():
+    try:
+        import distributed
+    except ImportError:
+        return None
+    return distributed.Client
+
+
+def _terminate(pool):
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        if process.is_alive():
+            process.terminate()
+
+
+@contextlib.contextmanager
+def executing(executor, workers, spec, key):
+    """An :class:`Execution` for ``executor`` (module docstring), closed (pool shut down) after the block."""
+    if workers is not None and executor is not None:
+        raise PilcValueError("workers= applies to the default pool only; size your own executor yourself")
+    client_type = _dask_client_type()
+    if executor is None:
+        workers = (os.cpu_count() or 1) if workers is None else workers
+        fork = "fork" in multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if fork else "spawn")
+        payload = (key, None) if fork else (key, _pickled(spec))
+        register(key, spec)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=init_pool_worker,
+                                   initargs=(os.getpid(),))
+        clean = False
+        try:
+            yield Execution(pool, payload, workers, f"process pool ({workers} {context.get_start_method()}ed workers)")
+            clean = True
+        finally:
+            if not clean:
+                _terminate(pool)
+            pool.shutdown(wait=clean, cancel_futures=not clean)
+            unregister(key)
+        return
+    if isinstance(executor, str):
+        if executor != "serial":
+            raise PilcValueError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
+                                 f"distributed.Client, got {executor!r} (a Dask scheduler: use dask_executor)")
+        register(key, spec)
+        try:
+            yield Execution(_Serial(), (key, None), 1, "serial (this process)", pin=False)
+        finally:
+            unregister(key)
+        return
+    if client_type is not None and isinstance(executor, client_type):
+        executor = executor.get_executor(pure=False)
+    if not isinstance(executor, Executor):
+        raise PilcTypeError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
+                            f"distributed.Client, got {type(executor).__name__}")
+    client = getattr(executor, "_client", None)
+    if client_type is not None and isinstance(client, client_type):
+        blob = client.scatter(_pickled(spec), broadcast=True)
+        workers = max(1, sum(client.nthreads().values()))
+        yield Execution(executor, (key, blob), workers, f"dask ({workers} worker threads, {client.scheduler.address})")
+        return
+    if isinstance(executor, ThreadPoolExecutor):
+        register(key, spec)
+        try:
+            yield Execution(executor, (key, None), getattr(executor, "_max_workers", 1), "thread pool")
+        finally:
+            unregister(key)
+        return
+    workers = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
+    yield Execution(executor, (key, _pickled(spec)), workers, type(executor).__name__)
+
+
+@contextlib.contextmanager
+def dask_executor(scheduler="local", workers=None):
+    """A Dask executor for :func:`pilc.sweep`: ``"local"`` starts a ``LocalCluster`` here, else connects.
+
+    Parameters
+    ----------
+    scheduler : str
+        ``"local"`` (one single-threaded worker process per core, or
+        ``workers``) or a scheduler address (``tcp://host:8786``).
+    workers : int, optional
+        Workers of a local cluster.
+
+    Yields
+    ------
+    concurrent.futures.Executor
+        ``Client.get_executor(pure=False)``; the client (and a local cluster)
+        is closed after the block.
+    """
+    try:
+        import distributed
+    except ImportError as exc:
+        raise PilcValueError('a Dask scheduler needs the dask extra: pip install "pilc[dask]"') from exc
+    if not isinstance(scheduler, str) or not scheduler:
+        raise PilcValueError(f"scheduler must be 'local' or an address such as tcp://host:8786, got {scheduler!r}")
+    cluster = None
+    if scheduler == "local":
+        cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                           processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+        client = distributed.Client(cluster)
+    else:
+        try:
+            client = distributed.Client(scheduler, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise PilcValueError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from exc
+    try:
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
