@@ -81,17 +81,27 @@ _USER_CELLS = None
 
 
 def _user_cell(index):
-    experiment, law, gains, n_seeds = _USER_CELLS
-    from pilc import PerturbedPlant, simulate_trials
+    experiment, law, plants, n_seeds = _USER_CELLS
+    from pilc import simulate_trials
 
-    gain, seed = gains[index // n_seeds], index % n_seeds
-    plant = PerturbedPlant(experiment.plant.model, gain_error=gain)
+    plant, seed = plants[index // n_seeds], index % n_seeds
     return float(simulate_trials(plant, law, experiment.reference, experiment.n_trials, seed=seed,
                                  noise_std=experiment.noise_std).E[-1])
 
 
+def _measured(function):
+    """``(wall, CPU seconds of this process and of its finished children)`` of one call."""
+    self_before, children_before = resource.getrusage(resource.RUSAGE_SELF), _children_cpu()
+    start = time.perf_counter()
+    function()
+    wall = time.perf_counter() - start
+    self_after = resource.getrusage(resource.RUSAGE_SELF)
+    own = (self_after.ru_utime + self_after.ru_stime) - (self_before.ru_utime + self_before.ru_stime)
+    return wall, own + _children_cpu() - children_before
+
+
 def overhead(args):
-    """Per-cell overhead (module docstring)."""
+    """Per-cell overhead (module docstring), in CPU time and in wall time."""
     global _USER_CELLS
     pilc = _load()
     from pilc.sweeps import sweep
@@ -100,43 +110,50 @@ def overhead(args):
     n_gains, n_seeds = args.cells // 10, 10
     gains = [float(g) for g in np.linspace(0.0, 0.5, n_gains)]
     law = experiment.build("phase_lead", 0)
-    _USER_CELLS = (experiment, law, gains, n_seeds)
     cells = n_gains * n_seeds
     workers = os.cpu_count() or 1
-    best = {}
 
-    def keep(name, seconds):
-        best[name] = min(best.get(name, float("inf")), seconds)
-
-    for _ in range(args.repeats):
-        start = time.perf_counter()
+    def loop():  # what a user writes: one plant per point, the law designed once, one run per seed
+        global _USER_CELLS
+        plants = [pilc.PerturbedPlant(experiment.plant.model, gain_error=gain) for gain in gains]
+        _USER_CELLS = (experiment, law, plants, n_seeds)
         for index in range(cells):
             _user_cell(index)
-        keep("loop", time.perf_counter() - start)
-        start = time.perf_counter()
+
+    def user_pool():
+        global _USER_CELLS
+        plants = [pilc.PerturbedPlant(experiment.plant.model, gain_error=gain) for gain in gains]
+        _USER_CELLS = (experiment, law, plants, n_seeds)
         with ProcessPoolExecutor(workers) as pool:
             list(pool.map(_user_cell, range(cells), chunksize=max(1, cells // (8 * workers))))
-        keep("user_pool", time.perf_counter() - start)
-        for name, executor, group in (("sweep_serial", "serial", 1), ("sweep_pool", None, 1),
-                                      ("sweep_pool_group8", None, 8)):
+
+    def swept(executor, group):
+        def run():
             with tempfile.TemporaryDirectory() as folder:
-                start = time.perf_counter()
                 sweep(experiment, axes={"gain_error": gains}, seeds=range(n_seeds), store=Path(folder) / "s.nc",
                       executor=executor, seed_group=group, progress=False)
-                keep(name, time.perf_counter() - start)
-    per_cell = best["loop"] / cells
-    result = {
+        return run
+
+    variants = {"loop": loop, "user_pool (no store)": user_pool, "sweep_serial (store)": swept("serial", 1),
+                "sweep_pool (store)": swept(None, 1), "sweep_pool_seed_group8 (store)": swept(None, 8)}
+    swept("serial", 1)()  # compile and load everything once
+    best = {}
+    for _ in range(args.repeats):
+        for name, function in variants.items():
+            wall, cpu = _measured(function)
+            previous = best.get(name, (np.inf, np.inf))
+            best[name] = (min(previous[0], wall), min(previous[1], cpu))
+    loop_wall, loop_cpu = best["loop"]
+    return {
         "cells": cells, "workers": workers, "load": _uptime(),
-        "loop_ms_per_cell": per_cell * 1e3,
-        "wall_s": best,
-        "overhead_ms_per_cell": {
-            "user_pool (no store)": (workers * best["user_pool"] / cells - per_cell) * 1e3,
-            "sweep_serial (store)": (best["sweep_serial"] / cells - per_cell) * 1e3,
-            "sweep_pool (store)": (workers * best["sweep_pool"] / cells - per_cell) * 1e3,
-            "sweep_pool_group8 (store)": (workers * best["sweep_pool_group8"] / cells - per_cell) * 1e3,
-        },
+        "loop_ms_per_cell": {"wall": 1e3 * loop_wall / cells, "cpu": 1e3 * loop_cpu / cells},
+        "wall_s": {name: value[0] for name, value in best.items()},
+        "cpu_s": {name: value[1] for name, value in best.items()},
+        "overhead_cpu_ms_per_cell": {name: 1e3 * (value[1] - loop_cpu) / cells
+                                     for name, value in best.items() if name != "loop"},
+        "overhead_wall_ms_per_cell": {name: 1e3 * ((workers if "pool" in name else 1) * value[0] - loop_wall) / cells
+                                      for name, value in best.items() if name != "loop"},
     }
-    return result
 
 
 def _robot_experiment(pilc, trials=10):
@@ -162,6 +179,9 @@ def robot(args, executor=None, store=None):
         "command": ROBOT_COMMAND, "cells": cells, "trials": 10, "wall_s": wall, "runs_per_s": cells / wall,
         "executor": result.attrs["last_session_executor"], "store_bytes": size,
         "cores_busy": workers_cpu / (wall * (os.cpu_count() or 1)) if executor is None else None,
+        # time the workers spent inside tasks (running or waiting for a core) / (workers x wall): how
+        # much of the time the pool had work, whatever share of the machine it was given
+        "workers_had_work": float(result["seconds"].sum()) / (wall * int(result.attrs["last_session_workers"])),
         "diverged": int(result["diverged"].sum()), "load": _uptime(), "dataset": result,
     }
 
@@ -171,11 +191,12 @@ def dask(args):
     pilc = _load()
     from pilc.sweeps import dask_executor
 
-    pool = robot(args)
+    pools = [robot(args) for _ in range(args.repeats)]
     start = time.perf_counter()
     with dask_executor("local") as executor:
         up = time.perf_counter() - start
-        on_dask = robot(args, executor=executor)
+        runs = [robot(args, executor=executor) for _ in range(args.repeats)]  # the first also imports pilc there
+    pool, on_dask = pools[-1], runs[-1]
     a, b = pool.pop("dataset"), on_dask.pop("dataset")
     differences = {}
     for name in ("E", "E_true"):
@@ -185,7 +206,8 @@ def dask(args):
         relative = np.abs(x[finite] - y[finite]) / np.maximum(np.abs(y[finite]), 1e-300)
         differences[name] = {"same_nan": same_nan, "max_relative": float(relative.max(initial=0.0))}
     flags = all(np.array_equal(a[n].values, b[n].values) for n in ("diverged", "failed", "reason"))
-    return {"pool_wall_s": pool["wall_s"], "dask_wall_s": on_dask["wall_s"], "dask_cluster_start_s": up,
+    return {"pool_wall_s": [p["wall_s"] for p in pools], "dask_wall_s": [r["wall_s"] for r in runs],
+            "dask_cluster_start_s": up,
             "differences": differences, "flags_equal": flags, "load": _uptime(), "pilc": pilc.__version__}
 
 
@@ -203,6 +225,34 @@ print("finished", flush=True)
 """
 
 
+def _session(script, kill_after=None, extra=0.0):
+    """Run the child sweep; SIGKILL it once it reports ``kill_after`` finished runs (plus ``extra`` s).
+
+    Returns ``(session_total, finished runs reported, finished normally)``.
+    """
+    child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                             text=True)
+    session_total, reported, finished = None, 0, False
+    for line in child.stdout:
+        words = line.split()
+        if words == ["finished"]:
+            finished = True
+            break
+        reported, session_total = int(words[0]), int(words[1])
+        if kill_after is not None and reported >= kill_after:
+            time.sleep(extra)
+            child.send_signal(signal.SIGKILL)
+            break
+    for line in child.stdout.read().splitlines():  # what it printed before it died
+        words = line.split()
+        if words == ["finished"]:
+            finished = True
+        elif words:
+            reported = max(reported, int(words[0]))
+    child.wait()
+    return session_total, reported, finished
+
+
 def kill(args):
     """SIGKILL at random moments, resume, finish; compare with an uninterrupted run (module docstring)."""
     pilc = _load()
@@ -210,38 +260,30 @@ def kill(args):
 
     rng = random.Random(args.seed)
     clean = robot(args).pop("dataset")
-    expected_wall = float(clean.attrs["last_session_seconds"])
-    batch = args.batch
+    total = int(clean["done"].size)
     kills = []
     with tempfile.TemporaryDirectory() as folder:
         store = Path(folder) / "killed.nc"
         script = Path(folder) / "child.py"
-        script.write_text(_KILL_CHILD.format(axes=ROBOT_AXES, file=str(ROBOT_FILE), store=str(store), batch=batch))
-        total_runs = int(clean["done"].size)
-        for attempt in range(args.kills + 1):
-            stored_before = int(open_sweep(store)["done"].sum()) if store.exists() else 0
-            child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                     text=True)
-            first = child.stdout.readline().split()
-            session_total = int(first[1]) if len(first) == 2 else None
-            if attempt == args.kills:
-                rest = child.stdout.read()
-                child.wait()
-                finished = "finished" in rest
+        script.write_text(_KILL_CHILD.format(axes=ROBOT_AXES, file=str(ROBOT_FILE), store=str(store), batch=args.batch))
+
+        def stored():
+            return int(open_sweep(store)["done"].sum()) if store.exists() else 0
+
+        for _ in range(args.kills):
+            before = stored()
+            remaining = total - before
+            if remaining < 2 * args.batch:
                 break
-            delay = rng.uniform(0.0, 0.8 * expected_wall * (total_runs - stored_before) / total_runs)
-            time.sleep(delay)
-            child.send_signal(signal.SIGKILL)
-            rest = child.stdout.read()
-            child.wait()
-            reports = [int(line.split()[0]) for line in [" ".join(first)] + rest.splitlines()
-                       if line.split() and line.split()[0].isdigit()]
-            reported = max(reports, default=0)
-            stored_after = int(open_sweep(store)["done"].sum()) if store.exists() else 0
-            kills.append({"after_s": delay, "stored_before": stored_before, "session_runs": session_total,
-                          "redone": None if session_total is None else session_total - (total_runs - stored_before),
-                          "finished_in_session": reported, "stored_in_session": stored_after - stored_before,
-                          "lost": reported - (stored_after - stored_before)})
+            target, extra = rng.randrange(1, max(2, remaining // 4)), rng.uniform(0.0, 0.2)
+            session_total, reported, finished = _session(script, target, extra)
+            after = stored()
+            kills.append({"killed_after_runs": target, "extra_s": round(extra, 3), "stored_before": before,
+                          "session_runs": session_total, "redone": session_total - remaining,
+                          "finished_in_session": reported, "stored_in_session": after - before,
+                          "lost": reported - (after - before), "finished_anyway": finished})
+        before = stored()
+        session_total, reported, finished = _session(script)
         final = open_sweep(store)
         worst = 0.0
         for name in ("E", "E_true"):
@@ -250,8 +292,10 @@ def kill(args):
             assert np.array_equal(np.isnan(x), np.isnan(y))
             worst = max(worst, float((np.abs(x[finite] - y[finite]) / np.abs(y[finite])).max(initial=0.0)))
         flags = all(np.array_equal(final[n].values, clean[n].values) for n in ("diverged", "failed", "done", "reason"))
-    return {"batch": batch, "kills": kills, "final_session_runs": session_total, "finished": finished,
-            "max_lost": max(k["lost"] for k in kills), "max_redone": max((k["redone"] or 0) for k in kills),
+    return {"batch": args.batch, "kills": kills, "final_session": {"stored_before": before, "runs": session_total,
+                                                                   "redone": (session_total or 0) - (total - before),
+                                                                   "finished": finished},
+            "max_lost": max(k["lost"] for k in kills), "max_redone": max(k["redone"] for k in kills),
             "final_max_relative_difference": worst, "flags_equal": flags, "load": _uptime(), "pilc": pilc.__version__}
 
 

@@ -89,6 +89,11 @@ class LTIController:
             np.zeros((n_signals, 0)), np.zeros((n_signals, n_v)), n_outputs,
         )
 
+    def __deepcopy__(self, memo):
+        # Immutable, so a copied law may share it: the engine caches its packed form by identity
+        # (pilc.simulate), and a copy that shared nothing would repack it on every batch.
+        return self
+
     @property
     def n_states(self):
         """Controller order ``n_c``."""

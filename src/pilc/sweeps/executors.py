@@ -32,18 +32,22 @@ __all__ = ["dask_executor", "executing", "Execution"]
 
 
 class _Serial(Executor):
-    """Runs each submitted call at once, in this process."""
+    """Runs each submitted call at once, in this process, with one BLAS thread until shut down."""
+
+    def __init__(self):
+        self._blas = contextlib.ExitStack()
+        self._blas.enter_context(single_threaded_blas())
 
     def submit(self, fn, /, *args, **kwargs):
         future = Future()
         try:
-            with single_threaded_blas():
-                future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
-            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
-                raise
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
             future.set_exception(exc)
         return future
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        self._blas.close()
 
 
 @dataclass
@@ -121,9 +125,11 @@ def executing(executor, workers, spec, key):
             raise PilcValueError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
                                  f"distributed.Client, got {executor!r} (a Dask scheduler: use dask_executor)")
         register(key, spec)
+        serial = _Serial()
         try:
-            yield Execution(_Serial(), (key, None), 1, "serial (this process)", pin=False)
+            yield Execution(serial, (key, None), 1, "serial (this process)", pin=False)
         finally:
+            serial.shutdown()
             unregister(key)
         return
     if client_type is not None and isinstance(executor, client_type):

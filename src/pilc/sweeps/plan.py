@@ -200,14 +200,22 @@ class SweepSpec:
         """Flat cell indices a task fills, shape ``(copies, seeds)``."""
         law, point, group = self._locate(index)
         start, stop = self.groups[group]
+        strides = self._strides()
+        base = law * strides[0]
+        copies = np.zeros(1, dtype=np.int64)
         fixed = dict(zip(self.relevant[law], point))
-        ranges = [[law]]
         for i, axis in enumerate(self.axes):
-            ranges.append([fixed[i]] if i in fixed else range(len(axis)))
-        ranges.append(range(start, stop))
-        grids = np.meshgrid(*[np.asarray(r) for r in ranges], indexing="ij")
-        flat = np.ravel_multi_index([g.ravel() for g in grids], self.shape)
-        return flat.reshape(-1, stop - start)
+            if i in fixed:
+                base += fixed[i] * strides[i + 1]
+            else:  # an axis of another law: the same run fills every value
+                copies = (copies[:, None] + np.arange(len(axis)) * strides[i + 1]).ravel()
+        return base + copies[:, None] + np.arange(start, stop)
+
+    def _strides(self):
+        strides = self._tables.get("strides")
+        if strides is None:
+            strides = self._tables["strides"] = [int(np.prod(self.shape[i + 1:])) for i in range(len(self.shape))]
+        return strides
 
     def first_cells(self):
         """The first cell of every task (a task's cells are stored together), in task order."""

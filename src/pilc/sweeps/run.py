@@ -1,9 +1,16 @@
 """``pilc.sweep``: an experiment over axes, on an executor, into a store.
 
-The loop keeps at most ``batch`` runs between their submission and the store
-(submitted, running, or finished and waiting to be written), and writes the
-finished ones whenever half a batch is ready. So a kill loses at most one
-batch, and workers never wait for the store.
+The loop keeps at most one **batch** of runs between their submission and the
+store (submitted, running, or finished and waiting to be written) and writes
+the finished ones whenever half a batch is ready: a kill loses at most one
+batch, and the workers never wait for the store. Tasks go out in chunks of
+about a quarter of a batch per worker, so each worker has work queued.
+
+Unless ``batch`` is given, the batch follows the cost of a run: after every
+write it becomes the runs of about :data:`WINDOW_SECONDS` of work on all
+workers (between :func:`_smallest_batch` and :data:`LARGEST_BATCH`), so cheap
+runs are not slowed by writes and chunk round trips, and a kill of slow runs
+loses little time.
 """
 
 import time
@@ -13,7 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, wait
 import numpy as np
 
 from .._validation import as_int
-from ..errors import PilcTypeError
+from ..errors import PilcTypeError, PilcValueError
 from .axes import make_axes
 from .executors import executing
 from .plan import SweepSpec, check_seeds
@@ -24,19 +31,31 @@ from .store import SweepStore, _xarray, check_store_path, sweep_attrs
 __all__ = ["sweep"]
 
 
-def _chunks(spec, pending, runs_per_chunk):
-    """Consecutive pending tasks in chunks of about ``runs_per_chunk`` runs (at least one task each)."""
-    chunks, current, runs = [], [], 0
-    for index in pending:
-        n = spec.task_runs(index)
-        if current and runs + n > runs_per_chunk:
-            chunks.append((current, runs))
-            current, runs = [], 0
-        current.append(index)
-        runs += n
-    if current:
-        chunks.append((current, runs))
-    return chunks
+WINDOW_SECONDS = 2.0
+"""Seconds of work (on all workers) the adaptive batch aims at."""
+
+LARGEST_BATCH = 4096
+"""Largest adaptive batch (runs)."""
+
+
+def _smallest_batch(workers, seed_group):
+    return max(64, 32 * workers, seed_group)
+
+
+def _adapted(results, runs, workers, floor):
+    """The batch of about WINDOW_SECONDS of work, from the run times of ``results``."""
+    seconds = sum(result.seconds * len(result.reason) for result in results) / max(1, runs)
+    return int(max(floor, min(LARGEST_BATCH, WINDOW_SECONDS * workers / max(seconds, 1e-6))))
+
+
+def _next_chunk(spec, queue, runs_per_chunk):
+    """Pop consecutive pending tasks of about ``runs_per_chunk`` runs (at least one task)."""
+    indices, runs = [], 0
+    while queue and (not indices or runs + spec.task_runs(queue[0]) <= runs_per_chunk):
+        index = queue.popleft()
+        indices.append(index)
+        runs += spec.task_runs(index)
+    return indices, runs
 
 
 def _arrays(spec, results):
@@ -62,22 +81,32 @@ def _arrays(spec, results):
     }
 
 
-def _execute(execution, spec, store, pending, batch, runs_per_chunk, progress):
-    """Submit chunks within the window, store finished results by half batches (module docstring)."""
-    queue = deque(_chunks(spec, pending, runs_per_chunk))
+def _execute(execution, spec, store, pending, batch, progress):
+    """Submit chunks within the batch, store finished results by half batches (module docstring).
+
+    ``batch=None`` adapts it (module docstring). Returns the last batch.
+    """
+    workers = execution.workers
+    floor = _smallest_batch(workers, spec.seed_group)
+    adaptive, batch = batch is None, batch or floor
+    queue = deque(pending)
     in_flight, finished, finished_runs = {}, [], 0
 
     def flush():
-        nonlocal finished, finished_runs
+        nonlocal finished, finished_runs, batch
         if finished:
             store.write(_arrays(spec, finished))
+            if adaptive:
+                batch = _adapted(finished, finished_runs, workers, floor)
             finished, finished_runs = [], 0
 
     try:
         while queue or in_flight:
             in_flight_runs = sum(in_flight.values())
-            while queue and (in_flight_runs + finished_runs + queue[0][1] <= batch or not (in_flight or finished)):
-                indices, runs = queue.popleft()
+            runs_per_chunk = max(1, batch // (4 * workers))
+            while queue and (in_flight_runs + finished_runs + spec.task_runs(queue[0]) <= batch
+                             or not (in_flight or finished)):
+                indices, runs = _next_chunk(spec, queue, min(runs_per_chunk, batch - in_flight_runs - finished_runs))
                 in_flight[execution.submit(indices)] = runs
                 in_flight_runs += runs
             if not in_flight:
@@ -96,6 +125,7 @@ def _execute(execution, spec, store, pending, batch, runs_per_chunk, progress):
     except BaseException:
         flush()  # what finished is kept, whatever stopped the loop
         raise
+    return batch
 
 
 def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=None, *, n_trials=None,
@@ -133,7 +163,9 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
         Processes of the default pool (default: all cores).
     batch : int, optional
         Runs that may be between submission and the store at once: what a
-        kill can lose (default ``max(32, 16 * workers, seed_group)``).
+        kill can lose. Default: adapted to the run time, about 2 s of work on
+        all workers and at least ``max(64, 32 * workers, seed_group)``
+        (:mod:`pilc.sweeps.run`).
     seed_group : int, default 8
         Seeds run together in one task (one kernel call where the law allows).
         Part of the sweep's definition: the grouping changes rounding, so a
@@ -167,8 +199,6 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
     if batch is not None:
         batch = as_int(batch, "batch", 1)
         if batch < seed_group:
-            from ..errors import PilcValueError
-
             raise PilcValueError(f"batch must be at least seed_group ({seed_group}) runs, got {batch}")
     if not (isinstance(progress, bool) or callable(progress)):
         raise PilcTypeError(f"progress must be True, False or a callable, got {progress!r}")
@@ -189,19 +219,17 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
         resumed_runs = spec.n_runs - sum(spec.task_runs(i) for i in pending)
         start = time.perf_counter()
         meter = Progress(sum(spec.task_runs(i) for i in pending), progress, resumed_runs)
-        name, n_workers = "none (all cells stored)", 0
+        name, n_workers, last_batch = "none (all cells stored)", 0, 0
         try:
             if pending:
                 with executing(executor, workers, spec, fingerprint) as execution:
                     name, n_workers = execution.name, execution.workers
-                    size = batch or max(32, 16 * n_workers, seed_group)
-                    runs_per_chunk = max(1, size // (4 * n_workers))
-                    _execute(execution, spec, sweep_store, pending, size, runs_per_chunk, meter)
+                    last_batch = _execute(execution, spec, sweep_store, pending, batch, meter)
         finally:
             meter.close()
         sweep_store.attrs.update(last_session_runs=meter.done, last_session_resumed_runs=resumed_runs,
                                  last_session_seconds=time.perf_counter() - start, last_session_executor=name,
-                                 last_session_workers=n_workers)
+                                 last_session_workers=n_workers, last_session_batch=last_batch)
     finally:
         if opened:
             sweep_store.close()

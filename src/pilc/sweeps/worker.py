@@ -95,11 +95,12 @@ def _simulate(spec, variant, task, law, make_law):
 
     experiment, seeds = variant, list(task.seeds)
     common = dict(noise_std=experiment.noise_std, label=task.label, on_divergence="flag")
-    if make_law is None and not (callable(experiment.input_disturbance) or callable(experiment.output_disturbance)):
+    seeded = callable(experiment.input_disturbance) or callable(experiment.output_disturbance)
+    if make_law is None and not seeded and len(seeds) > 1:
         return simulate_seeds(experiment.plant, law, experiment.reference, experiment.n_trials, seeds, processes=1,
                               input_disturbance=experiment.input_disturbance,
                               output_disturbance=experiment.output_disturbance, **common)
-    results = []
+    results = []  # one by one: seeds with their own law or disturbance, or a group of one (no copy of the law)
     for seed in seeds:
         d_in, d_out = experiment.disturbances(seed)
         results.append(simulate_trials(experiment.plant, law if make_law is None else make_law(seed),
