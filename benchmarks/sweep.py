@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/sweep.py overhead|robot|dask|kill|scale|grid|all [--json] [options]
+    python benchmarks/sweep.py overhead|robot|dask|kill|scale|grid|parts|all [--json] [options]
 
 * ``overhead`` - per-cell cost of the sweep beyond the cell's own compute:
   the same runs as a plain loop of ``simulate_trials`` calls (what a user
@@ -24,7 +24,10 @@ Usage::
   the parent, times of the store operations; the basis of the 10^6 plan.
 * ``grid`` - ``pilc reproduce robot --mismatch-grid``: the sweep (this
   code) as the command runs, and, with ``--before``, the loop it replaced
-  (``studies.robot.run`` per cell) with today's and with one BLAS thread.
+  (``studies.robot.run`` per cell) as it ran (default BLAS threads), and
+  with ``--before-one-thread`` also with one BLAS thread.
+* ``parts`` - the store's write of one batch: a ``.npz`` part (what the
+  store writes) against the same arrays as a small netCDF file.
 """
 
 import argparse
@@ -348,6 +351,36 @@ def scale(args):
     }
 
 
+def parts(args):
+    """One batch (256 cells x 10 trials) written as a ``.npz`` part and as a small netCDF file (module docstring)."""
+    _load()
+    import xarray
+
+    rng = np.random.default_rng(args.seed)
+    n, trials = 256, 10
+    arrays = {"E": rng.random((n, trials)), "E_true": rng.random((n, trials)), "seconds": rng.random(n),
+              "diverged": np.zeros(n, np.int8), "failed": np.zeros(n, np.int8), "done": np.ones(n, np.int8),
+              "reason": np.array([""] * n), "warning": np.array([""] * n)}
+
+    def as_npz(path):
+        with open(path, "wb") as handle:
+            np.savez(handle, cell=np.arange(n), **arrays)
+
+    def as_netcdf(path):
+        variables = {name: (("cell", "trial")[:value.ndim], value) for name, value in arrays.items()}
+        xarray.Dataset(variables, coords={"cell": np.arange(n)}).to_netcdf(path, engine="h5netcdf")
+
+    best = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for name, write in (("npz", as_npz), ("netcdf", as_netcdf)):
+            for repeat in range(max(5, args.repeats)):
+                start = time.perf_counter()
+                write(Path(folder) / f"{name}-{repeat}")
+                best[name] = min(best.get(name, np.inf), time.perf_counter() - start)
+    return {"cells_per_part": n, "trials": trials, "ms_per_part": {k: 1e3 * v for k, v in best.items()},
+            "netcdf_over_npz": best["netcdf"] / best["npz"], "load": _uptime()}
+
+
 def _old_grid(n_trials=5, seed=0):
     """The grid as it was computed before it became a sweep: ``studies.robot.run`` per cell."""
     from pilc.studies import robot
@@ -387,7 +420,10 @@ def grid(args):
         script = ("import json, sys, time; sys.path.insert(0, {!r}); import sweep as b; t = time.perf_counter(); "
                   "rows = b._old_grid({}); print(json.dumps({{'s': time.perf_counter() - t, 'rows': rows}}))"
                   ).format(str(Path(__file__).parent), args.trials or 5)
-        for name, env in (("before_loop_default_blas_s", {}), ("before_loop_one_blas_thread_s", {"OPENBLAS_NUM_THREADS": "1"})):
+        variants = [("before_loop_default_blas_s", {})]
+        if args.before_one_thread:
+            variants.append(("before_loop_one_blas_thread_s", {"OPENBLAS_NUM_THREADS": "1"}))
+        for name, env in variants:
             environment = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
             out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
                                  env={**environment, **env}).stdout
@@ -406,7 +442,7 @@ def grid(args):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", choices=["overhead", "robot", "dask", "kill", "scale", "grid", "all"])
+    parser.add_argument("which", choices=["overhead", "robot", "dask", "kill", "scale", "grid", "parts", "all"])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--cells", type=int, default=None, help="overhead: 4000; scale: 10000")
     parser.add_argument("--repeats", type=int, default=3)
@@ -415,9 +451,11 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--trials", type=int, default=None)
     parser.add_argument("--before", action="store_true", help="grid: also time the loop it replaced (slow)")
+    parser.add_argument("--before-one-thread", action="store_true",
+                        help="grid, with --before: also time that loop with one BLAS thread (slow)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    names = ["overhead", "robot", "dask", "kill", "scale", "grid"] if args.which == "all" else [args.which]
+    names = ["overhead", "robot", "dask", "kill", "scale", "grid", "parts"] if args.which == "all" else [args.which]
     results = {}
     for name in names:
         args.cells = args.cells or {"overhead": 4000, "scale": 10000}.get(name)

@@ -25,7 +25,8 @@ temporary file, then renamed), at the start, every few minutes and at the
 end, when the parts it absorbed are deleted. A SIGKILL at any moment leaves
 ``OUT.nc`` and the parts readable; resuming absorbs the parts and runs only
 the cells not stored. Parts are ``.npz`` rather than netCDF because a small
-netCDF file costs 10-20x more to write (``docs/sweeps.md``).
+netCDF file costs hundreds of times more to write
+(``docs/sweeps.md``, ``python benchmarks/sweep.py parts``).
 
 Reading while a sweep runs: :func:`open_sweep` (``OUT.nc`` plus the parts, at
 any moment), or ``xarray.open_dataset("OUT.nc")`` for the state of the last
