@@ -61,17 +61,17 @@ SISO_CASES = [
     (dict(a=1.0), PilcValueError, r"^a \(Laguerre scaling factor\) must satisfy 0 <= a < 1, got 1\.0"),
     (dict(a=1.5), PilcValueError, r"^a \(Laguerre"),
     (dict(a="0.3"), PilcTypeError, r"^a must be a real number"),
-    (dict(N=0), PilcValueError, r"^N must be an integer >= 1, got 0"),
+    (dict(N=0), PilcValueError, r"^N must be an integer >= 1 and <= 500, got 0"),
     (dict(N=-3), PilcValueError, r"^N must be an integer >= 1"),
-    (dict(N=2.5), PilcTypeError, r"^N must be an integer >= 1, got 2\.5"),
+    (dict(N=2.5), PilcTypeError, r"^N must be an integer >= 1 and <= 500, got 2\.5"),
     (dict(N=10.0), PilcTypeError, r"^N must be an integer"),
     (dict(N=True), PilcTypeError, r"^N must be an integer"),
-    (dict(Np=0), PilcValueError, r"^Np must be an integer >= 1, got 0"),
+    (dict(Np=0), PilcValueError, r"^Np must be an integer >= 1 and <= 1000000, got 0"),
     (dict(Np=-1), PilcValueError, r"^Np must be an integer >= 1"),
     (dict(Np=100.5), PilcTypeError, r"^Np must be an integer"),
-    (dict(pole_radius=0.0), PilcValueError, r"pole_radius must satisfy 0 < pole_radius < 1, got 0\.0"),
-    (dict(pole_radius=1.0), PilcValueError, r"pole_radius must satisfy 0 < pole_radius < 1, got 1\.0"),
-    (dict(pole_radius=1.5), PilcValueError, r"pole_radius must satisfy 0 < pole_radius < 1, got 1\.5"),
+    (dict(pole_radius=0.0), PilcValueError, r"pole_radius must satisfy 1e-06 <= pole_radius < 1, got 0 "),
+    (dict(pole_radius=1.0), PilcValueError, r"pole_radius must satisfy 1e-06 <= pole_radius < 1, got 1 "),
+    (dict(pole_radius=1.5), PilcValueError, r"pole_radius must satisfy 1e-06 <= pole_radius < 1, got 1\.5 "),
     (dict(pole_radius=-0.4), PilcValueError, r"pole_radius must satisfy"),
     (dict(pole_radius=float("nan")), PilcValueError, r"pole_radius must be finite"),
     # The double integrator of D puts eigenvalues at 1: alpha must exceed 1 (Sec. 4 step 2).
@@ -79,7 +79,7 @@ SISO_CASES = [
     (dict(alpha=0.5), PilcValueError, r"^alpha must exceed the spectral radius"),
     (dict(alpha=float("inf")), PilcValueError, r"^alpha must be finite"),
     (dict(state_weight=[[1, 0, 0, 0], [1, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), PilcValueError,
-     r"^state_weight must be symmetric$"),
+     r"^state_weight must be symmetric;"),
     (dict(state_weight=np.diag([1.0, 1.0, -1.0, 1.0])), PilcValueError,
      r"^state_weight must be symmetric positive semidefinite"),
     (dict(state_weight=np.eye(3)), PilcValueError, r"^state_weight must have shape \(4, 4\), got \(3, 3\)"),
@@ -136,8 +136,8 @@ MIMO_CASES = [
     (dict(N=[6, 6, 6]), PilcValueError, r"^N must be a number or a sequence of 2 \(one per input\), got 3"),
     (dict(N=[6]), PilcValueError, r"^N must be a number or a sequence of 2"),
     (dict(a=[0.3, 1.2]), PilcValueError, r"^a \(Laguerre scaling factor\) must satisfy 0 <= a < 1, got 1\.2"),
-    (dict(N=[6, 0]), PilcValueError, r"^N must be an integer >= 1, got 0"),
-    (dict(R=[[1.0, 0.5], [0.0, 1.0]]), PilcValueError, r"^R must be symmetric$"),
+    (dict(N=[6, 0]), PilcValueError, r"^N must be an integer >= 1 and <= 500, got 0"),
+    (dict(R=[[1.0, 0.5], [0.0, 1.0]]), PilcValueError, r"^R must be symmetric;"),
     (dict(R=[[1.0, 2.0], [2.0, 1.0]]), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=np.zeros((2, 2))), PilcValueError, r"^R must be symmetric positive definite"),
     (dict(R=np.eye(3)), PilcValueError, r"^R must have shape \(2, 2\)"),
@@ -215,7 +215,7 @@ def test_zoh_rejects_nonpositive_dt_and_discrete_input():
 def test_internal_model_rejects_frequency_outside_open_interval(frequencies):
     """Harmonics of (1) must satisfy 0 < omega < pi; 0 goes through integrators."""
     im = None
-    with pytest.raises(PilcValueError, match=r"^each frequency must lie strictly between 0 and pi rad/sample"):
+    with pytest.raises(PilcValueError, match=r"^frequencies must each lie strictly between 0 and pi rad/sample"):
         im = InternalModel(integrators=1, frequencies=frequencies)
     assert im is None
 
@@ -229,12 +229,12 @@ def test_internal_model_rejects_empty_polynomial():
 @pytest.mark.parametrize(
     "kwargs, error, pattern",
     [
-        (dict(integrators=-1), PilcValueError, r"^integrators must be an integer >= 0, got -1"),
+        (dict(integrators=-1), PilcValueError, r"^integrators must be an integer >= 0 and <= 1000, got -1"),
         (dict(integrators=1.5), PilcTypeError, r"^integrators must be an integer"),
         (dict(frequencies=0.3), PilcTypeError, r"^frequencies must be a sequence"),
-        (dict(frequencies=[(0.3, 0)]), PilcValueError, r"^frequency multiplicity must be an integer >= 1"),
-        (dict(frequencies=[(0.3, 1, 2)]), PilcTypeError, r"^a frequency with multiplicity must be \(omega, n\)"),
-        (dict(frequencies=[float("nan")]), PilcValueError, r"^frequency must be finite"),
+        (dict(frequencies=[(0.3, 0)]), PilcValueError, r"^frequencies multiplicity must be an integer >= 1"),
+        (dict(frequencies=[(0.3, 1, 2)]), PilcTypeError, r"^frequencies: a frequency with multiplicity must be \(omega, n\)"),
+        (dict(frequencies=[float("nan")]), PilcValueError, r"^frequencies entry must be finite"),
     ],
 )
 def test_internal_model_rejects_bad_arguments(kwargs, error, pattern):

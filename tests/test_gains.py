@@ -362,5 +362,5 @@ def test_alpha_must_exceed_spectral_radius():
 def test_pole_radius_out_of_range(radius):
     """lambda of (36) must lie in (0, 1)."""
     A, B, C = _augment(*_sec5_zoh(), RAMP)
-    with pytest.raises(PilcValueError, match="0 < pole_radius < 1"):
+    with pytest.raises(PilcValueError, match="1e-06 <= pole_radius < 1"):
         lqr_equivalent_gain(A, B, C.T @ C, np.eye(1), pole_radius=radius)

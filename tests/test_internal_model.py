@@ -78,7 +78,7 @@ def test_periodic_embeds_harmonics():
 
 def test_periodic_rejects_harmonics_above_nyquist():
     """Harmonics i * 2 pi / period >= pi cannot be embedded."""
-    with pytest.raises(PilcValueError, match="strictly between 0 and pi"):
+    with pytest.raises(PilcValueError, match=r"harmonics \(below the Nyquist frequency for period 10\) must be .* <= 4, got 6"):
         InternalModel.periodic(10, 6)
 
 

@@ -19,6 +19,7 @@ from .design import (
 )
 from .errors import (
     DivergenceError,
+    PilcFileError,
     NotStabilisableError,
     PilcError,
     PilcTypeError,
@@ -26,6 +27,7 @@ from .errors import (
     PilcValueError,
     PilcWarning,
     PoleRadiusWarning,
+    LiftedMemoryWarning,
 )
 from .laws import (
     DTypeILC,
@@ -64,6 +66,7 @@ __all__ = [
     "augment",
     "lqr_equivalent_gain",
     "DivergenceError",
+    "PilcFileError",
     "NotStabilisableError",
     "PilcError",
     "PilcTypeError",
@@ -71,6 +74,7 @@ __all__ = [
     "PilcValueError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
     "ILCLaw",
     "LinearILCLaw",
     "LTIController",

@@ -1,7 +1,12 @@
 """Input checks shared by pilc's public functions.
 
 Each helper validates one parameter and raises a :class:`~pilc.errors.PilcError`
-subclass whose message names the parameter and what is allowed.
+subclass whose message names the parameter, what was given and what is
+allowed, before any work is done. Array inputs pass through one conversion
+point (:func:`as_real_array`) that rejects strings, booleans' look-alikes of
+numbers, objects and complex values instead of letting numpy coerce them.
+Tolerances are relative to the scale of the value being checked, so a
+badly scaled but valid problem is accepted.
 """
 
 import numbers
@@ -10,16 +15,24 @@ import numpy as np
 
 from .errors import PilcTypeError, PilcValueError
 
+RELATIVE_TOLERANCE = 1e-12
+"""Relative size below which a definite matrix's smallest eigenvalue counts as zero."""
+
+
+def _describe(value):
+    """A short description of a given value for messages (type and, when small, the value)."""
+    if isinstance(value, np.ndarray):
+        return f"an array shaped {value.shape} of {value.dtype}"
+    text = repr(value)
+    return text if len(text) <= 40 else f"a {type(value).__name__}"
+
 
 def as_real_matrix(value, name, shape=None):
     """Return ``value`` as a finite 2-D float array, checking ``shape``.
 
     ``shape`` entries may be ``None`` to leave a dimension free.
     """
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a real matrix, got {type(value).__name__}") from exc
+    array = np.array(as_real_array(value, name, "a real matrix"))
     if array.ndim == 0:
         array = array.reshape(1, 1)
     if array.ndim != 2:
@@ -32,6 +45,51 @@ def as_real_matrix(value, name, shape=None):
                 )
     require_finite(array, name)
     return array
+
+
+def as_square_matrix(value, name):
+    """Return a finite square float matrix (a scalar is 1 x 1; an empty matrix is 0 x 0)."""
+    array = as_real_array(value, name, "a real square matrix")
+    if array.size == 0:
+        return np.zeros((0, 0))
+    matrix = as_real_matrix(array, name)
+    if matrix.shape[0] != matrix.shape[1]:
+        raise PilcValueError(f"{name} must be square, got shape {matrix.shape}")
+    return matrix
+
+
+MEMORY_LIMIT = 8 * 1024**3
+"""Bytes above which pilc refuses a computation before starting it (e.g. lifted matrices, which grow as T^2)."""
+
+MEMORY_WARNING = 512 * 1024**2
+"""Bytes above which pilc warns (:class:`~pilc.errors.LiftedMemoryWarning`) and goes on."""
+
+
+def require_memory(n_bytes, what, alternative, growth=None):
+    """Refuse (above :data:`MEMORY_LIMIT`) or warn about (above :data:`MEMORY_WARNING`) ``n_bytes``.
+
+    Parameters
+    ----------
+    n_bytes : float
+        Estimated peak memory of the computation.
+    what : str
+        What needs it, e.g. ``"method='lifted' at T = 100000"``.
+    alternative : str
+        What to do instead, added to the message.
+    growth : str, optional
+        How the memory grows (``"T^2"``), said in the message; a warning is
+        only given for such super-linear growth.
+    """
+    grows = "" if growth is None else f" (it grows as {growth})"
+    needed = f"{what} needs about {n_bytes / 1024**3:.3g} GiB{grows}"
+    if n_bytes > MEMORY_LIMIT:
+        raise PilcValueError(f"{needed}, above pilc's budget of {MEMORY_LIMIT / 1024**3:.3g} GiB; {alternative}")
+    if growth is not None and n_bytes > MEMORY_WARNING:
+        import warnings
+
+        from .errors import LiftedMemoryWarning
+
+        warnings.warn(f"{needed}; {alternative}", LiftedMemoryWarning, stacklevel=3)
 
 
 def _shape_text(shape):
@@ -48,49 +106,64 @@ def as_weight(value, size, name, definite):
     """Return a symmetric weighting matrix of order ``size``.
 
     A scalar means ``value * I``. ``definite`` chooses positive definite
-    (``True``) or positive semidefinite (``False``).
+    (``True``) or positive semidefinite (``False``). Symmetry and
+    definiteness are judged relative to the matrix's own norm, so ``1e-13 I``
+    is as definite as ``I``.
     """
-    if np.ndim(value) == 0:
-        try:
-            matrix = float(value) * np.eye(size)
-        except (TypeError, ValueError) as exc:
-            raise PilcTypeError(f"{name} must be a number or a real matrix, got {value!r}") from exc
+    array = as_real_array(value, name, "a number or a real matrix")
+    if array.ndim == 0:
+        require_finite(array, name)
+        matrix = float(array) * np.eye(size)
     else:
-        matrix = as_real_matrix(value, name, (size, size))
+        matrix = as_real_matrix(array, name, (size, size))
     require_finite(matrix, name)
-    if not np.allclose(matrix, matrix.T, rtol=1e-10, atol=1e-12 * max(1.0, np.abs(matrix).max())):
-        raise PilcValueError(f"{name} must be symmetric")
+    scale = float(np.abs(matrix).max()) if size else 0.0
+    if not np.allclose(matrix, matrix.T, rtol=0.0, atol=1e-10 * scale):
+        raise PilcValueError(f"{name} must be symmetric; |{name} - {name}^T| is up to "
+                             f"{np.abs(matrix - matrix.T).max():.3g}")
     matrix = 0.5 * (matrix + matrix.T)
-    smallest = np.linalg.eigvalsh(matrix).min() if size else 0.0
-    scale = max(1.0, np.abs(matrix).max())
-    if definite and smallest <= 1e-12 * scale:
+    smallest = float(np.linalg.eigvalsh(matrix).min()) if size else 0.0
+    if definite and (scale == 0.0 or smallest <= RELATIVE_TOLERANCE * size * scale):
         raise PilcValueError(
             f"{name} must be symmetric positive definite; its smallest eigenvalue is {smallest:.3g}"
+            + (f" against a largest entry of {scale:.3g}" if scale else "")
         )
-    if not definite and smallest < -1e-10 * scale:
+    if not definite and smallest < -1e-10 * size * scale:
         raise PilcValueError(
             f"{name} must be symmetric positive semidefinite; its smallest eigenvalue is {smallest:.3g}"
         )
     return matrix
 
 
-def as_int(value, name, minimum):
-    """Return ``value`` as an ``int`` no smaller than ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise PilcTypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise PilcValueError(f"{name} must be an integer >= {minimum}, got {value}")
+def as_int(value, name, minimum, maximum=None):
+    """Return ``value`` as an ``int`` in ``[minimum, maximum]`` (no bools, strings or floats)."""
+    allowed = f"an integer >= {minimum}" + ("" if maximum is None else f" and <= {maximum}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise PilcTypeError(f"{name} must be {allowed}, got {_describe(value)}")
+    if value < minimum or (maximum is not None and value > maximum):
+        raise PilcValueError(f"{name} must be {allowed}, got {value}")
     return int(value)
 
 
-def as_float(value, name):
-    """Return ``value`` as a finite ``float``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise PilcTypeError(f"{name} must be a real number, got {value!r}")
+def as_float(value, name, minimum=None, maximum=None):
+    """Return ``value`` as a finite ``float`` in ``[minimum, maximum]`` (no bools, strings or complex)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise PilcTypeError(f"{name} must be a real number, got {_describe(value)}")
     value = float(value)
     if not np.isfinite(value):
         raise PilcValueError(f"{name} must be finite, got {value}")
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        low = "-inf" if minimum is None else f"{minimum:g}"
+        high = "inf" if maximum is None else f"{maximum:g}"
+        raise PilcValueError(f"{name} must be in [{low}, {high}], got {value:g}")
     return value
+
+
+def as_seed(value, name="seed"):
+    """Return ``value`` as a random seed: ``None`` or an integer >= 0."""
+    if value is None:
+        return None
+    return as_int(value, name, 0)
 
 
 def as_signal(value, name, n_channels=None, n_samples=None):
@@ -99,10 +172,7 @@ def as_signal(value, name, n_channels=None, n_samples=None):
     A 1-D array is one channel. ``n_channels`` and ``n_samples`` are checked
     when given.
     """
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a real array, got {type(value).__name__}") from exc
+    array = np.array(as_real_array(value, name))
     if array.ndim == 1:
         array = array[:, None]
     if array.ndim != 2:
@@ -121,10 +191,7 @@ def as_signal(value, name, n_channels=None, n_samples=None):
 
 def as_sample(value, name, n_channels):
     """Return one sample of a signal as a finite 1-D array of ``n_channels``."""
-    try:
-        array = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be {n_channels} real number(s), got {value!r}") from exc
+    array = as_real_array(value, name, f"{n_channels} real number(s)").reshape(-1)
     if array.shape[0] != n_channels:
         raise PilcValueError(f"{name} must have {n_channels} channel(s), got {array.shape[0]}")
     if not np.all(np.isfinite(array)):
@@ -149,17 +216,26 @@ def as_positive(value, name):
     return value
 
 
-def as_real_array(value, name):
-    """Return ``value`` as a float array of any shape (finiteness is the caller's check)."""
-    if isinstance(value, (str, bytes)):
-        raise PilcTypeError(f"{name} must be a real array, got {type(value).__name__}")
+def as_real_array(value, name, what="a real array"):
+    """Return ``value`` as a float array of any shape (finiteness is the caller's check).
+
+    The one conversion point for array inputs: strings, bytes, ``None``,
+    objects that are not numbers and complex values are rejected with a
+    :class:`~pilc.errors.PilcTypeError` instead of being coerced.
+    """
+    if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
+        return value.astype(float, copy=False)
+    if value is None or isinstance(value, (str, bytes)):
+        raise PilcTypeError(f"{name} must be {what}, got {_describe(value)}")
     try:
-        array = np.array(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a real array, got {type(value).__name__}") from exc
-    if np.iscomplexobj(np.asarray(value)):
+        raise PilcTypeError(f"{name} must be {what}, got {_describe(value)}") from exc
+    if raw.dtype.kind == "c":
         raise PilcTypeError(f"{name} must be real, got complex values")
-    return array
+    if raw.dtype.kind not in "fiu":
+        raise PilcTypeError(f"{name} must be {what}, got {_describe(value)}")
+    return raw.astype(float)
 
 
 def as_finite_array(value, name, shape=None, text=None):

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_int
-from .errors import PilcTypeError
+from ._validation import as_int, as_square_matrix
+from .errors import PilcTypeError, PilcValueError
 from .models import as_discrete_model, lifted_matrix, markov_parameters, relative_degree, spectral_radius
 
 __all__ = [
@@ -74,7 +74,14 @@ def trial_operator(law, plant, n_samples):
     if isinstance(law, PredictiveWarmStartILC):
         return trial_operator(law.learning, plant, n_samples)
     if not hasattr(law, "lifted_update"):
-        raise PilcTypeError(f"{type(law).__name__} has no lifted form (lifted_update)")
+        raise PilcTypeError(
+            f"law must have a lifted form (norm-optimal, phase-lead, D-type, Q-filter, or a serial or warm-start "
+            f"predictive law), got {type(law).__name__}"
+        )
+    model = as_discrete_model(plant, name="plant")
+    if (model.n_inputs, model.n_outputs) != (law.n_inputs, law.n_outputs):
+        raise PilcValueError(f"plant has {model.n_inputs} input(s) / {model.n_outputs} output(s) but the law "
+                             f"{law.n_inputs} / {law.n_outputs}")
     M_u, M_e = law.lifted_update(n_samples)
     operator = M_u - M_e @ lifted_matrix(plant, n_samples)
     if np.array_equal(M_u, np.eye(M_u.shape[0])):
@@ -111,6 +118,9 @@ class ConvergenceReport:
 
 def convergence_report(operator):
     """Spectral radius and 2-norm of ``operator`` (see :func:`trial_operator`)."""
+    operator = as_square_matrix(operator, "operator")
+    if operator.size == 0:
+        raise PilcValueError("operator must not be empty")
     return ConvergenceReport(spectral_radius(operator), float(np.linalg.norm(operator, 2)))
 
 
@@ -139,14 +149,29 @@ def frequency_condition(plant, learning, q_filter=None, n_points=512):
     model = as_discrete_model(plant, name="plant")
     if model.n_inputs != 1 or model.n_outputs != 1:
         raise PilcTypeError("frequency_condition is for SISO plants; analyse each channel pair separately")
-    omega = np.linspace(0.0, np.pi, as_int(n_points, "n_points", 2))
+    if learning is None:
+        raise PilcTypeError("learning must be a function of z (e.g. a law's learning_response), got None")
+    for name, function in (("learning", learning), ("q_filter", q_filter)):
+        if function is not None and not callable(function):
+            raise PilcTypeError(f"{name} must be a function of z (e.g. a law's learning_response), got {function!r}")
+    omega = np.linspace(0.0, np.pi, as_int(n_points, "n_points", 2, maximum=10_000_000))
     z = np.exp(1j * omega)
     eye = np.eye(model.n_states)
     G = np.array([(model.C @ np.linalg.solve(zi * eye - model.A, model.B))[0, 0] for zi in z])
-    value = 1.0 - learning(z) * G
+    value = 1.0 - _response(learning, z, "learning") * G
     if q_filter is not None:
-        value = q_filter(z) * value
+        value = _response(q_filter, z, "q_filter") * value
     return omega, np.abs(value)
+
+
+def _response(function, z, name):
+    """``function(z)`` as a finite complex array of ``z``'s shape (or a scalar), else a named error."""
+    raw = np.asarray(function(z))
+    if raw.dtype.kind not in "iufc" or raw.shape not in ((), z.shape):
+        raise PilcValueError(f"{name}(z) must return numbers, one per z ({z.size}), got {raw.dtype} shaped {raw.shape}")
+    if not np.all(np.isfinite(raw)):
+        raise PilcValueError(f"{name}(z) returned non-finite values")
+    return raw
 
 
 def plot_frequency_condition(omega, magnitude, ax=None, label=None):

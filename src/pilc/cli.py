@@ -59,18 +59,19 @@ def _non_negative(text):
     return value
 
 
-def _seeds(texts):
-    """``["0-9"]`` or ``["0", "3"]`` -> list of int."""
-    seeds = []
-    for text in texts:
-        if "-" in text.strip("-"):
-            first, last = (_seed(part) for part in text.split("-", 1))
-            if last < first:
-                raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
-            seeds.extend(range(first, last + 1))
-        else:
-            seeds.append(_seed(text))
-    return seeds
+def _seed_range(text):
+    """argparse type of one ``--seeds`` item: ``"3"`` -> [3], ``"0-9"`` -> [0, ..., 9]."""
+    if "-" in text.strip("-"):
+        first, last = (_seed(part) for part in text.split("-", 1))
+        if last < first:
+            raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
+        return list(range(first, last + 1))
+    return [_seed(text)]
+
+
+def _seeds(ranges):
+    """The ``--seeds`` items (lists from :func:`_seed_range`) as one list of int."""
+    return [seed for items in ranges for seed in items]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -78,6 +79,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):
         raise SystemExit(_fail(f"{message} (see: {self.prog} --help)"))
+
+
+def _warn_on_stderr(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line on stderr (never stdout, so ``--json`` output stays one object)."""
+    print(f"pilc: warning: {category.__name__}: {message}", file=sys.stderr)
 
 
 def _fail(message):
@@ -121,12 +127,12 @@ def _parser():
     comparison = commands.add_parser("compare", help="run every ILC law on one case study")
     comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
     _common(comparison, "number of trials (default 10)")
-    comparison.add_argument("--seeds", nargs="+", default=["0"], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
+    comparison.add_argument("--seeds", nargs="+", type=_seed_range, default=[[0]], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
 
     run = commands.add_parser("run", help="run an experiment file (TOML)")
     run.add_argument("file", type=Path, help="the experiment file")
     _common(run, "number of trials (default: the file's)")
-    run.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
+    run.add_argument("--seeds", nargs="+", type=_seed_range, default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
     return parser
 
@@ -359,6 +365,7 @@ def main(argv=None):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
+            warnings.showwarning = _warn_on_stderr
             if args.command == "reproduce":
                 commands[(args.command, args.case)](args)
             elif args.command == "compare":

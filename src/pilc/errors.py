@@ -12,8 +12,10 @@ __all__ = [
     "NotStabilisableError",
     "PilcUsageError",
     "DivergenceError",
+    "PilcFileError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
 ]
 
 
@@ -45,6 +47,10 @@ class DivergenceError(PilcError, ArithmeticError):
     """A simulation produced a non-finite signal; the run is stopped, not returned."""
 
 
+class PilcFileError(PilcError, OSError):
+    """A file or folder pilc was asked to read or write cannot be used (missing, not a folder, not writable)."""
+
+
 class PilcWarning(UserWarning):
     """Base class of every warning emitted by pilc."""
 
@@ -55,4 +61,12 @@ class PoleRadiusWarning(PilcWarning):
     Finite Laguerre order ``N`` and prediction horizon ``Np`` only approximate
     the Riccati gain of eq. (36); when the achieved spectral radius of
     ``A - B K_mpc`` exceeds ``pole_radius`` this warning says by how much.
+    """
+
+
+class LiftedMemoryWarning(PilcWarning):
+    """A method whose memory grows as ``T^2`` (lifted matrices) will need a lot of it.
+
+    Above :data:`pilc.models.LIFTED_MEMORY_LIMIT` pilc refuses instead; the
+    message names an alternative (for norm-optimal ILC, ``method="riccati"``).
     """

@@ -21,6 +21,10 @@ from .errors import PilcValueError
 __all__ = ["ZeroPhaseLowPass"]
 
 
+MAX_ORDER = 10
+"""Highest Butterworth order accepted (in transfer-function form higher orders lose accuracy)."""
+
+
 class ZeroPhaseLowPass:
     """Zero-phase Butterworth low-pass ``Q = H^T H`` on ``(time, channel)`` signals.
 
@@ -40,8 +44,16 @@ class ZeroPhaseLowPass:
         if not 0.0 < cutoff < 1.0:
             raise PilcValueError(f"cutoff must be a fraction of the Nyquist frequency in (0, 1), got {cutoff}")
         self.cutoff = cutoff
-        self.order = as_int(order, "order", 1)
+        self.order = as_int(order, "order", 1, maximum=MAX_ORDER)
         self.b, self.a = scipy.signal.butter(self.order, cutoff)
+        dc_gain = np.sum(self.b) / np.sum(self.a)
+        poles = np.abs(np.roots(self.a)) if self.order else np.zeros(0)
+        if not (abs(dc_gain - 1.0) < 1e-6 and np.all(poles < 1.0)):
+            raise PilcValueError(
+                f"cutoff={cutoff:g} with order={self.order} gives a Butterworth filter that float64 cannot "
+                f"represent (DC gain {dc_gain:.3g}, largest pole radius {poles.max():.6g}); raise cutoff or "
+                "lower order"
+            )
 
     def __call__(self, signal, axis=0):
         """Filter along ``axis`` (time)."""

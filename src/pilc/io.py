@@ -19,11 +19,13 @@ Format version 1: variables ``reference (time, output)``, ``outputs``,
 """
 
 import json
+import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from .errors import PilcTypeError, PilcValueError
+from .errors import PilcError, PilcFileError, PilcTypeError, PilcValueError
 
 __all__ = ["save", "load", "to_xarray", "from_xarray", "FORMAT_VERSION"]
 
@@ -61,6 +63,8 @@ def _result(arrays, attributes):
 
 
 def _suffix(path):
+    if not isinstance(path, (str, os.PathLike)):
+        raise PilcTypeError(f"path must be a str or os.PathLike ending in .npz or .nc, got {path!r}")
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".nc"):
@@ -81,11 +85,18 @@ def save(result, path):
     if not isinstance(result, TrialResult):
         raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
     path, suffix = _suffix(path)
-    if suffix == ".npz":
-        np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
-                 attributes=np.array(json.dumps(_attributes(result))))
-    else:
-        to_xarray(result).to_netcdf(path, engine="h5netcdf")
+    folder = path.parent
+    if not folder.is_dir():
+        raise PilcFileError(f"path {str(path)!r} cannot be written: the folder {str(folder)!r} does not exist or is not a folder")
+    dataset = None if suffix == ".npz" else to_xarray(result)
+    try:
+        if suffix == ".npz":
+            np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
+                     attributes=np.array(json.dumps(_attributes(result))))
+        else:
+            dataset.to_netcdf(path, engine="h5netcdf")
+    except OSError as exc:
+        raise PilcFileError(f"path {str(path)!r} cannot be written: {exc.strerror or exc}") from exc
 
 
 def load(path):
@@ -100,16 +111,32 @@ def load(path):
     TrialResult
     """
     path, suffix = _suffix(path)
-    if not path.exists():
-        raise PilcValueError(f"no such file: {str(path)!r}")
+    if not path.is_file():
+        raise PilcFileError(f"no such file: {str(path)!r}" + (" (it is a folder)" if path.is_dir() else ""))
+    not_ours = f"{str(path)!r} is not a result written by pilc"
     if suffix == ".npz":
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in _ARRAYS}
-            attributes = json.loads(str(archive["attributes"]))
-        return _result(arrays, attributes)
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                arrays = {name: archive[name] for name in _ARRAYS}
+                attributes = json.loads(str(archive["attributes"]))
+        except OSError as exc:
+            raise PilcFileError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        except (ValueError, KeyError, zipfile.BadZipFile) as exc:
+            raise PilcValueError(f"{not_ours}: {exc}") from exc
+        try:
+            return _result(arrays, attributes)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            if isinstance(exc, PilcError):
+                raise
+            raise PilcValueError(f"{not_ours}: its attributes are incomplete or malformed ({exc})") from exc
     xarray = _xarray()
-    with xarray.open_dataset(path, engine="h5netcdf") as dataset:
-        return from_xarray(dataset.load())
+    try:
+        with xarray.open_dataset(path, engine="h5netcdf") as dataset:
+            return from_xarray(dataset.load())
+    except (OSError, ValueError, KeyError) as exc:
+        if isinstance(exc, PilcError):
+            raise
+        raise PilcValueError(f"{not_ours} (netCDF): {exc}") from exc
 
 
 def _xarray():

@@ -6,6 +6,7 @@ python-control ``StateSpace`` (or anything ``control.ss`` accepts) with a
 discrete ``dt``, or a tuple ``(A, B, C)`` / ``(A, B, C, dt)`` of arrays.
 """
 
+import numbers
 from dataclasses import dataclass
 
 import control
@@ -13,7 +14,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse.csgraph
 
-from ._validation import as_int, as_real_matrix
+from ._validation import MEMORY_LIMIT, MEMORY_WARNING, as_finite_array, as_int, as_positive, as_real_array, as_real_matrix, as_square_matrix, require_finite, require_memory
 from .errors import PilcTypeError, PilcValueError
 
 __all__ = [
@@ -50,6 +51,14 @@ class DiscreteModel:
     B: np.ndarray
     C: np.ndarray
     dt: object = True
+
+    def __post_init__(self):
+        A = as_square_matrix(self.A, "model.A")
+        n = A.shape[0]
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", as_real_matrix(self.B, "model.B", (n, None)))
+        object.__setattr__(self, "C", as_real_matrix(self.C, "model.C", (None, n)))
+        object.__setattr__(self, "dt", _sampling_time(self.dt, "model"))
 
     @property
     def n_states(self):
@@ -132,11 +141,19 @@ def _checked(A, B, C, dt, name):
         raise PilcValueError(f"{name}.A must be square, got shape {A.shape}")
     B = as_real_matrix(B, f"{name}.B", (n, None))
     C = as_real_matrix(C, f"{name}.C", (None, n))
-    if dt is not True:
-        if isinstance(dt, bool) or not np.isscalar(dt) or not np.isfinite(dt) or dt <= 0:
-            raise PilcValueError(f"{name}: dt must be a positive sampling interval or True, got {dt!r}")
-        dt = float(dt)
-    return DiscreteModel(A, B, C, dt)
+    return DiscreteModel(A, B, C, _sampling_time(dt, name))
+
+
+def _sampling_time(dt, name):
+    """``dt`` as a positive float, or ``True`` (python-control's "discrete, interval unspecified")."""
+    if dt is True:
+        return dt
+    allowed = f"{name}: dt must be a positive sampling interval in seconds or True (unspecified), got {dt!r}"
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real):
+        raise PilcTypeError(allowed)
+    if not 0.0 < float(dt) < np.inf:
+        raise PilcValueError(allowed)
+    return float(dt)
 
 
 def zoh(system, dt):
@@ -153,18 +170,27 @@ def zoh(system, dt):
     -------
     DiscreteModel
     """
-    if dt <= 0:
-        raise PilcValueError(f"dt must be positive, got {dt}")
+    dt = as_positive(dt, "dt")
+    if not isinstance(system, (control.TransferFunction, control.StateSpace)):
+        raise PilcTypeError(f"system must be a continuous control.TransferFunction or control.StateSpace, "
+                            f"got {type(system).__name__}")
     if isinstance(system, control.TransferFunction):
-        system = control.tf2ss(system)
+        try:
+            system = control.tf2ss(system)
+        except ValueError as exc:
+            raise PilcValueError(f"system must be a proper transfer function: {exc}") from exc
     if not control.isctime(system, strict=True):
         raise PilcValueError("system must be continuous-time to be discretised")
-    return as_discrete_model(control.c2d(system, dt, method="zoh"), name="system")
+    with np.errstate(over="ignore", invalid="ignore"):
+        discrete = control.c2d(system, dt, method="zoh")
+    if not all(np.all(np.isfinite(np.asarray(matrix))) for matrix in (discrete.A, discrete.B, discrete.C)):
+        raise PilcValueError(f"dt={dt:g} is too long for this system: exp(A dt) of the hold overflows float64")
+    return as_discrete_model(discrete, name="system")
 
 
 def spectral_radius(matrix):
     """Largest eigenvalue modulus of a square matrix (0 for an empty one)."""
-    matrix = np.asarray(matrix)
+    matrix = as_square_matrix(matrix, "matrix")
     if matrix.size == 0:
         return 0.0
     return float(np.max(np.abs(np.linalg.eigvals(matrix))))
@@ -186,6 +212,8 @@ def markov_parameters(model, n_samples):
     """
     model = as_discrete_model(model)
     n_samples = as_int(n_samples, "n_samples", 1)
+    require_memory(8.0 * n_samples * model.n_outputs * model.n_inputs, f"n_samples={n_samples} Markov parameters",
+                   "ask for fewer samples")
     out = np.zeros((n_samples, model.n_outputs, model.n_inputs))
     column = model.B
     for t in range(1, n_samples):
@@ -207,6 +235,10 @@ def lifted_matrix(model, n_samples):
     n_samples : int
         Trial length ``T``.
     """
+    model = as_discrete_model(model)
+    n_samples = as_int(n_samples, "n_samples", 1)
+    require_memory(8.0 * n_samples**2 * model.n_outputs * model.n_inputs,
+                   f"the lifted matrix at n_samples={n_samples}", "analyse a shorter trial", growth="T^2")
     h = markov_parameters(model, n_samples)
     T, m_y, m_u = h.shape
     G = np.zeros((T, m_y, T, m_u))
@@ -231,7 +263,11 @@ def frequency_response(model, omega):
     Returns an array shaped ``(len(omega), m_y, m_u)``.
     """
     model = as_discrete_model(model)
-    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    omega = as_real_array(omega, "omega", "frequencies in rad/sample")
+    if omega.ndim > 1:
+        raise PilcValueError(f"omega must be a number or a 1-D array of frequencies, got shape {omega.shape}")
+    omega = np.atleast_1d(omega)
+    require_finite(omega, "omega")
     eye = np.eye(model.n_states)
     return np.array([model.C @ np.linalg.solve(np.exp(1j * w) * eye - model.A, model.B) for w in omega])
 
@@ -270,6 +306,7 @@ def reference_gain(model, reference):
 
     model = as_discrete_model(model)
     r = as_signal(reference, "reference", model.n_outputs)
+    r = r / max(float(np.max(np.abs(r))), np.finfo(float).tiny)  # the weights do not depend on r's scale
     spectrum = np.fft.rfft(r - r.mean(axis=0), axis=0)
     power = np.sum(np.abs(spectrum) ** 2, axis=1)[1:]
     if power.size == 0 or power.sum() <= 0:
@@ -278,7 +315,11 @@ def reference_gain(model, reference):
     keep = power > 1e-12 * power.max()
     response = frequency_response(model, 2 * np.pi * bins[keep] / r.shape[0])
     sigma = np.linalg.norm(response, ord=2, axis=(1, 2))
-    return float(np.sqrt(np.sum(power[keep] * sigma**2) / np.sum(power[keep])))
+    largest = sigma.max()
+    if not largest > 0.0:
+        return 0.0
+    weights = power[keep] / power[keep].sum()
+    return float(largest * np.sqrt(np.sum(weights * (sigma / largest) ** 2)))
 
 
 def forced_response(model, inputs):
@@ -294,7 +335,9 @@ def forced_response(model, inputs):
     -------
     ndarray, shape (..., time, m_y)
     """
-    inputs = np.asarray(inputs, dtype=float)
+    model = as_discrete_model(model)
+    inputs = as_finite_array(inputs, "inputs", (..., None, model.n_inputs),
+                             f"shaped (..., time, {model.n_inputs})")
     state = np.zeros(inputs.shape[:-2] + (model.n_states,))
     outputs = np.empty(inputs.shape[:-1] + (model.n_outputs,))
     A_T, B_T, C_T = model.A.T, model.B.T, model.C.T
@@ -348,7 +391,8 @@ def modal_form(A, max_condition=MODAL_CONDITION_LIMIT):
     array([[ 0.85    ,  0.239792],
            [-0.239792,  0.85    ]])
     """
-    A = np.asarray(A, dtype=float)
+    A = as_square_matrix(A, "A")
+    max_condition = as_positive(max_condition, "max_condition")
     n = A.shape[0]
     if n == 0:
         return np.zeros((0, 0)), np.zeros((0, 0))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_float, as_int
+from ._validation import as_float, as_int, as_real_array
 from .errors import PilcTypeError, PilcValueError
 from .models import DiscreteModel, as_discrete_model
 
@@ -140,15 +140,16 @@ def as_plant(plant):
 def _per_input(value, n_inputs, name, default):
     if value is None:
         return np.full(n_inputs, default)
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a number or {n_inputs} numbers, got {value!r}") from exc
+    array = np.array(as_real_array(value, name, f"a number or {n_inputs} numbers"))
     if array.ndim == 0:
         array = np.full(n_inputs, float(array))
     if array.shape != (n_inputs,) or np.any(np.isnan(array)):
         raise PilcValueError(f"{name} must be one value or {n_inputs} values (one per input), got {value!r}")
     return array
+
+
+MAX_DELAY = 1_000_000
+"""Longest input delay (samples) a :class:`PerturbedPlant` accepts."""
 
 
 class PerturbedPlant(Plant):
@@ -187,7 +188,7 @@ class PerturbedPlant(Plant):
                 f"got {gain_error!r}"
             )
         self.gain_error = gains
-        self.delay = as_int(delay, "delay", 0)
+        self.delay = as_int(delay, "delay", 0, maximum=MAX_DELAY)
         self.quantisation = as_float(quantisation, "quantisation")
         if self.quantisation < 0:
             raise PilcValueError(f"quantisation must be >= 0, got {self.quantisation}")

@@ -62,12 +62,14 @@ class TrialResult:
     @property
     def E(self):
         """``E_k = sum_p ||r(p) - y_k(p)||^2`` on the measured output, shape ``(trial,)``."""
-        return np.sum(self.errors**2, axis=(1, 2))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial's E is inf or NaN, flagged by diverged
+            return np.sum(self.errors**2, axis=(1, 2))
 
     @property
     def E_true(self):
         """E_k on the noise-free output (NOTES item 25), shape ``(trial,)``."""
-        return np.sum((self.reference[None] - self.true_outputs) ** 2, axis=(1, 2))
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.sum((self.reference[None] - self.true_outputs) ** 2, axis=(1, 2))
 
     @property
     def time(self):

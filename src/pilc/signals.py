@@ -14,6 +14,8 @@ channel.
   study's disturbance), seeded.
 """
 
+import numbers
+
 import numpy as np
 
 from ._validation import as_choice, as_finite_array, as_float, as_int, as_per_item, as_positive
@@ -23,6 +25,13 @@ __all__ = ["sample_times", "sine", "piecewise_linear", "step", "filtered_square"
 
 NOISE_PLACES = ("after", "filtered")
 """Where :func:`filtered_square` adds its white noise: after the filter, or before it (filtered with the wave)."""
+
+
+MAX_SAMPLES = 100_000_000
+"""Most samples a generated trial may have."""
+
+MAX_CHANNELS = 10_000
+"""Most channels a generated signal may have."""
 
 
 def sample_times(dt, duration, include_end=False):
@@ -37,7 +46,13 @@ def sample_times(dt, duration, include_end=False):
     """
     dt = as_positive(dt, "dt")
     duration = as_positive(duration, "duration")
-    n_samples = int(round(duration / dt)) + (1 if include_end else 0)
+    ratio = duration / dt
+    if not ratio <= MAX_SAMPLES:
+        raise PilcValueError(
+            f"duration {duration:g} s at dt = {dt:g} s gives {ratio:.3g} samples, more than pilc's limit of "
+            f"{MAX_SAMPLES:.0e} per trial"
+        )
+    n_samples = int(round(ratio)) + (1 if include_end else 0)
     if n_samples < 2:
         raise PilcValueError(f"duration {duration:g} s at dt = {dt:g} s gives fewer than 2 samples")
     return np.arange(n_samples) * dt
@@ -72,7 +87,7 @@ def sine(dt, duration, frequency, amplitude=1.0, phase=0.0, offset=0.0, channels
     >>> sine(0.25, 1.0, frequency=1.0).ravel().round(12).tolist()
     [0.0, 1.0, 0.0, -1.0]
     """
-    n_channels = max(as_int(channels, "channels", 1), *(np.size(v) for v in (frequency, amplitude, phase, offset)))
+    n_channels = max(as_int(channels, "channels", 1, maximum=MAX_CHANNELS), *(np.size(v) for v in (frequency, amplitude, phase, offset)))
     t = sample_times(dt, duration, include_end)[:, None]
     frequency = _channels(frequency, "frequency", n_channels)
     if np.any(frequency <= 0) or not np.all(np.isfinite(frequency)):
@@ -107,6 +122,10 @@ def piecewise_linear(dt, duration, knots, include_end=False):
     >>> piecewise_linear(1.0, 4.0, [[0, 0], [2, 1], [4, 1]]).ravel().tolist()
     [0.0, 0.5, 1.0, 1.0]
     """
+    if knots is None or isinstance(knots, (str, bytes, numbers.Number)) or (
+            isinstance(knots, np.ndarray) and knots.ndim == 0):
+        raise PilcTypeError(f"knots must be (time, value) pairs shaped (n, 2), or one such list per channel, "
+                            f"got {knots!r}")
     try:
         array = as_finite_array(knots, "knots")
         channels = [array] if array.ndim == 2 else list(array)
@@ -117,7 +136,7 @@ def piecewise_linear(dt, duration, knots, include_end=False):
             raise PilcValueError(
                 f"knots must be (time, value) pairs, shaped (n, 2) or one such list per channel, got {channel.shape}")
         if np.any(np.diff(channel[:, 0]) <= 0):
-            raise PilcValueError("knot times must increase")
+            raise PilcValueError("knots: the times (first column) must increase")
     knots = channels
     t = sample_times(dt, duration, include_end)
     return np.column_stack([np.interp(t, channel[:, 0], channel[:, 1]) for channel in knots])
@@ -141,7 +160,7 @@ def step(dt, duration, size=1.0, time=0.0, channels=1, include_end=False):
     -------
     ndarray, shape (time, channels)
     """
-    n_channels = max(as_int(channels, "channels", 1), np.size(size), np.size(time))
+    n_channels = max(as_int(channels, "channels", 1, maximum=MAX_CHANNELS), np.size(size), np.size(time))
     t = sample_times(dt, duration, include_end)[:, None]
     size, time = _channels(size, "size", n_channels), _channels(time, "time", n_channels)
     if not (np.all(np.isfinite(size)) and np.all(np.isfinite(time))):
@@ -163,9 +182,16 @@ def first_order_filter(signal, dt, time_constant, initial=0.0):
     initial : float or sequence
         The filter's value at the first sample.
     """
-    signal = np.asarray(signal, dtype=float)
+    signal = as_finite_array(signal, "signal")
+    if signal.ndim == 0:
+        raise PilcValueError("signal must be shaped (time,) or (time, channel), got a scalar")
     pole = np.exp(-as_positive(dt, "dt") / as_positive(time_constant, "time_constant"))
-    state = np.broadcast_to(np.asarray(initial, dtype=float), signal.shape[1:]).copy()
+    initial = as_finite_array(initial, "initial")
+    try:
+        state = np.broadcast_to(initial, signal.shape[1:]).copy()
+    except ValueError as exc:
+        raise PilcValueError(f"initial must be a number or one value per channel {signal.shape[1:]}, "
+                             f"got shape {initial.shape}") from exc
     out = np.empty_like(signal)
     for p in range(signal.shape[0]):
         out[p] = state
@@ -213,7 +239,8 @@ def filtered_square(dt, duration, amplitude, period, time_constant, noise_varian
     variance = as_float(noise_variance, "noise_variance")
     if variance < 0:
         raise PilcValueError(f"noise_variance must be >= 0, got {variance}")
-    n_channels = as_int(channels, "channels", 1)
+    n_channels = as_int(channels, "channels", 1, maximum=MAX_CHANNELS)
+    seed = as_int(seed, "seed", 0)
     t = sample_times(dt, duration, include_end)
     square = amplitude * np.sign(np.sin(2.0 * np.pi * t / period) + 1e-12)
     square = np.repeat(square[:, None], n_channels, axis=1)

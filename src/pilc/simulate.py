@@ -31,12 +31,13 @@ Measurement noise: all noise of a run is drawn before the first trial,
 so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
 
+import numbers
 import weakref
 
 import numpy as np
 
 from . import kernels
-from ._validation import as_int, as_signal
+from ._validation import as_int, as_real_array, as_signal, require_memory
 from .errors import DivergenceError, PilcTypeError, PilcValueError
 from .laws.base import ILCLaw, LinearILCLaw
 from .laws.description import TrialRecord
@@ -58,10 +59,7 @@ def _per_trial(signal, name, n_trials, n_samples, n_channels):
     """A disturbance as ``(trial, time, channel)``: repeated unless given per trial."""
     if signal is None:
         return np.zeros((1, n_samples, n_channels))
-    try:
-        array = np.asarray(signal, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a real array shaped (time, channel) or (trial, time, channel)") from exc
+    array = as_real_array(signal, name, "a real array shaped (time, channel) or (trial, time, channel)")
     if array.ndim == 3:
         if array.shape[0] != n_trials:
             raise PilcValueError(f"{name} given per trial must have {n_trials} trials, got {array.shape[0]}")
@@ -75,15 +73,40 @@ def _noise_std(noise_std, n_outputs):
     if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
         return np.full(n_outputs, noise_std)
     message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
-    try:
-        std = np.asarray(noise_std, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(message) from exc
+    std = np.array(as_real_array(noise_std, "noise_std", f"a non-negative scalar or {n_outputs} values"))
     if std.ndim == 0:
         std = np.full(n_outputs, float(std))
     if std.shape != (n_outputs,) or not np.all(np.isfinite(std)) or np.any(std < 0):
         raise PilcValueError(message)
     return std
+
+
+_LARGEST_ENERGY = 1e300
+"""The largest error energy ``E`` pilc accepts as a number (beyond it squares overflow)."""
+
+
+def _divergence_limit(value):
+    """``divergence_limit``: a positive float, or ``None`` for no limit (only non-finite outputs stop a trial)."""
+    if value is None:
+        return np.inf
+    allowed = "a positive number, or None for no limit"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise PilcTypeError(f"divergence_limit must be {allowed}, got {value!r}")
+    if not (0.0 < value < np.inf):
+        raise PilcValueError(f"divergence_limit must be {allowed}, got {value!r}")
+    return float(value)
+
+
+def _seed(value):
+    """``seed``: ``None``, an integer >= 0 or a ``numpy.random.Generator``."""
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    allowed = "None, an integer >= 0 or a numpy.random.Generator"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise PilcTypeError(f"seed must be {allowed}, got {value!r}")
+    if value < 0:
+        raise PilcValueError(f"seed must be {allowed}, got {value!r}")
+    return int(value)
 
 
 def _noise(seed, std, n_trials, n_samples):
@@ -100,12 +123,16 @@ class _Run:
     """Everything of one run that does not depend on the law's learning: validated once."""
 
     def __init__(self, plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
-                 divergence_limit, engine, on_divergence):
+                 divergence_limit, engine, on_divergence, label="", reset=True):
         self.plant = as_plant(plant)
         if not isinstance(law, ILCLaw):
             raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
         self.law = law
         self.n_trials = as_int(n_trials, "n_trials", 1)
+        if not isinstance(label, str):
+            raise PilcTypeError(f"label must be a str, got {label!r}")
+        if not isinstance(reset, (bool, np.bool_)):
+            raise PilcTypeError(f"reset must be True or False, got {reset!r}")
         if law.n_inputs != self.plant.n_inputs or law.n_outputs != self.plant.n_outputs:
             raise PilcValueError(
                 f"law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the "
@@ -118,7 +145,19 @@ class _Run:
         self.on_divergence = on_divergence
         self.reference = np.ascontiguousarray(as_signal(reference, "reference", self.plant.n_outputs))
         self.n_samples = self.reference.shape[0]
-        self.limit = float(divergence_limit) * max(1.0, float(np.max(np.abs(self.reference))))
+        channels = 2 * self.plant.n_outputs + self.plant.n_inputs
+        require_memory(8.0 * self.n_trials * self.n_samples * channels,
+                       f"n_trials={self.n_trials} trials of {self.n_samples} samples", "run fewer trials per call")
+        with np.errstate(over="ignore"):
+            energy = np.sum(self.reference**2)
+        if not energy < _LARGEST_ENERGY:
+            raise PilcValueError(
+                f"reference is too large for float64 arithmetic: its largest entry "
+                f"{np.max(np.abs(self.reference)):.3g} makes the squared error sum overflow; rescale its units"
+            )
+        self.limit = _divergence_limit(divergence_limit) * max(1.0, float(np.max(np.abs(self.reference))))
+        if not np.isfinite(self.limit):
+            self.limit = np.finfo(float).max
         shape = (self.n_trials, self.n_samples)
         self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
         self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
@@ -186,16 +225,19 @@ def simulate_trials(
     noise_std : float or array_like, optional
         Standard deviation of white Gaussian measurement noise, scalar or one
         per output. New noise is drawn on every trial.
-    seed : int or numpy.random.Generator, optional
+    seed : int >= 0 or numpy.random.Generator, optional
         Seed of the measurement noise (module docstring: the stream).
     reset : bool, default True
         Call ``law.reset()`` first, so that the run starts from a first trial.
     label : str
         Stored in the result.
-    divergence_limit : float, default 1e6
+    divergence_limit : float > 0 or None, default 1e6
         A trial stops once an output exceeds
         ``divergence_limit * max(1, max |r|)`` in magnitude: by then the loop
-        is unstable and the numbers that follow would overflow.
+        is unstable and the numbers that follow would overflow. ``None``: no
+        limit; a trial stops only when an output stops being finite. Either
+        way a finished run whose error energy ``E`` overflows float64 counts
+        as diverged.
     engine : {"auto", "compiled", "steps"}
         ``"auto"``: the compiled kernel when the law is linear along the trial
         and the plant has an engine form and numba is available, else the
@@ -215,10 +257,15 @@ def simulate_trials(
     ------
     DivergenceError
         With ``on_divergence="raise"``, if an output leaves the divergence
-        limit or stops being finite, or the law returns a non-finite input.
+        limit or stops being finite, the law returns a non-finite input, or
+        ``E`` overflows; the same class on every engine.
+    PilcValueError, PilcTypeError
+        For bad arguments, before any trial runs (a reference so large that
+        its squared error sum overflows float64 included).
     """
     run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
-               divergence_limit, engine, on_divergence)
+               divergence_limit, engine, on_divergence, label, reset)
+    seed = _seed(seed)
     noise = _noise(seed, run.std, run.n_trials, run.n_samples)
     if reset:
         law.reset()
@@ -228,6 +275,8 @@ def simulate_trials(
     else:
         inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
     diverged = None
+    if stop is None:
+        stop = _energy_overflow(run.reference, measured, true_outputs)
     if stop is not None:
         diverged = _divergence_message(stop, run.limit)
         if run.on_divergence == "raise":
@@ -236,10 +285,30 @@ def simulate_trials(
                        metadata=run.metadata(seed))
 
 
+STOP_ENERGY = -1
+"""Stop reason of a finished run whose error energy ``E`` overflowed (every sample finite)."""
+
+
+def _energy_overflow(reference, measured, true_outputs):
+    """``(trial, 0, STOP_ENERGY)`` of the first trial whose ``E`` or ``E_true`` is not a finite number."""
+    for outputs in (measured, true_outputs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            energy = np.sum((reference[None] - outputs) ** 2, axis=(1, 2))
+        bad = np.flatnonzero(~(energy < _LARGEST_ENERGY))
+        if bad.size:
+            return int(bad[0]), 0, STOP_ENERGY
+    return None
+
+
 def _divergence_message(stop, limit):
     trial, sample, reason = stop
+    if reason == STOP_ENERGY:
+        return (f"the error energy E of trial {trial + 1} overflowed float64 although every sample is finite: "
+                "the loop is unstable or the signals need rescaling")
     if reason == kernels.STOP_INPUT:
         return f"the law returned a non-finite input at trial {trial + 1}, sample {sample}"
+    if limit >= np.finfo(float).max:
+        return f"the plant output stopped being finite at trial {trial + 1}, sample {sample}: the closed loop is unstable"
     return (
         f"the plant output left the divergence limit {limit:.3g} (or stopped being finite) at trial "
         f"{trial + 1}, sample {sample}: the closed loop is unstable"
@@ -408,13 +477,13 @@ def _run_compiled(run, law, noise):
             if dead.all():
                 break
         if S == 1:
-            record = TrialRecord(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
+            record = TrialRecord.trusted(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
         else:
             outputs_k, inputs_k = measured[:, k], inputs[:, k]
             if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
                 outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
                 outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
-            record = TrialRecord(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
+            record = TrialRecord.trusted(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
         law.complete_trial(record)
     for s, stop in enumerate(stops):
         if stop is not None:
@@ -509,7 +578,9 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
         raise PilcValueError("give the seeds in seeds=, not seed= in the options")
     if np.ndim(seeds) != 1:
         raise PilcTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
-    seeds = [as_int(seed, "seed", 0) for seed in seeds]
+    seeds = [as_int(seed, "seeds entry", 0) for seed in seeds]
+    if not seeds:
+        raise PilcValueError("seeds must hold at least one seed, got an empty sequence")
     processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
     options.setdefault("on_divergence", "flag")
     batched = (

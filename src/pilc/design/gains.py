@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .._validation import as_float
+from .._validation import as_float, as_real_matrix, as_weight
 from ..errors import NotStabilisableError, PilcValueError
 from ..models import spectral_radius
 from .laguerre import StackedLaguerre
@@ -26,10 +26,15 @@ def _psd_root(matrix):
     return np.sqrt(np.clip(values, 0.0, None))[:, None] * vectors.T
 
 
+SMALLEST_RADIUS = 1e-6
+"""Smallest prescribed pole radius accepted (below it ``A / lambda`` of eq. (36) loses all accuracy)."""
+
+
 def _check_pole_radius(pole_radius):
     pole_radius = as_float(pole_radius, "pole_radius")
-    if not 0.0 < pole_radius < 1.0:
-        raise PilcValueError(f"pole_radius must satisfy 0 < pole_radius < 1, got {pole_radius}")
+    if not SMALLEST_RADIUS <= pole_radius < 1.0:
+        raise PilcValueError(f"pole_radius must satisfy {SMALLEST_RADIUS:g} <= pole_radius < 1, got {pole_radius:g} "
+                             "(the design divides A by it, eq. 36)")
     return pole_radius
 
 
@@ -91,51 +96,135 @@ def lqr_equivalent_gain(A, B, Q, R, pole_radius=None):
         circle of ``A/lambda`` is not seen by ``Q``: the Riccati equation then
         has no stabilising solution. The message names the mode.
     """
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    Q = np.asarray(Q, dtype=float)
-    R = np.atleast_2d(np.asarray(R, dtype=float))
+    A = as_real_matrix(A, "A")
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise PilcValueError(f"A must be square, got shape {A.shape}")
+    B = as_real_matrix(B, f"B (with A {n} x {n})", (n, None))
+    Q = as_weight(Q, n, "Q", definite=False)
+    R = as_weight(R, B.shape[1], "R", definite=True)
     radius = 1.0 if pole_radius is None else _check_pole_radius(pole_radius)
-    A_s, B_s = A / radius, B / radius
     pair = "(A, B)" if pole_radius is None else f"(A/{radius:g}, B/{radius:g})"
-    _require_stabilisable(A_s, B_s, Q, pair)
+    S = _state_scaling(A, B)
+    A_s = (A / S[:, None]) * S[None, :] / radius
+    B_s = B / S[:, None] / radius
+    Q_s = Q * S[:, None] * S[None, :]
+    _require_stabilisable(A_s, B_s, Q_s, pair)
     try:
-        P = scipy.linalg.solve_discrete_are(A_s, B_s, Q, R)
+        P_s = scipy.linalg.solve_discrete_are(A_s, B_s, Q_s, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise NotStabilisableError(
             f"the Riccati equation for {pair} with the given Q, R has no stabilising solution "
             f"(solver: {exc}); the pair is numerically close to not stabilisable: lower the "
-            "number of embedded frequencies or raise pole_radius"
+            "number of embedded frequencies or raise pole_radius" + weight_scale_hint(A_s, B_s, Q_s, R)
         ) from exc
-    if not np.all(np.isfinite(P)):
-        raise NotStabilisableError(f"the Riccati equation for {pair} gave a non-finite solution")
-    P = 0.5 * (P + P.T)
-    K = np.linalg.solve(R + B_s.T @ P @ B_s, B_s.T @ P @ A_s)
+    if not np.all(np.isfinite(P_s)):
+        raise NotStabilisableError(f"the Riccati equation for {pair} gave a non-finite solution"
+                                   + weight_scale_hint(A_s, B_s, Q_s, R))
+    P_s = 0.5 * (P_s + P_s.T)
+    K = np.linalg.solve(R + B_s.T @ P_s @ B_s, B_s.T @ P_s @ A_s) / S[None, :]
+    with np.errstate(over="ignore", under="ignore"):
+        P = P_s / S[:, None] / S[None, :]
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(P))):
+        raise PilcValueError(
+            f"the states of {pair} differ in scale by a factor of {S.max() / S.min():.1e}, too much for the "
+            "Riccati solution to be held in float64: express the model's outputs (C) or inputs (B) in other units"
+        )
     achieved = spectral_radius(A - B @ K)
     if achieved >= radius * (1.0 + 1e-6):
         raise NotStabilisableError(
             f"the Riccati solution for {pair} does not stabilise it (closed-loop radius {achieved:.6g} "
-            f">= {radius:g}); the pair is numerically close to not stabilisable"
+            f">= {radius:g}); the pair is numerically close to not stabilisable" + weight_scale_hint(A_s, B_s, Q_s, R)
         )
     return K, P
 
 
-def _require_stabilisable(A, B, Q, pair):
-    """PBH tests: every mode with |z| >= 1 controllable, none on |z| = 1 unseen by Q."""
+def _state_scaling(A, B):
+    """Powers of two ``s`` for the change of coordinates ``x = diag(s) x'`` of states in very different units.
+
+    ``log2 s`` is the least-squares solution of ``log2 s_i - log2 s_j =
+    log2 |a_ij|`` over the nonzero off-diagonal entries of ``A`` and
+    ``log2 s_i = log2 |b_ik|`` over those of ``B`` (Curtis and Reid's
+    logarithmic scaling, applied to a similarity): every entry of the scaled
+    pair is as close to one as the structure allows. For the augmented model
+    of eq. (4) the internal model's states, which carry output units, are
+    scaled by the size of ``C_m``. Problems whose scaling would stay within
+    three orders of magnitude are left as they are (``s = 1``), so ordinary
+    designs are untouched.
+
+    References
+    ----------
+    A. R. Curtis and J. K. Reid, "On the automatic scaling of matrices for
+    Gaussian elimination", IMA J. Appl. Math. 10 (1972) 118-124.
+    """
     n = A.shape[0]
-    scale = max(1.0, np.linalg.norm(A, 2), np.linalg.norm(B, 2))
+    off_diagonal = A.copy()
+    np.fill_diagonal(off_diagonal, 0.0)
+    rows, cols = np.nonzero(off_diagonal)
+    b_rows, b_cols = np.nonzero(B)
+    equations = len(rows) + len(b_rows) + n
+    system = np.zeros((equations, n))
+    target = np.zeros(equations)
+    system[np.arange(len(rows)), rows] = 1.0
+    system[np.arange(len(rows)), cols] -= 1.0
+    target[: len(rows)] = np.log2(np.abs(off_diagonal[rows, cols]))
+    offset = len(rows)
+    system[offset + np.arange(len(b_rows)), b_rows] = 1.0
+    target[offset : offset + len(b_rows)] = np.log2(np.abs(B[b_rows, b_cols]))
+    system[offset + len(b_rows) + np.arange(n), np.arange(n)] = 1e-3  # fixes states the rest leaves free
+    exponents = np.round(np.linalg.lstsq(system, target, rcond=None)[0])
+    if np.ptp(exponents) <= np.log2(1e3):
+        return np.ones(n)
+    return np.exp2(exponents)
+
+
+WEIGHT_SCALE_LIMIT = 1e8
+"""How far apart (as a ratio) the state weight seen through the model and ``R`` may be before an error says so."""
+
+
+def weight_scale_hint(A, B, Q, R):
+    """A sentence suggesting to rescale Q/R when they are orders of magnitude apart from the model's gain.
+
+    ``max_m ||(A^m B)^T Q (A^m B)||`` over the first ``n`` steps is ``Q``
+    seen through the model's Markov parameters (for the augmented model of
+    eq. (4) and ``Q = C^T Q_y C`` its first term is ``g_1^T Q_y g_1``);
+    compared with ``||R||`` it says whether the weights are in the model's units.
+    """
+    seen, power = 0.0, B
+    with np.errstate(all="ignore"):
+        for _ in range(max(1, A.shape[0])):
+            seen = max(seen, np.linalg.norm(np.nan_to_num(power.T @ Q @ power), 2))
+            power = A @ power
+        ratio = seen / np.linalg.norm(R, 2)
+    if ratio == 0.0 or not (1.0 / WEIGHT_SCALE_LIMIT < ratio < WEIGHT_SCALE_LIMIT):
+        return (f". The weights are far apart relative to the model's gain (Q seen through the model's Markov "
+                f"parameters / R = {ratio:.1e}): rescale Q or R (PredictiveILC: weights='normalised')")
+    return ""
+
+
+def _require_stabilisable(A, B, Q, pair):
+    """PBH tests: every mode with |z| >= 1 controllable, none on |z| = 1 unseen by Q.
+
+    Controllability and detectability do not change when ``B`` or ``Q`` is
+    scaled, so both are normalised by their norms first and the rank tests
+    are relative: a model in badly chosen units passes as it should.
+    """
+    n = A.shape[0]
+    B_unit = B / max(np.linalg.norm(B, 2), np.finfo(float).tiny)
+    Q_unit = Q / max(np.linalg.norm(Q, 2), np.finfo(float).tiny)
+    scale = max(1.0, np.linalg.norm(A, 2))
     for z in np.linalg.eigvals(A):
         if abs(z) < 1.0 - 1e-9:
             continue
-        pencil = np.hstack([z * np.eye(n) - A, B])
-        if np.linalg.svd(pencil, compute_uv=False)[-1] < 1e-9 * scale:
+        pencil = np.hstack([(z * np.eye(n) - A) / scale, B_unit])
+        if np.linalg.svd(pencil, compute_uv=False)[-1] < 1e-9:
             raise NotStabilisableError(
                 f"{pair} is not stabilisable: the mode at z = {z:.6g} (|z| = {abs(z):.6g}) is not "
                 "controllable, so no gain can move it inside the prescribed radius"
             )
         if abs(abs(z) - 1.0) < 1e-9:
-            column = np.vstack([z * np.eye(n) - A, Q])
-            if np.linalg.svd(column, compute_uv=False)[-1] < 1e-9 * max(scale, np.linalg.norm(Q, 2)):
+            column = np.vstack([(z * np.eye(n) - A) / scale, Q_unit])
+            if np.linalg.svd(column, compute_uv=False)[-1] < 1e-9:
                 raise NotStabilisableError(
                     f"(Q, {pair.split(',')[0].strip('(')}) is not detectable: the mode at z = {z:.6g} on "
                     "the unit circle is not weighted by Q, so the Riccati equation has no stabilising solution"

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.optimize
 from scipy.signal import lfilter
 
-from .._validation import as_float, as_int, as_signal
+from .._validation import as_float, as_int, as_positive, as_signal
 from ..errors import PilcTypeError, PilcValueError
 from ..models import DiscreteModel, as_discrete_model
 
@@ -27,6 +27,13 @@ __all__ = [
     "harmonic_energy_fraction",
     "harmonics_for_energy",
 ]
+
+
+MAX_FACTORS = 1000
+"""Most integrators (or repeats of one frequency) accepted before D(z) is even formed."""
+
+LARGEST_COEFFICIENT = 1e12
+"""Largest ``|d_i|`` of ``D(z)`` accepted: ``(1 - z^-1)^n`` passes it at ``n = 43``."""
 
 
 class InternalModel:
@@ -56,7 +63,7 @@ class InternalModel:
     """How :meth:`from_reference` chose this D(z) (a :class:`ReferenceSelection`), else ``None``."""
 
     def __init__(self, integrators=1, frequencies=()):
-        self.integrators = as_int(integrators, "integrators", 0)
+        self.integrators = as_int(integrators, "integrators", 0, maximum=MAX_FACTORS)
         self.frequencies = tuple(_parse_frequencies(frequencies))
         if self.integrators == 0 and not self.frequencies:
             raise PilcValueError("an InternalModel needs integrators >= 1 or at least one frequency")
@@ -66,6 +73,14 @@ class InternalModel:
         for omega, multiplicity in self.frequencies:
             for _ in range(multiplicity):
                 coefficients = np.convolve(coefficients, [1.0, -2.0 * np.cos(omega), 1.0])
+        largest = float(np.max(np.abs(coefficients)))
+        if not largest <= LARGEST_COEFFICIENT:
+            raise PilcValueError(
+                f"D(z) of order {coefficients.size - 1} (integrators={self.integrators}, "
+                f"{sum(m for _, m in self.frequencies)} frequency factor(s)) has coefficients up to {largest:.3g}; "
+                f"above {LARGEST_COEFFICIENT:.0e} the augmented model (4) cannot be designed accurately in float64: "
+                "embed fewer factors"
+            )
         self._coefficients = coefficients
 
     @classmethod
@@ -99,8 +114,10 @@ class InternalModel:
         (the paper's ``l``), plus ``integrators`` factors 1 - z^-1. Harmonics
         at or above the Nyquist frequency are rejected.
         """
-        harmonics = as_int(harmonics, "harmonics", 1)
         omega = _period_to_frequency(period)
+        below_nyquist = int(np.ceil(float(period) / 2.0)) - 1
+        harmonics = as_int(harmonics, f"harmonics (below the Nyquist frequency for period {float(period):g})", 1,
+                           maximum=max(1, below_nyquist))
         return cls(integrators=integrators, frequencies=[i * omega for i in range(1, harmonics + 1)])
 
     @classmethod
@@ -140,17 +157,21 @@ class InternalModel:
         >>> round(im.selection.period, 4), im.selection.harmonics
         (100.0, 2)
         """
-        array = as_signal(reference, "reference")
+        array = _unit_signal(reference)
         if array.shape[0] < 4:
             raise PilcValueError(f"reference must have at least 4 samples to find its period, got {array.shape[0]}")
+        if dt is not None:
+            dt = as_positive(dt, "dt")
         if period is None:
             period, how = find_period(array)
         else:
             period, how = _period_samples(period), "given"
+            if period > array.shape[0]:
+                raise PilcValueError(f"period must be at most the reference's {array.shape[0]} samples, got {period:g}")
         harmonics = harmonics_for_energy(array, energy_fraction, max_harmonics, period=period)
         fraction = harmonic_energy_fraction(array, harmonics, period=period)
         model = cls.periodic(period, harmonics, integrators=integrators)
-        seconds = None if dt is None else period * as_float(dt, "dt")
+        seconds = None if dt is None else period * dt
         model.selection = ReferenceSelection(period, seconds, harmonics, fraction, float(energy_fraction), how)
         return model
 
@@ -265,7 +286,7 @@ def find_period(reference):
     period : float
     how : {"autocorrelation", "trial", "trial - 1"}
     """
-    array = as_signal(reference, "reference")
+    array = _unit_signal(reference)
     T = array.shape[0]
     centred = array - array.mean(axis=0)
     energy = np.sum(centred**2)
@@ -302,6 +323,13 @@ def _fourier_basis(n_samples, harmonics, period):
     return np.column_stack(columns)
 
 
+def _unit_signal(reference):
+    """The reference as ``(time, channel)`` divided by its largest magnitude (energies then cannot overflow)."""
+    array = as_signal(reference, "reference")
+    largest = float(np.max(np.abs(array)))
+    return array / largest if largest > 0 else array
+
+
 def harmonic_energy_fraction(reference, harmonics, period=None):
     """Fraction of the reference's energy at DC and harmonics ``1..harmonics`` of ``2 pi / period``.
 
@@ -310,7 +338,7 @@ def harmonic_energy_fraction(reference, harmonics, period=None):
     For another period it is the energy of the least-squares fit of DC and
     those harmonics (the same number when the trial holds whole periods).
     """
-    array = as_signal(reference, "reference")
+    array = _unit_signal(reference)
     harmonics = as_int(harmonics, "harmonics", 0)
     total = float(np.sum(array**2))
     if total == 0:
@@ -348,7 +376,7 @@ def harmonics_for_energy(reference, energy_fraction=0.99, max_harmonics=None, pe
     int
         ``l >= 1``.
     """
-    array = as_signal(reference, "reference")
+    array = _unit_signal(reference)
     fraction = as_float(energy_fraction, "energy_fraction")
     if not 0.0 < fraction < 1.0:
         raise PilcValueError(f"energy_fraction must lie in (0, 1), got {fraction}")
@@ -380,22 +408,22 @@ def _period_to_frequency(period):
 
 
 def _parse_frequencies(frequencies):
-    if frequencies is None or isinstance(frequencies, (str, numbers.Number)) or (
+    if frequencies is None or isinstance(frequencies, (str, bytes, numbers.Number, dict, set, frozenset)) or (
         isinstance(frequencies, np.ndarray) and frequencies.ndim == 0
     ):
         raise PilcTypeError("frequencies must be a sequence of floats or (float, multiplicity) pairs")
     for item in frequencies:
         if isinstance(item, (tuple, list)):
             if len(item) != 2:
-                raise PilcTypeError(f"a frequency with multiplicity must be (omega, n), got {item!r}")
+                raise PilcTypeError(f"frequencies: a frequency with multiplicity must be (omega, n), got {item!r}")
             omega, multiplicity = item
-            multiplicity = as_int(multiplicity, "frequency multiplicity", 1)
+            multiplicity = as_int(multiplicity, "frequencies multiplicity", 1, maximum=MAX_FACTORS)
         else:
             omega, multiplicity = item, 1
-        omega = as_float(omega, "frequency")
+        omega = as_float(omega, "frequencies entry")
         if not 0.0 < omega < np.pi:
             raise PilcValueError(
-                f"each frequency must lie strictly between 0 and pi rad/sample, got {omega}; "
+                f"frequencies must each lie strictly between 0 and pi rad/sample, got {omega}; "
                 "embed 0 with integrators=, and pi is the Nyquist frequency"
             )
         yield omega, multiplicity

@@ -8,10 +8,14 @@ are unit pulses and the design reduces to standard MPC (NOTES item 10).
 import numpy as np
 from scipy.linalg import block_diag
 
-from .._validation import as_float, as_int
+from .._validation import as_float, as_int, require_memory
 from ..errors import PilcTypeError, PilcValueError
 
 __all__ = ["LaguerreBasis", "StackedLaguerre", "as_bases"]
+
+
+MAX_FUNCTIONS = 500
+"""Most Laguerre functions per input (the paper uses 8-16; the design costs grow as N^2 Np)."""
 
 
 class LaguerreBasis:
@@ -41,7 +45,7 @@ class LaguerreBasis:
         if not 0.0 <= a < 1.0:
             raise PilcValueError(f"a (Laguerre scaling factor) must satisfy 0 <= a < 1, got {a}")
         self.a = a
-        self.N = as_int(N, "N", 1)
+        self.N = as_int(N, "N", 1, maximum=MAX_FUNCTIONS)
         beta = 1.0 - a * a
         powers = (-a) ** np.arange(self.N)
         A_L = np.diag(np.full(self.N, a))
@@ -63,6 +67,8 @@ class LaguerreBasis:
     def matrix(self, n_samples):
         """Return ``[L(0), L(1), ..., L(n_samples-1)]^T``, shape ``(n_samples, N)``."""
         n_samples = as_int(n_samples, "n_samples", 0)
+        require_memory(8.0 * n_samples * self.N, f"the Laguerre functions over n_samples={n_samples}",
+                       "ask for fewer samples")
         out = np.empty((n_samples, self.N))
         vector = self._L0
         for m in range(n_samples):

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .._validation import as_float, as_weight
+from .._validation import as_float, as_real_array, as_weight, require_finite
 from ..errors import NotStabilisableError, PilcTypeError, PilcValueError
 from ..models import spectral_radius
 
@@ -55,14 +55,20 @@ class ObserverDesign:
 
 
 def _kalman_predictor_gain(A, C, W, V, what):
+    ratio = np.linalg.norm(W, 2) / np.linalg.norm(V, 2)
+    apart = (f"; process_noise and measurement_noise are {ratio:.1e} apart: rescale them"
+             if not 1e-12 < ratio < 1e12 else "")
     try:
         P = scipy.linalg.solve_discrete_are(A.T, C.T, W, V)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise NotStabilisableError(
             f"{what}: the observer Riccati equation has no stabilising solution; "
-            f"(C_m, A_m) is not detectable ({exc})"
+            f"(C_m, A_m) is not detectable or the noise weights are badly scaled ({exc}){apart}"
         ) from exc
-    return A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+    gain = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + V)
+    if not np.all(np.isfinite(gain)):
+        raise NotStabilisableError(f"{what}: the observer gain is not finite{apart}")
+    return gain
 
 
 class KalmanObserver(ObserverDesign):
@@ -109,8 +115,8 @@ class PoleRadiusObserver(ObserverDesign):
 
     def __init__(self, radius=0.5):
         radius = as_float(radius, "radius")
-        if not 0.0 < radius < 1.0:
-            raise PilcValueError(f"observer radius must satisfy 0 < radius < 1, got {radius}")
+        if not 1e-6 <= radius < 1.0:
+            raise PilcValueError(f"observer radius must satisfy 1e-6 <= radius < 1, got {radius:g}")
         self.radius = radius
 
     def gain(self, A_m, C_m):
@@ -135,7 +141,12 @@ class PolePlacementObserver(ObserverDesign):
     """
 
     def __init__(self, poles):
-        poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+        if poles is None or isinstance(poles, (str, bytes, dict)):
+            raise PilcTypeError(f"poles must be a sequence of (complex) numbers, got {poles!r}")
+        raw = np.asarray(poles)
+        if raw.dtype.kind not in "iufc":
+            raise PilcTypeError(f"poles must be a sequence of (complex) numbers, got {poles!r}")
+        poles = np.atleast_1d(raw.astype(complex))
         if poles.ndim != 1 or not np.all(np.isfinite(poles)):
             raise PilcValueError("poles must be a finite 1-D sequence")
         if np.any(np.abs(poles) >= 1.0):
@@ -158,11 +169,15 @@ class PolePlacementObserver(ObserverDesign):
 
 
 def _check_covariance(value, name, definite):
-    if np.isscalar(value):
-        value = float(value)
-        if not np.isfinite(value) or value < 0 or (definite and value == 0):
+    """A scalar covariance must be finite and >= 0 (> 0 when ``definite``); a matrix is checked at design time."""
+    array = as_real_array(value, name, "a number or a symmetric covariance matrix")
+    require_finite(array, name)
+    if array.ndim == 0:
+        if array < 0 or (definite and array == 0):
             allowed = "positive" if definite else "non-negative"
-            raise PilcValueError(f"{name} must be {allowed}, got {value}")
+            raise PilcValueError(f"{name} must be {allowed}, got {float(array)}")
+    elif array.ndim != 2:
+        raise PilcValueError(f"{name} must be a number or a square matrix, got shape {array.shape}")
 
 
 DEFAULT_OBSERVER = KalmanObserver(process_noise=1.0, measurement_noise=1.0)

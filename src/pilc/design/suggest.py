@@ -112,6 +112,10 @@ def _sampling_interval(model, dt):
     raise PilcValueError("the model has no sampling interval: give dt (seconds)")
 
 
+_MAX_SUGGESTED_HORIZON = 100_000
+"""Longest horizon ``Np`` :func:`suggest_design` will propose."""
+
+
 def suggest_design(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
     """Suggest ``a``, ``N``, ``Np``, ``pole_radius`` and ``alpha`` (module docstring).
 
@@ -148,6 +152,11 @@ def suggest_design(model, internal_model, settling_time=None, dt=None, Q=None, R
     dt = _sampling_interval(model, dt)
     tau = dominant_time_constant(model, dt)
     t_s = tau if settling_time is None else as_positive(settling_time, "settling_time")
+    if 3 * t_s / dt > _MAX_SUGGESTED_HORIZON:
+        raise PilcValueError(
+            f"settling_time {t_s:.4g} s is {t_s / dt:.3g} samples at dt = {dt:g} s; the suggested horizon "
+            f"(three settling times) would exceed {_MAX_SUGGESTED_HORIZON} samples: ask for a shorter settling_time"
+        )
     radius = float(np.clip(0.02 ** (dt / t_s), 0.05, 0.995))
     a = float(np.floor(radius * 100) / 100)
     aug = augment(model, internal_model)
@@ -156,12 +165,13 @@ def suggest_design(model, internal_model, settling_time=None, dt=None, Q=None, R
     Q = as_weight(1.0 if Q is None else Q, aug.m_y, "Q", definite=False)
     Q_aug = aug.C.T @ Q @ aug.C
     R = as_weight(R, aug.m_u, "R", definite=True)
-    chosen, achieved = None, np.inf
+    chosen, achieved, failure = None, np.inf, ""
     for N in range(2, _MAX_TERMS + 1, 2):
         laguerre = StackedLaguerre(as_bases(a, N, aug.m_u))
         try:
             gains = predictive_gains(aug.A, aug.B, Q_aug, R, laguerre, Np, radius, alpha)
-        except (NotStabilisableError, PilcValueError):
+        except (NotStabilisableError, PilcValueError) as exc:
+            failure = f" (last failure: {exc})"
             continue
         achieved = spectral_radius(aug.A - aug.B @ gains.K_mpc)
         chosen = N
@@ -171,7 +181,7 @@ def suggest_design(model, internal_model, settling_time=None, dt=None, Q=None, R
         raise NotStabilisableError(
             f"no predictive design reaches pole_radius {radius:.4g} (settling time {t_s:.4g} s) with up to "
             f"{_MAX_TERMS} Laguerre terms: the Riccati equation (36) has no stabilising solution; ask for a "
-            "longer settling_time or embed fewer frequencies in the internal model"
+            "longer settling_time or embed fewer frequencies in the internal model" + failure
         )
     met = "reaches it" if achieved <= radius else f"the best found, radius {achieved:.4g}"
     reasons = {

@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from .._validation import as_sample
-from ..errors import PilcUsageError, PilcValueError
+from ..errors import PilcTypeError, PilcUsageError, PilcValueError
 from .description import TrialRecord
 
 __all__ = ["ILCLaw", "LinearILCLaw"]
@@ -245,6 +245,13 @@ class LinearILCLaw(ILCLaw):
         """
         if self._in_trial:
             raise PilcUsageError("complete_trial() called inside a step-API trial; call end_trial() instead")
+        if not isinstance(record, TrialRecord):
+            raise PilcTypeError(f"record must be a pilc TrialRecord, got {type(record).__name__}")
+        if record.outputs.shape[-1] != self.n_outputs or record.inputs.shape[-1] != self.n_inputs:
+            raise PilcValueError(
+                f"record has {record.outputs.shape[-1]} output(s) and {record.inputs.shape[-1]} input(s); "
+                f"this law has {self.n_outputs} and {self.n_inputs}"
+            )
         n_samples = record.n_samples
         self._require_length(n_samples)
         self._learn(record)
@@ -307,7 +314,7 @@ class LinearILCLaw(ILCLaw):
     def _end_trial(self, n_samples):
         m_y, m_u = self.n_outputs, self.n_inputs
         inputs, outputs = self._log_inputs[:n_samples], self._log_outputs[:n_samples]
-        record = TrialRecord(
+        record = TrialRecord.trusted(
             outputs=inputs[:, :m_y].copy(),
             reference=inputs[:, m_y : 2 * m_y].copy(),
             inputs=outputs[:, :m_u].copy(),

@@ -22,7 +22,16 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import PilcValueError
+from .._validation import (
+    as_choice,
+    as_finite_array,
+    as_int,
+    as_positive,
+    as_real_array,
+    as_real_matrix,
+    as_signal,
+)
+from ..errors import PilcTypeError, PilcValueError
 from ..models import DiscreteModel
 
 __all__ = ["LTIController", "TrialPlan", "TrialRecord", "Watchdog", "INJECTIONS"]
@@ -67,6 +76,9 @@ class LTIController:
     n_outputs: int
 
     def __post_init__(self):
+        for name in ("A", "B", "B_u", "C", "D", "C_s", "D_s"):
+            object.__setattr__(self, name, as_real_matrix(getattr(self, name), f"LTIController.{name}"))
+        object.__setattr__(self, "n_outputs", as_int(self.n_outputs, "LTIController.n_outputs", 1))
         n_c, m_u = self.A.shape[0], self.C.shape[0]
         n_v = self.B.shape[1]
         expected = {
@@ -82,7 +94,8 @@ class LTIController:
     @classmethod
     def static(cls, D, n_outputs, n_signals=0):
         """A controller without state: ``u = D v`` (the open-loop laws)."""
-        D = np.asarray(D, dtype=float)
+        D = as_real_matrix(D, "D")
+        n_signals = as_int(n_signals, "n_signals", 0)
         m_u, n_v = D.shape
         return cls(
             np.zeros((0, 0)), np.zeros((0, n_v)), np.zeros((0, m_u)), np.zeros((m_u, 0)), D,
@@ -178,6 +191,15 @@ class Watchdog:
     error_limit: float
     fallback: object = None
 
+    def __post_init__(self):
+        object.__setattr__(self, "error_limit", as_positive(self.error_limit, "error_limit"))
+        fallback = self.fallback
+        if isinstance(fallback, str):
+            as_choice(fallback, "fallback", ("reference",))
+        elif fallback is not None:
+            object.__setattr__(self, "fallback", as_finite_array(fallback, "fallback", (None, None),
+                                                                  'None, "reference" or a (time, m_u) array'))
+
 
 @dataclass(frozen=True)
 class TrialPlan:
@@ -195,6 +217,19 @@ class TrialPlan:
     controller: LTIController
     feedforward: object = None
     watchdog: object = None
+
+    def __post_init__(self):
+        if not isinstance(self.controller, LTIController):
+            raise PilcTypeError(f"controller must be an LTIController, got {type(self.controller).__name__}")
+        if self.feedforward is not None:
+            feedforward = as_real_array(self.feedforward, "feedforward")
+            m_f = self.controller.n_feedforward
+            if feedforward.ndim not in (2, 3) or feedforward.shape[-1] != m_f:
+                raise PilcValueError(f"feedforward must be shaped (time, {m_f}) (or (seed, time, {m_f})) for this "
+                                     f"controller, got {feedforward.shape}")
+            object.__setattr__(self, "feedforward", feedforward)
+        if self.watchdog is not None and not isinstance(self.watchdog, Watchdog):
+            raise PilcTypeError(f"watchdog must be a Watchdog or None, got {type(self.watchdog).__name__}")
 
 
 class TrialRecord:
@@ -220,11 +255,28 @@ class TrialRecord:
     __slots__ = ("outputs", "reference", "inputs", "signals", "tripped_at")
 
     def __init__(self, outputs, reference, inputs, signals, tripped_at=None):
+        reference = as_signal(reference, "reference")
+        T, m_y = reference.shape
+        outputs = as_finite_array(outputs, "outputs", (..., T, m_y), f"shaped (..., {T}, {m_y}) like reference")
+        inputs = as_finite_array(inputs, "inputs", (..., T, None), f"shaped (..., {T}, m_u)")
+        signals = as_finite_array(signals, "signals", (..., T, None), f"shaped (..., {T}, n_s)")
+        if tripped_at is not None:
+            tripped_at = np.asarray(as_real_array(tripped_at, "tripped_at"), dtype=int)
+        self._set(outputs, reference, inputs, signals, tripped_at)
+
+    def _set(self, outputs, reference, inputs, signals, tripped_at):
         self.outputs = outputs
         self.reference = reference
         self.inputs = inputs
         self.signals = signals
         self.tripped_at = tripped_at
+
+    @classmethod
+    def trusted(cls, outputs, reference, inputs, signals, tripped_at=None):
+        """A record from arrays the engine or the step API produced itself (not checked again)."""
+        record = cls.__new__(cls)
+        record._set(outputs, reference, inputs, signals, tripped_at)
+        return record
 
     @property
     def errors(self):

@@ -16,7 +16,7 @@ without state, ``u = f`` with the stored input as the feedforward ``f``
 
 import numpy as np
 
-from .._validation import as_signal
+from .._validation import as_real_array, as_signal, require_finite
 from ..errors import PilcTypeError, PilcValueError
 from .base import LinearILCLaw
 from .description import LTIController, TrialPlan
@@ -116,14 +116,14 @@ class TrialInputILC(LinearILCLaw):
         -------
         ndarray, shape (time, m_u)
         """
-        u = np.asarray(u, dtype=float)
-        e = np.asarray(e, dtype=float)
+        u = as_real_array(u, "u")
+        e = as_real_array(e, "e")
         if u.ndim < 2 or u.shape[-1] != self.n_inputs:
             raise PilcValueError(f"u must be shaped (time, {self.n_inputs}), got {u.shape}")
         if e.shape[:-1] != u.shape[:-1] or e.shape[-1] != self.n_outputs:
             raise PilcValueError(f"e must be shaped {u.shape[:-1] + (self.n_outputs,)} to match u, got {e.shape}")
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(e))):
-            raise PilcValueError("u and e must be finite (no NaN or inf)")
+        require_finite(u, "u")
+        require_finite(e, "e")
         return self._update(u, e)
 
     def _update(self, u, e):

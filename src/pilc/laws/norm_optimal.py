@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg
 
 from .. import kernels
-from .._validation import as_weight
+from .._validation import as_weight, require_memory
 from ..errors import PilcValueError
 from ..models import as_discrete_model, lifted_matrix
 from .feedforward import TrialInputILC
@@ -98,13 +98,31 @@ class NormOptimalILC(TrialInputILC):
         rhs = e.reshape(-1, T * self.n_outputs) @ GtQ.T - (u @ self.S.T).reshape(-1, T * self.n_inputs)
         return scipy.linalg.cho_solve(factor, rhs.T).T.reshape(batch + (T, self.n_inputs))
 
+    def _plan(self, n_samples):
+        if n_samples is not None and self.method == "lifted":
+            self._require_lifted_memory(n_samples)
+        return super()._plan(n_samples)
+
+    def lifted_memory(self, n_samples):
+        """Peak bytes of ``method="lifted"`` at trial length ``n_samples``: ``G``, ``G^T Q``, ``H`` and its factor."""
+        m_u, m_y = self.n_inputs, self.n_outputs
+        return 8.0 * n_samples**2 * (2 * m_u * m_y + 2 * m_u * m_u)
+
+    def _require_lifted_memory(self, n_samples):
+        require_memory(self.lifted_memory(n_samples), f"NormOptimalILC(method='lifted') at n_samples={n_samples}",
+                       "use method='riccati' (the same result with memory independent of T)", growth="T^2")
+
     def _lifted_factor(self, T):
         key = ("lifted", T)
         if key not in self._cache:
+            self._require_lifted_memory(T)
+            m_u, m_y = self.n_inputs, self.n_outputs
             G = lifted_matrix(self.model, T)
-            GtQ = G.T @ np.kron(np.eye(T), self.Q)
-            H = GtQ @ G + np.kron(np.eye(T), self.R + self.S)
-            self._cache[key] = (scipy.linalg.cho_factor(H), GtQ)
+            GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
+            H = GtQ @ G
+            blocks = H.reshape(T, m_u, T, m_u)
+            blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+            self._cache[key] = (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ)
         return self._cache[key]
 
     def lifted_update(self, n_samples):

@@ -13,13 +13,16 @@ taken as zero.
 
 import numpy as np
 
-from .._validation import as_int, as_real_matrix
-from ..errors import PilcValueError
+from .._validation import as_int, as_real_array, as_real_matrix
+from ..errors import PilcTypeError, PilcValueError
 from ..models import as_discrete_model
 from .feedforward import TrialInputILC
 from .weights import normalisation
 
 __all__ = ["PhaseLeadILC", "DTypeILC", "as_gain_matrix"]
+
+MAX_CHANNELS = 10_000
+"""Most channels a scalar gain is repeated over."""
 
 
 def as_gain_matrix(gain, channels, allow_negative):
@@ -29,17 +32,25 @@ def as_gain_matrix(gain, channels, allow_negative):
     with ``e = r - y`` a negative gain drives the error up on a plant with
     positive gain. A square matrix must not be negative semidefinite.
     """
-    if np.ndim(gain) == 0:
-        channels = 1 if channels is None else as_int(channels, "channels", 1)
-        values = np.full(channels, float(gain))
+    if hasattr(gain, "A") and hasattr(gain, "dt"):
+        raise PilcTypeError("gain must be a number, per-channel numbers or a gain matrix, got a model; "
+                            "the design model goes in model= (needed only with weights='normalised')")
+    array = as_real_array(gain, "gain", "a positive number, per-channel numbers or a gain matrix")
+    if not isinstance(allow_negative, (bool, np.bool_)):
+        raise PilcTypeError(f"allow_negative must be True or False, got {allow_negative!r}")
+    if array.size == 0:
+        raise PilcValueError("gain must hold at least one value, got an empty array")
+    if array.ndim == 0:
+        channels = 1 if channels is None else as_int(channels, "channels", 1, maximum=MAX_CHANNELS)
+        values = np.full(channels, float(array))
         matrix = np.diag(values)
-    elif np.ndim(gain) == 1:
-        values = np.asarray(gain, dtype=float)
+    elif array.ndim == 1:
+        values = array
         if channels is not None and len(values) != channels:
             raise PilcValueError(f"gain has {len(values)} per-channel values but channels={channels}")
         matrix = np.diag(values)
     else:
-        matrix = as_real_matrix(gain, "gain")
+        matrix = as_real_matrix(array, "gain")
         values = None
     if not np.all(np.isfinite(matrix)):
         raise PilcValueError("gain must be finite (no NaN or inf)")

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 
 from .._validation import as_float, as_int, as_weight
-from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains
+from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, weight_scale_hint
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
 from ..design.observer import as_observer, observer_gain
@@ -29,6 +29,10 @@ from .base import LinearILCLaw
 from .description import LTIController, TrialPlan
 
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
+
+
+MAX_HORIZON = 1_000_000
+"""Longest prediction horizon ``Np`` accepted (the design's work grows as ``Np N^2``)."""
 
 
 def _settling_time(pole_radius, dt):
@@ -172,7 +176,7 @@ class PredictiveILC(LinearILCLaw):
             N = suggestion.N if N is None else N
             Np = suggestion.Np if Np is None else Np
         bases = as_bases(a, N, m_u)
-        Np = as_int(Np, "Np", 1)
+        Np = as_int(Np, "Np", 1, maximum=MAX_HORIZON)
         for basis in bases:
             if basis.a == 0.0 and basis.N > Np + 1:
                 raise PilcValueError(f"with a = 0 (pulse functions) N must not exceed Np + 1 = {Np + 1}, got {basis.N}")
@@ -208,7 +212,7 @@ class PredictiveILC(LinearILCLaw):
             warnings.warn(
                 f"closed-loop pole radius {self.achieved_pole_radius:.4f} exceeds pole_radius={pole_radius} "
                 f"by {excess:.4f}: N={[b.N for b in bases]} and Np={Np} do not reach the Riccati gain of "
-                "eq. (36); increase N or Np",
+                "eq. (36); increase N or Np" + weight_scale_hint(aug.A, aug.B, state_weight, R),
                 PoleRadiusWarning,
                 stacklevel=2,
             )

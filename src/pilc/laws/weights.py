@@ -44,4 +44,9 @@ def normalisation(weights, model, reference):
     gain = reference_gain(model, reference)
     if not gain > 0.0:
         raise PilcValueError("the model has no gain at the reference's frequencies: weights cannot be normalised")
+    if not 1e-150 < gain < 1e150:
+        raise PilcValueError(
+            f"the model's gain at the reference's frequencies is {gain:.3g}: normalised weights (1/gain^2) would "
+            "leave float64's range; express the outputs (C) in other units"
+        )
     return gain
