@@ -31,7 +31,9 @@ Measurement noise: all noise of a run is drawn before the first trial,
 so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
 
+import math
 import numbers
+import threading
 import weakref
 
 import numpy as np
@@ -85,6 +87,11 @@ _LARGEST_ENERGY = 1e300
 """The largest error energy ``E`` pilc accepts as a number (beyond it squares overflow)."""
 
 
+def _safe_peak(n_values):
+    """A magnitude below which ``n_values`` squared errors cannot reach :data:`_LARGEST_ENERGY`."""
+    return math.sqrt(_LARGEST_ENERGY / max(n_values, 1)) / 2.0
+
+
 def _divergence_limit(value):
     """``divergence_limit``: a positive float, or ``None`` for no limit (only non-finite outputs stop a trial)."""
     if value is None:
@@ -109,12 +116,37 @@ def _seed(value):
     return int(value)
 
 
+_SEEDED = threading.local()
+_SEEDED_STATES = {}
+"""``PCG64`` states of ``numpy.random.default_rng(seed)`` for the integer seeds seen (at most 4096)."""
+
+
+def _generator(seed):
+    """``numpy.random.default_rng(seed)``, without hashing the seed again for an integer seen before.
+
+    Setting a cached bit-generator state gives the same stream as
+    ``default_rng(seed)`` (checked in the tests) at a tenth of its cost.
+    """
+    if not isinstance(seed, int):
+        return np.random.default_rng(seed)
+    state = _SEEDED_STATES.get(seed)
+    if state is None:
+        generator = np.random.default_rng(seed)
+        if len(_SEEDED_STATES) < 4096:
+            _SEEDED_STATES[seed] = generator.bit_generator.state
+        return generator
+    generator = getattr(_SEEDED, "generator", None)
+    if generator is None:
+        generator = _SEEDED.generator = np.random.Generator(np.random.PCG64(0))
+    generator.bit_generator.state = state
+    return generator
+
+
 def _noise(seed, std, n_trials, n_samples):
     """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
     if not std.any():
         return np.zeros((n_trials, n_samples, std.size))
-    rng = np.random.default_rng(seed)
-    noise = rng.standard_normal((n_trials, n_samples, std.size))
+    noise = _generator(seed).standard_normal((n_trials, n_samples, std.size))
     noise *= std
     return noise
 
@@ -148,15 +180,17 @@ class _Run:
         channels = 2 * self.plant.n_outputs + self.plant.n_inputs
         require_memory(8.0 * self.n_trials * self.n_samples * channels,
                        f"n_trials={self.n_trials} trials of {self.n_samples} samples", "run fewer trials per call")
-        with np.errstate(over="ignore"):
-            energy = np.sum(self.reference**2)
-        if not energy < _LARGEST_ENERGY:
-            raise PilcValueError(
-                f"reference is too large for float64 arithmetic: its largest entry "
-                f"{np.max(np.abs(self.reference)):.3g} makes the squared error sum overflow; rescale its units"
-            )
-        self.limit = _divergence_limit(divergence_limit) * max(1.0, float(np.max(np.abs(self.reference))))
-        if not np.isfinite(self.limit):
+        self.peak = float(np.max(np.abs(self.reference)))
+        if self.peak > _safe_peak(self.reference.size):
+            with np.errstate(over="ignore"):
+                energy = np.sum(self.reference**2)
+            if not energy < _LARGEST_ENERGY:
+                raise PilcValueError(
+                    f"reference is too large for float64 arithmetic: its largest entry {self.peak:.3g} makes the "
+                    "squared error sum overflow; rescale its units"
+                )
+        self.limit = _divergence_limit(divergence_limit) * max(1.0, self.peak)
+        if not math.isfinite(self.limit):
             self.limit = np.finfo(float).max
         shape = (self.n_trials, self.n_samples)
         self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
@@ -275,7 +309,8 @@ def simulate_trials(
     else:
         inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
     diverged = None
-    if stop is None:
+    if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
+            run.reference.size):
         stop = _energy_overflow(run.reference, measured, true_outputs)
     if stop is not None:
         diverged = _divergence_message(stop, run.limit)
@@ -523,6 +558,8 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
     inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
     results = []
     for s, stop in enumerate(stops):
+        if stop is None:
+            stop = _energy_overflow(run.reference, measured[s], true_outputs[s])
         diverged = None if stop is None else _divergence_message(stop, run.limit)
         if diverged is not None and on_divergence == "raise":
             raise DivergenceError(f"seed {seeds[s]}: {diverged}")

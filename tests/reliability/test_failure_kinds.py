@@ -248,3 +248,12 @@ def test_warnings_do_not_count_as_failures_of_valid_designs():
         warnings.simplefilter("error", pilc.PilcWarning)
         predictive()
         simulate(seed=3, divergence_limit=None)
+
+
+def test_cached_seed_streams_equal_default_rng():
+    """The engine's cached generator states give exactly numpy.random.default_rng(seed)'s stream."""
+    from pilc.simulate import _generator
+
+    for seed in (0, 7, 0, 7, 2**40):
+        expected = np.random.default_rng(seed).standard_normal(50)
+        np.testing.assert_array_equal(_generator(seed).standard_normal(50), expected)
