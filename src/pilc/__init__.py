@@ -50,7 +50,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
-from . import analysis, studies  # noqa: E402  (after the names they use)
+from . import analysis, machine, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
 
@@ -100,5 +100,6 @@ __all__ = [
     "simulate_trials",
     "simulate_seeds",
     "analysis",
+    "machine",
     "studies",
 ]

@@ -5,6 +5,8 @@
   [--gain-error G1 G2] [--delay D] [--noise-std S] [--quantisation Q] [--mismatch-grid]``
 * ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json]``
 * ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--json]``
+* ``pilc serve-plant CASE --port P ...`` and ``pilc machine run CASE --plant udp://HOST:PORT --trials K ...``
+  (:mod:`pilc.machine.cli`)
 
 Every failure is one line on standard error and exit status 2 (argparse's
 own errors included); output folders are created and checked before any
@@ -128,6 +130,10 @@ def _parser():
     _common(run, "number of trials (default: the file's)")
     run.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
+
+    from .machine.cli import add_commands
+
+    add_commands(commands)
     return parser
 
 
@@ -363,6 +369,8 @@ def main(argv=None):
                 commands[(args.command, args.case)](args)
             elif args.command == "compare":
                 _compare(args)
+            elif hasattr(args, "handler"):
+                args.handler(args)
             else:
                 _run(args)
     except (PilcError, OSError) as exc:

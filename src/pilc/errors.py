@@ -12,6 +12,8 @@ __all__ = [
     "NotStabilisableError",
     "PilcUsageError",
     "DivergenceError",
+    "PlantNotAnsweringError",
+    "PlantProtocolError",
     "PilcWarning",
     "PoleRadiusWarning",
 ]
@@ -43,6 +45,14 @@ class PilcUsageError(PilcError, RuntimeError):
 
 class DivergenceError(PilcError, ArithmeticError):
     """A simulation produced a non-finite signal; the run is stopped, not returned."""
+
+
+class PlantNotAnsweringError(PilcError, TimeoutError):
+    """A plant (:mod:`pilc.machine`) gave no reply within its timeout, resends included."""
+
+
+class PlantProtocolError(PilcError, RuntimeError):
+    """A plant (:mod:`pilc.machine`) refused a request or answered with a malformed message."""
 
 
 class PilcWarning(UserWarning):

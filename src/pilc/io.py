@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import PilcTypeError, PilcValueError
 
-__all__ = ["save", "load", "to_xarray", "from_xarray", "FORMAT_VERSION"]
+__all__ = ["save", "load", "load_extra", "to_xarray", "from_xarray", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
@@ -68,24 +68,60 @@ def _suffix(path):
     return path, suffix
 
 
-def save(result, path):
+def save(result, path, extra=None):
     """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``).
 
     Parameters
     ----------
     result : TrialResult
     path : str or pathlib.Path
+    extra : dict, optional
+        More arrays to store beside the result, ``name -> (dimension names,
+        array)`` (the names of the netCDF dimensions; ``.npz`` keeps the
+        array under ``name``). :func:`load` ignores them; :func:`load_extra`
+        reads them.
     """
     from .results import TrialResult
 
     if not isinstance(result, TrialResult):
         raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
     path, suffix = _suffix(path)
+    extra = {} if extra is None else dict(extra)
+    taken = set(_ARRAYS) | {"E", "E_true", "attributes"}
+    if taken & set(extra):
+        raise PilcValueError(f"extra array names must not be any of {sorted(taken)}, got {sorted(taken & set(extra))}")
     if suffix == ".npz":
         np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
-                 attributes=np.array(json.dumps(_attributes(result))))
+                 attributes=np.array(json.dumps(_attributes(result))),
+                 **{name: np.asarray(array) for name, (_, array) in extra.items()})
     else:
-        to_xarray(result).to_netcdf(path, engine="h5netcdf")
+        dataset = to_xarray(result)
+        for name, (dims, array) in extra.items():
+            dataset[name] = (tuple(dims), np.asarray(array))
+        dataset.to_netcdf(path, engine="h5netcdf")
+
+
+def load_extra(path, names):
+    """The arrays ``names`` that :func:`save` stored beside a result (``extra``), as ``{name: ndarray}``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    names : iterable of str
+    """
+    path, suffix = _suffix(path)
+    names = list(names)
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as archive:
+            missing = [name for name in names if name not in archive.files]
+            arrays = {name: archive[name] for name in names if name in archive.files}
+    else:
+        with _xarray().open_dataset(path, engine="h5netcdf") as dataset:
+            missing = [name for name in names if name not in dataset.variables]
+            arrays = {name: np.asarray(dataset[name].values) for name in names if name in dataset.variables}
+    if missing:
+        raise PilcValueError(f"{str(path)!r} has no array(s) {missing}")
+    return arrays
 
 
 def load(path):

@@ -36,11 +36,35 @@ import math
 
 import numpy as np
 
-from .._validation import as_sample
-from ..errors import PilcUsageError, PilcValueError
+from .._validation import as_int, as_sample
+from ..errors import PilcTypeError, PilcUsageError, PilcValueError
 from .description import TrialRecord
 
 __all__ = ["ILCLaw", "LinearILCLaw"]
+
+
+def _copy_learned(value, name="learned value"):
+    """A copy of one learned attribute: ``None``, a bool, a number or a float array."""
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return None if value is None else bool(value)
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return value.item() if isinstance(value, np.generic) else value
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PilcTypeError(f"{name} must be None, a bool, a number or a real array, got {type(value).__name__}") from exc
+
+
+def _same_description(a, b, rtol=1e-9):
+    """Whether two :meth:`ILCLaw.describe` results agree (numbers to ``rtol``: another machine rounds differently)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return set(a) == set(b) and all(_same_description(a[key], b[key], rtol) for key in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same_description(x, y, rtol) for x, y in zip(a, b))
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        return a == b or (a != a and b != b) or abs(a - b) <= rtol * max(abs(a), abs(b))
+    return a == b
 
 
 def _is_clean(value, n_channels):
@@ -86,6 +110,12 @@ class ILCLaw:
     _described = ()
     """Attribute names :meth:`describe` reports (each class adds its own)."""
 
+    _learned = ()
+    """Attribute names holding what the law has learned (each class adds its own): saved by :meth:`state`."""
+
+    STATE_VERSION = 1
+    """Version of the dict :meth:`state` returns."""
+
     def __init__(self, n_inputs, n_outputs):
         self.n_inputs = int(n_inputs)
         self.n_outputs = int(n_outputs)
@@ -109,6 +139,69 @@ class ILCLaw:
             cached = {"law": type(self).__name__, **{name: jsonable(getattr(self, name)) for name in names}}
             self.__dict__["_description"] = cached
         return dict(cached)
+
+    def _learned_names(self):
+        names = []
+        for cls in reversed(type(self).__mro__):
+            names += [name for name in cls.__dict__.get("_learned", ()) if name not in names]
+        return names
+
+    def state(self):
+        """What the law has learned so far, as data, for :meth:`load_state` (e.g. to resume a campaign).
+
+        Returns
+        -------
+        dict
+            ``state_version``, ``law`` (class name), ``description``
+            (:meth:`describe`), ``trials_completed``, ``trial_length`` and
+            ``learned``: ``{attribute: ndarray, number, bool or None}``, the
+            attributes the law's classes name in ``_learned`` (copies).
+        """
+        if self._in_trial:
+            raise PilcUsageError("state() called inside a trial; call end_trial() or abort_trial() first")
+        learned = {name: _copy_learned(getattr(self, name)) for name in self._learned_names()}
+        return {"state_version": self.STATE_VERSION, "law": type(self).__name__, "description": self.describe(),
+                "trials_completed": self.trials_completed, "trial_length": self.trial_length, "learned": learned}
+
+    def load_state(self, state):
+        """Continue from a :meth:`state` of a law of the same class and parameters.
+
+        After it the law behaves exactly as the law whose state it was, from
+        the trial after the one that state followed.
+
+        Parameters
+        ----------
+        state : dict
+            As returned by :meth:`state`.
+        """
+        if not isinstance(state, dict):
+            raise PilcTypeError(f"state must be a dict from ILCLaw.state(), got {type(state).__name__}")
+        if self._in_trial:
+            raise PilcUsageError("load_state() called inside a trial; call end_trial() or abort_trial() first")
+        missing = {"state_version", "law", "trials_completed", "trial_length", "learned"} - set(state)
+        if missing:
+            raise PilcValueError(f"state lacks {sorted(missing)}; it must come from ILCLaw.state()")
+        if state["state_version"] != self.STATE_VERSION:
+            raise PilcValueError(f"state has state_version {state['state_version']!r}; this pilc reads "
+                                 f"{self.STATE_VERSION}")
+        if state["law"] != type(self).__name__:
+            raise PilcValueError(f"state is of a {state['law']!r} law, not of this {type(self).__name__}")
+        if "description" in state and not _same_description(state["description"], self.describe()):
+            raise PilcValueError("state was saved by a law with other parameters (its description differs)")
+        learned = state["learned"]
+        names = self._learned_names()
+        if not isinstance(learned, dict) or set(learned) != set(names):
+            got = sorted(learned) if isinstance(learned, dict) else learned
+            raise PilcValueError(f"state['learned'] must hold exactly {sorted(names)}, got {got!r}")
+        trial_length = state["trial_length"]
+        if trial_length is not None:
+            trial_length = as_int(trial_length, "state['trial_length']", 1)
+        trials = as_int(state["trials_completed"], "state['trials_completed']", 0)
+        values = {name: _copy_learned(learned[name], f"state['learned'][{name!r}]") for name in names}
+        self.trials_completed, self.trial_length = trials, trial_length
+        self._in_trial, self._sample = False, 0
+        for name, value in values.items():
+            setattr(self, name, value)
 
     def reset(self):
         """Forget everything learnt; the next trial is a first trial."""

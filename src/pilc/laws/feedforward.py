@@ -56,6 +56,7 @@ class TrialInputILC(LinearILCLaw):
     """
 
     _described = ("first_input",)
+    _learned = ("_input",)
 
     def __init__(self, n_inputs, n_outputs, first_input="zeros"):
         super().__init__(n_inputs, n_outputs)

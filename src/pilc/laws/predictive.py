@@ -131,6 +131,7 @@ class PredictiveILC(LinearILCLaw):
 
     _described = ("internal_model", "bases", "Np", "Q", "R", "pole_radius", "alpha", "observer", "previous_trial",
                   "achieved_pole_radius")
+    _learned = ("_feedforward", "_coefficient_feedforward", "_eta_previous")
 
     def __init__(
         self,

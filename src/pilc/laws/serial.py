@@ -80,6 +80,7 @@ class SerialPredictiveILC(LinearILCLaw):
     """
 
     _described = ("feedback", "injection", "learning")
+    _learned = ("_learned",)
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati",
                  weights="absolute", reference=None):

@@ -88,6 +88,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
     """
 
     _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
+    _learned = ("_input", "watchdog_fired")
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
                  fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):

@@ -1,0 +1,55 @@
+"""pilc on a machine: a real-time trial runner, plant I/O, faults, crash-safe trial logs.
+
+* :func:`run_trials` - a law's step API against a plant, paced to a
+  drift-free deadline, recording per sample the measurement, the input, the
+  latency, the deadline slack and any fault (:class:`MachineResult`);
+* :class:`PlantIO` - what the runner needs of a plant, with
+  :class:`SimulatedPlantIO` (any :class:`pilc.Plant`) and :class:`UDPPlantIO`
+  (a plant over UDP, :mod:`pilc.machine.protocol`);
+* :class:`PlantServer` - a simulated plant served over UDP, with fault
+  injection (``pilc serve-plant``);
+* :class:`FaultPolicy` - timeouts, bad measurements, missed deadlines, the
+  watchdog, and what to do about each (:mod:`pilc.machine.faults`);
+* :class:`TrialLog` / :func:`read_log` - every trial on disk as it ends, with
+  the law's state, so a stopped campaign resumes (``resume=True``).
+
+``docs/machine.md`` describes the protocol byte by byte and the measured
+figures.
+"""
+
+from .cases import CASES, MAIN_LAWS, Case, load_case
+from .faults import ACTIONS, FAULT_BITS, FAULT_KINDS, Fault, FaultPolicy
+from .plant_io import PlantInfo, PlantIO, Reply, SimulatedPlantIO
+from .result import MachineResult, MachineTrial
+from .runner import run_trials
+from .server import Injection, PlantServer, parse_injection
+from .trial_log import LOG_FORMATS, LoggedRun, TrialLog, read_log
+from .udp import UDPPlantIO, parse_udp_url
+
+__all__ = [
+    "run_trials",
+    "PlantIO",
+    "PlantInfo",
+    "Reply",
+    "SimulatedPlantIO",
+    "UDPPlantIO",
+    "parse_udp_url",
+    "PlantServer",
+    "Injection",
+    "parse_injection",
+    "FaultPolicy",
+    "Fault",
+    "FAULT_KINDS",
+    "FAULT_BITS",
+    "ACTIONS",
+    "MachineResult",
+    "MachineTrial",
+    "TrialLog",
+    "LoggedRun",
+    "read_log",
+    "LOG_FORMATS",
+    "Case",
+    "CASES",
+    "MAIN_LAWS",
+    "load_case",
+]

@@ -1,0 +1,199 @@
+"""What can go wrong in a trial on a machine, and what the runner then does.
+
+Fault kinds (:data:`FAULT_KINDS`) and their bit in the per-sample
+``fault_codes`` of a :class:`~pilc.machine.runner.MachineResult`:
+
+==============  ====  ==========================================================
+kind            bit   detected when
+==============  ====  ==========================================================
+``nan``         1     a measurement is NaN or infinite
+``range``       2     a measurement leaves the declared ``output_range``
+``late``        4     a measurement came more than ``late_limit`` s after its request
+``no_reply``    8     the plant did not answer, resends included
+``deadline``    16    a sample finished after the next sample's deadline
+``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit``
+``input``       64    the law returned a non-finite input
+==============  ====  ==========================================================
+
+Actions (:data:`ACTIONS`), chosen per run and per group of faults:
+
+* ``"hold"`` - carry on: a bad measurement is replaced, for the law, by the
+  last good one (zeros before the first); the plant gets the law's input;
+* ``"fallback"`` - from this sample to the end of the trial the plant gets
+  the fallback input (zeros, the reference, or an array) instead of the law's;
+* ``"abort"`` - stop the trial at once: nothing more is sent to the plant,
+  the rest of the trial is NaN in the record;
+* ``"ignore"`` - only for missed deadlines: count them (``deadline_misses``)
+  and record the slack, without making the trial faulty.
+
+The law is stepped on every sample until the trial ends or is aborted, so
+its state stays consistent. A trial with any fault is **not learned from**
+(the law's ``abort_trial``: the next trial runs the same plan again) unless
+``learn_from_faulty=True``; an aborted trial never is (it is incomplete).
+A plant that does not answer always aborts the trial (the protocol cannot go
+on without the plant's state), and so does a non-finite input (it cannot be
+applied).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import as_finite_array, as_float, as_signal
+from ..errors import PilcTypeError, PilcValueError
+
+__all__ = ["FAULT_KINDS", "FAULT_BITS", "ACTIONS", "Fault", "FaultPolicy"]
+
+FAULT_KINDS = ("nan", "range", "late", "no_reply", "deadline", "watchdog", "input")
+"""Fault kinds, in the order of their bits."""
+
+FAULT_BITS = {kind: 1 << i for i, kind in enumerate(FAULT_KINDS)}
+"""Bit of each fault kind in ``fault_codes``."""
+
+ACTIONS = ("hold", "fallback", "abort", "ignore")
+"""What the runner does about a fault (module docstring)."""
+
+_MEASUREMENT_ACTIONS = ("hold", "fallback", "abort")
+_DEADLINE_ACTIONS = ("ignore", "hold", "fallback", "abort")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault in a run.
+
+    Attributes
+    ----------
+    trial : int
+        1-based trial number.
+    sample : int
+        0-based sample index.
+    kind : str
+        One of :data:`FAULT_KINDS`.
+    action : str
+        What the runner did (:data:`ACTIONS`).
+    detail : str
+    """
+
+    trial: int
+    sample: int
+    kind: str
+    action: str
+    detail: str = ""
+
+    def to_dict(self):
+        """The fault as JSON types."""
+        return {"trial": self.trial, "sample": self.sample, "kind": self.kind, "action": self.action,
+                "detail": self.detail}
+
+
+def _action(value, name, allowed):
+    if not isinstance(value, str) or value not in allowed:
+        raise PilcValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class FaultPolicy:
+    """The fault limits and actions of a run (module docstring).
+
+    Parameters
+    ----------
+    on_measurement : {"hold", "fallback", "abort"}, default "hold"
+        For a NaN, out-of-range or late measurement.
+    on_deadline : {"ignore", "hold", "fallback", "abort"}, default "ignore"
+        For a missed deadline.
+    on_watchdog : {"hold", "fallback", "abort"}, default "fallback"
+        For a tracking error beyond ``error_limit``.
+    fallback : None, "reference" or array_like
+        The fallback input: zeros (``None``), the reference itself
+        (``"reference"``, needs ``m_u == m_y``) or a ``(time, m_u)`` array.
+    output_range : (lower, upper), optional
+        Declared range of the measurement, each a number or one per output.
+    late_limit : float, optional
+        Seconds after its request beyond which a measurement is late.
+    error_limit : float, optional
+        Watchdog bound on ``max |r(p) - y(p)|`` (output units).
+    learn_from_faulty : bool, default False
+        Let the law learn from a completed trial that had faults.
+    """
+
+    on_measurement: str = "hold"
+    on_deadline: str = "ignore"
+    on_watchdog: str = "fallback"
+    fallback: object = None
+    output_range: object = None
+    late_limit: object = None
+    error_limit: object = None
+    learn_from_faulty: bool = False
+
+    def __post_init__(self):
+        _action(self.on_measurement, "on_measurement", _MEASUREMENT_ACTIONS)
+        _action(self.on_deadline, "on_deadline", _DEADLINE_ACTIONS)
+        _action(self.on_watchdog, "on_watchdog", _MEASUREMENT_ACTIONS)
+        if self.output_range is not None:
+            if not isinstance(self.output_range, (tuple, list)) or len(self.output_range) != 2:
+                raise PilcTypeError(f"output_range must be a pair (lower, upper), got {self.output_range!r}")
+            lower, upper = (as_finite_array(v, f"output_range {side}")
+                            for v, side in zip(self.output_range, ("lower", "upper")))
+            if lower.ndim > 1 or upper.ndim > 1 or np.any(lower >= upper):
+                raise PilcValueError(f"output_range needs lower < upper (numbers or one per output), "
+                                     f"got {self.output_range!r}")
+            object.__setattr__(self, "output_range", (lower, upper))
+        for name in ("late_limit", "error_limit"):
+            value = getattr(self, name)
+            if value is not None:
+                value = as_float(value, name)
+                if value <= 0:
+                    raise PilcValueError(f"{name} must be positive, got {value}")
+                object.__setattr__(self, name, value)
+        if not isinstance(self.learn_from_faulty, bool):
+            raise PilcTypeError(f"learn_from_faulty must be True or False, got {self.learn_from_faulty!r}")
+        fallback = self.fallback
+        if fallback is not None and not (isinstance(fallback, str) and fallback == "reference"):
+            if isinstance(fallback, str):
+                raise PilcValueError(f"fallback must be None, 'reference' or a (time, m_u) array, got {fallback!r}")
+            object.__setattr__(self, "fallback", as_signal(fallback, "fallback"))
+
+    def check(self, n_inputs, n_outputs, n_samples):
+        """Raise if the policy does not fit a law of ``n_inputs`` / ``n_outputs`` and trials of ``n_samples``."""
+        if self.fallback is not None:
+            if isinstance(self.fallback, str):
+                if n_inputs != n_outputs:
+                    raise PilcValueError("fallback='reference' needs as many inputs as outputs, got "
+                                         f"{n_inputs} and {n_outputs}")
+            elif self.fallback.shape != (n_samples, n_inputs):
+                raise PilcValueError(f"fallback must have shape ({n_samples}, {n_inputs}), got {self.fallback.shape}")
+        if self.output_range is not None:
+            for bound in self.output_range:
+                if bound.ndim == 1 and bound.size != n_outputs:
+                    raise PilcValueError(f"output_range bounds must be numbers or {n_outputs} values (one per "
+                                         f"output), got {bound.size}")
+
+    def fallback_input(self, p, reference, n_inputs):
+        """The fallback input at sample ``p``."""
+        if self.fallback is None:
+            return np.zeros(n_inputs)
+        if isinstance(self.fallback, str):
+            return np.array(reference[p], dtype=float)
+        return np.array(self.fallback[p], dtype=float)
+
+    def measurement_fault(self, y, latency):
+        """``(kind, detail)`` of what is wrong with a measurement, or ``None``."""
+        if not np.all(np.isfinite(y)):
+            return "nan", f"measurement {np.array2string(y, precision=4)}"
+        if self.output_range is not None:
+            lower, upper = self.output_range
+            if np.any(y < lower) or np.any(y > upper):
+                return "range", f"measurement {np.array2string(y, precision=4)} outside the declared range"
+        if self.late_limit is not None and latency is not None and latency > self.late_limit:
+            return "late", f"measurement {latency * 1e3:.3g} ms after its request (limit {self.late_limit * 1e3:g} ms)"
+        return None
+
+    def describe(self):
+        """The policy as JSON types."""
+        fallback = self.fallback if self.fallback is None or isinstance(self.fallback, str) else "array"
+        output_range = None if self.output_range is None else [np.asarray(b).tolist() for b in self.output_range]
+        return {"on_measurement": self.on_measurement, "on_deadline": self.on_deadline,
+                "on_watchdog": self.on_watchdog, "fallback": fallback, "output_range": output_range,
+                "late_limit": self.late_limit, "error_limit": self.error_limit,
+                "learn_from_faulty": self.learn_from_faulty}

@@ -1,0 +1,247 @@
+"""The real-time trial runner: a law's step API against a plant, paced to a deadline.
+
+One sample ``p`` of a trial::
+
+    wait until t_0 + p dt                      (monotonic clock, no drift)
+    check y(p)                                 (NaN, range, late: pilc.machine.faults)
+    u(p) = law.step(y(p), r(p))                (or the fallback input)
+    y(p+1) = plant_io.exchange(p, u(p))        (timeouts and resends in the plant I/O)
+    record y(p), u(p), latency, slack, resends, faults
+
+``t_0`` is the moment the plant's reply to the trial's RESET arrives, and the
+deadlines ``t_0 + p dt`` are computed from it, not from the previous sample,
+so a late sample does not shift the ones after it. ``dt = 0`` runs free (no
+pacing; the plant sets the pace). The slack of sample ``p`` is
+``t_0 + (p + 1) dt`` minus the time its exchange finished: negative is a
+missed deadline.
+
+With a :class:`~pilc.machine.plant_io.SimulatedPlantIO` the runner computes
+exactly what :func:`pilc.simulate_trials` computes with the step engine (the
+same law calls, the same plant calls, the same noise); over UDP the numbers
+only cross a socket (float64, unchanged).
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .._validation import as_float, as_int, as_signal
+from ..errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
+from ..laws.base import ILCLaw
+from .faults import FAULT_BITS, Fault, FaultPolicy
+from .plant_io import PlantIO
+from .result import MachineResult, MachineTrial
+from .trial_log import TrialLog, read_log
+
+__all__ = ["run_trials"]
+
+
+def _wait_until(deadline):
+    remaining = deadline - time.monotonic()
+    if remaining > 0:
+        time.sleep(remaining)
+
+
+class _Trial:
+    """The state of one running trial: what was recorded and what the faults decided."""
+
+    def __init__(self, index, n_samples, n_inputs, n_outputs, policy):
+        self.record = MachineTrial.empty(index, n_samples, n_inputs, n_outputs)
+        self.policy = policy
+        self.fallback = False
+        self.tainted = False
+        self.watchdog_fired = False
+
+    def fault(self, sample, kind, action, detail):
+        """Record a fault; returns whether the trial stops here."""
+        self.record.fault_codes[sample] |= FAULT_BITS[kind]
+        self.record.faults.append(Fault(self.record.index + 1, sample, kind, action, detail))
+        if action != "ignore":
+            self.tainted = True
+        if action == "fallback":
+            self.fallback = True
+        if action == "abort":
+            self.record.aborted = True
+        return action == "abort"
+
+
+def _run_trial(index, law, plant_io, reference, dt, policy):
+    n_samples, m_y = reference.shape
+    m_u = law.n_inputs
+    trial = _Trial(index, n_samples, m_u, m_y, policy)
+    record = trial.record
+    reply = plant_io.reset(index)
+    record.reset_resends = reply.resends
+    law.start_trial()
+    last_good = np.zeros(m_y)
+    latency = None
+    start = time.monotonic()
+    for p in range(n_samples):
+        if dt > 0:
+            _wait_until(start + p * dt)
+        y = np.asarray(reply.output, dtype=float)
+        record.outputs[p] = y
+        if reply.true_output is not None:
+            record.true_outputs[p] = reply.true_output
+        problem = policy.measurement_fault(y, latency)
+        if problem is not None:
+            kind, detail = problem
+            if trial.fault(p, kind, policy.on_measurement, detail):
+                break
+            y_law = last_good
+        else:
+            y_law = last_good = y
+            if (policy.error_limit is not None and not trial.watchdog_fired
+                    and np.max(np.abs(reference[p] - y)) > policy.error_limit):
+                trial.watchdog_fired = True
+                detail = f"max |r - y| = {np.max(np.abs(reference[p] - y)):.4g} > {policy.error_limit:g}"
+                if trial.fault(p, "watchdog", policy.on_watchdog, detail):
+                    break
+        u = np.asarray(law.step(y_law, reference[p]), dtype=float)
+        if u.shape != (m_u,) or not np.all(np.isfinite(u)):
+            trial.fault(p, "input", "abort", f"the law returned {np.array2string(u, precision=4)}")
+            break
+        if trial.fallback:
+            u = policy.fallback_input(p, reference, m_u)
+        sent = time.monotonic()
+        try:
+            reply = plant_io.exchange(p, u)
+        except PlantNotAnsweringError as exc:
+            record.inputs[p] = u
+            trial.fault(p, "no_reply", "abort", str(exc))
+            break
+        finished = time.monotonic()
+        record.inputs[p] = u
+        record.latency[p] = latency = finished - sent
+        record.resends[p] = reply.resends
+        if dt > 0:
+            record.slack[p] = slack = start + (p + 1) * dt - finished
+            if slack < 0 and policy.on_deadline != "ignore":
+                detail = f"finished {-slack * 1e3:.3g} ms after the next deadline"
+                if trial.fault(p, "deadline", policy.on_deadline, detail):
+                    break
+    if record.aborted or (trial.tainted and not policy.learn_from_faulty):
+        law.abort_trial()
+        record.learned = False
+    else:
+        law.end_trial()
+        record.learned = True
+    return record
+
+
+def _campaign(law, reference, n_trials, dt, policy, plant_io, label):
+    return {"law": law.describe(), "n_samples": int(reference.shape[0]), "n_inputs": law.n_inputs,
+            "n_outputs": law.n_outputs, "n_trials": n_trials, "dt": dt, "plant": repr(plant_io),
+            "policy": policy.describe(), "label": label}
+
+
+def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None, resume=False, reset=True,
+               label="", log_format="auto", progress=None):
+    """Run ``n_trials`` trials of ``law`` on a plant in real time (module docstring).
+
+    Parameters
+    ----------
+    law : ILCLaw
+        Any law of the step protocol.
+    plant_io : PlantIO
+        The plant: :class:`~pilc.machine.plant_io.SimulatedPlantIO`,
+        :class:`~pilc.machine.udp.UDPPlantIO` or your own.
+    reference : array_like, shape (time,) or (time, m_y)
+        ``r(p)``, the same on every trial.
+    n_trials : int
+        Trials of the campaign (with ``resume``, the total, logged ones included).
+    dt : float
+        Sample period in seconds the loop is paced to; 0 runs free.
+    policy : FaultPolicy, optional
+        Fault limits and actions (:mod:`pilc.machine.faults`; default
+        ``FaultPolicy()``).
+    log : str or pathlib.Path, optional
+        Folder of the crash-safe trial log (:mod:`pilc.machine.trial_log`);
+        every trial is written as it ends, with the law's state.
+    resume : bool, default False
+        Continue the campaign in ``log``: the law takes the state logged after
+        the last complete trial (:meth:`pilc.ILCLaw.load_state`) and the run
+        goes on with the next trial; the result holds every trial.
+    reset : bool, default True
+        Call ``law.reset()`` before a campaign that does not resume.
+    label : str
+    log_format : {"auto", "nc", "npz"}
+        File format of a new log.
+    progress : callable, optional
+        Called after every trial with ``(trial, result_so_far)``
+        (:class:`~pilc.machine.result.MachineTrial`, :class:`MachineResult`).
+
+    Returns
+    -------
+    MachineResult
+
+    Raises
+    ------
+    PlantNotAnsweringError
+        The plant did not answer a RESET (or HELLO): no trial can start.
+        Completed trials are in the log.
+    """
+    if not isinstance(law, ILCLaw):
+        raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
+    if not isinstance(plant_io, PlantIO):
+        raise PilcTypeError(f"plant_io must be a pilc.machine.PlantIO (SimulatedPlantIO, UDPPlantIO), "
+                            f"got {type(plant_io).__name__}")
+    reference = np.ascontiguousarray(as_signal(reference, "reference", law.n_outputs))
+    n_trials = as_int(n_trials, "n_trials", 1)
+    dt = as_float(dt, "dt")
+    if dt < 0:
+        raise PilcValueError(f"dt must be >= 0 seconds (0: free-running), got {dt}")
+    policy = FaultPolicy() if policy is None else policy
+    if not isinstance(policy, FaultPolicy):
+        raise PilcTypeError(f"policy must be a pilc.machine.FaultPolicy, got {type(policy).__name__}")
+    policy.check(law.n_inputs, law.n_outputs, reference.shape[0])
+    if not isinstance(resume, bool):
+        raise PilcTypeError(f"resume must be True or False, got {resume!r}")
+    if resume and log is None:
+        raise PilcValueError("resume=True needs log= (the folder of the campaign to resume)")
+    if log is not None and not isinstance(log, (str, Path)):
+        raise PilcTypeError(f"log must be a folder path, got {type(log).__name__}")
+    if progress is not None and not callable(progress):
+        raise PilcTypeError(f"progress must be callable, got {type(progress).__name__}")
+
+    info = plant_io.info()
+    if (info.n_inputs, info.n_outputs) != (law.n_inputs, law.n_outputs):
+        raise PilcValueError(f"the law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the plant has "
+                             f"{info.n_inputs} / {info.n_outputs}")
+    if info.n_samples is not None and info.n_samples != reference.shape[0]:
+        raise PilcValueError(f"the reference has {reference.shape[0]} samples but the plant's trials have "
+                             f"{info.n_samples}")
+    campaign = _campaign(law, reference, n_trials, dt, policy, plant_io, label)
+    trials, trial_log = [], None
+    if log is not None:
+        trial_log = TrialLog.resume(log, campaign) if resume else TrialLog.create(log, campaign, log_format)
+    if trial_log is not None and trial_log.n_logged:
+        logged = read_log(trial_log.folder)
+        if not np.array_equal(logged.reference, reference):
+            raise PilcValueError(f"log {str(log)!r} was run with another reference")
+        if trial_log.n_logged > n_trials:
+            raise PilcValueError(f"log {str(log)!r} holds {trial_log.n_logged} trials, more than n_trials={n_trials}")
+        law.load_state(logged.law_state)
+        trials = list(logged.trials)
+    elif reset:
+        law.reset()
+    metadata = {"law": law.describe(), "dt": dt, "plant": repr(plant_io), "policy": policy.describe(),
+                "engine": "machine"}
+    sample_interval = dt if dt > 0 else info.dt
+
+    def result_so_far():
+        return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata)
+
+    for index in range(len(trials), n_trials):
+        try:
+            record = _run_trial(index, law, plant_io, reference, dt, policy)
+        except BaseException:
+            law.abort_trial()
+            raise
+        trials.append(record)
+        if trial_log is not None:
+            trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
+        if progress is not None:
+            progress(record, result_so_far())
+    return result_so_far()

@@ -1,0 +1,279 @@
+"""A simulated plant served over UDP (:mod:`pilc.machine.protocol`), with fault injection.
+
+:class:`PlantServer` puts a :class:`~pilc.machine.plant_io.PlantIO` (a
+:class:`~pilc.machine.plant_io.SimulatedPlantIO`: either study's plant, or an
+experiment file's, with its disturbance and noise) behind a UDP socket. It is
+what ``pilc serve-plant`` runs, and the reference implementation of the
+plant's side of the protocol:
+
+* one session at a time: a RESET with a new session or trial resets the
+  plant; the RESET just answered, repeated, is answered from the cache;
+* a STEP for the sample after the last one moves the plant; the last one
+  again is answered from the cache (the plant never moves twice); any other
+  is refused with ``OUT_OF_ORDER``.
+
+Fault injection, for tests and demonstrations: each request received and each
+reply about to be sent is dropped with probability ``drop``; each reply waits
+``delay + U(0, jitter)`` seconds; :class:`Injection` replaces a measurement
+with a value (NaN, or one out of range). The injected value is part of the
+cached reply, so a resend sees it too.
+"""
+
+import math
+import re
+import socket
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import as_float, as_int
+from ..errors import PilcError, PilcTypeError, PilcValueError, PlantProtocolError
+from . import protocol
+from .plant_io import PlantIO
+
+__all__ = ["PlantServer", "Injection", "parse_injection"]
+
+
+@dataclass(frozen=True)
+class Injection:
+    """Replace the measurement ``y(sample)`` of one trial by ``value`` on every channel.
+
+    Attributes
+    ----------
+    trial : int
+        The trial, 1-based (trial 1 is the first).
+    sample : int
+        The sample index ``p`` of the measurement, 0-based.
+    value : float
+        NaN, or any number (e.g. one outside the controller's declared range).
+    """
+
+    trial: int
+    sample: int
+    value: float
+
+    def __post_init__(self):
+        as_int(self.trial, "injection trial", 1)
+        as_int(self.sample, "injection sample", 0)
+        if isinstance(self.value, bool) or not isinstance(self.value, (int, float)):
+            raise PilcTypeError(f"injection value must be a number or NaN, got {self.value!r}")
+
+
+_INJECTION = re.compile(r"^(?P<value>[^@]+)@(?P<trial>\d+):(?P<sample>\d+)$")
+
+
+def parse_injection(text):
+    """An :class:`Injection` from ``"VALUE@TRIAL:SAMPLE"`` (``"nan@2:40"``, ``"1e3@3:0"``).
+
+    Parameters
+    ----------
+    text : str
+    """
+    match = _INJECTION.match(text.strip()) if isinstance(text, str) else None
+    if match is None:
+        raise PilcValueError(f"an injection must be VALUE@TRIAL:SAMPLE (e.g. nan@2:40, 1e3@3:0), got {text!r}")
+    try:
+        value = float(match["value"])
+    except ValueError:
+        raise PilcValueError(f"an injection's value must be a number or nan, got {match['value']!r}") from None
+    trial, sample = int(match["trial"]), int(match["sample"])
+    if trial < 1:
+        raise PilcValueError(f"an injection's trial is 1-based (1 is the first trial), got {trial}")
+    return Injection(trial, sample, value)
+
+
+class PlantServer:
+    """Serve a :class:`~pilc.machine.plant_io.PlantIO` over UDP (module docstring).
+
+    Parameters
+    ----------
+    plant_io : PlantIO
+        The plant (usually a :class:`~pilc.machine.plant_io.SimulatedPlantIO`).
+    host : str, default "127.0.0.1"
+        Address to bind.
+    port : int, default 0
+        UDP port; 0 lets the system choose (see :attr:`address`).
+    drop : float, default 0
+        Probability, in [0, 1), of dropping each request received and each
+        reply about to be sent.
+    delay, jitter : float, default 0
+        Each reply is sent ``delay + U(0, jitter)`` seconds late.
+    injections : sequence of Injection
+    fault_seed : int, default 0
+        Seed of the drops and the jitter.
+    """
+
+    def __init__(self, plant_io, host="127.0.0.1", port=0, drop=0.0, delay=0.0, jitter=0.0, injections=(),
+                 fault_seed=0):
+        if not isinstance(plant_io, PlantIO):
+            raise PilcTypeError(f"plant_io must be a pilc.machine.PlantIO, got {type(plant_io).__name__}")
+        port = as_int(port, "port", 0)
+        if port > 65535:
+            raise PilcValueError(f"port must be an integer 0-65535, got {port}")
+        self.drop = as_float(drop, "drop")
+        if not 0.0 <= self.drop < 1.0:
+            raise PilcValueError(f"drop must be a probability in [0, 1), got {drop}")
+        self.delay, self.jitter = as_float(delay, "delay"), as_float(jitter, "jitter")
+        if self.delay < 0 or self.jitter < 0:
+            raise PilcValueError(f"delay and jitter must be >= 0 seconds, got {delay} and {jitter}")
+        if not all(isinstance(item, Injection) for item in injections):
+            raise PilcTypeError("injections must be pilc.machine.Injection objects (see parse_injection)")
+        self.injections = {(item.trial - 1, item.sample): float(item.value) for item in injections}
+        self.plant_io = plant_io
+        self.info = plant_io.info()
+        self._random = np.random.default_rng(as_int(fault_seed, "fault_seed", 0))
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._socket.bind((host, port))
+        except OSError as exc:
+            self._socket.close()
+            raise PilcValueError(f"cannot serve on udp://{host}:{port}: {exc}") from exc
+        self._current = None      # (session, trial) of the last RESET
+        self._reset_reply = None
+        self._last = None         # (sample, reply) of the last STEP answered
+        self.counts = dict(requests=0, replies=0, dropped_requests=0, dropped_replies=0, cached=0, errors=0)
+
+    @property
+    def address(self):
+        """``(host, port)`` the server listens on."""
+        return self._socket.getsockname()
+
+    @property
+    def url(self):
+        """``udp://HOST:PORT``."""
+        host, port = self.address
+        return f"udp://{host}:{port}"
+
+    def handle(self, data):
+        """The reply (bytes) to one request datagram, or ``None`` for no reply (not a pilc message)."""
+        try:
+            request = protocol.decode(data)
+        except PlantProtocolError as exc:
+            if exc.code is None:
+                return None
+            header = protocol.HEADER.unpack_from(data)
+            return self._error(protocol.Message(header[2], header[4], header[5], header[6], np.empty(0)),
+                               "BAD_MESSAGE", str(exc))
+        if request.version != protocol.VERSION:
+            return self._error(request, "UNSUPPORTED_VERSION",
+                               f"this plant speaks version {protocol.VERSION}, not {request.version}")
+        if request.kind == protocol.HELLO:
+            info = self.info
+            return self._reply(request, protocol.hello_values(info.n_inputs, info.n_outputs, info.n_samples, info.dt))
+        if request.kind == protocol.RESET:
+            return self._reset(request)
+        if request.kind == protocol.STEP:
+            return self._step(request)
+        return self._error(request, "UNKNOWN_TYPE", f"unknown request type {request.kind}")
+
+    def _reply(self, request, values):
+        return protocol.encode(request.kind | protocol.REPLY, request.session, request.trial, request.sample, values)
+
+    def _error(self, request, name, text):
+        self.counts["errors"] += 1
+        code = next(code for code, known in protocol.ERRORS.items() if known == name)
+        return protocol.encode(protocol.ERROR, request.session, request.trial, request.sample, status=code, text=text)
+
+    def _measurement(self, trial, sample, output):
+        value = self.injections.get((trial, sample))
+        output = np.array(output, dtype=float)
+        if value is not None:
+            output[:] = value
+        return output
+
+    def _reset(self, request):
+        key = (request.session, request.trial)
+        if key == self._current and self._reset_reply is not None:
+            self.counts["cached"] += 1
+            return self._reset_reply
+        try:
+            reply = self.plant_io.reset(request.trial)
+        except PilcError as exc:
+            return self._error(request, "BEYOND_TRIAL", str(exc))
+        self._current, self._last = key, None
+        self._reset_reply = self._reply(request, self._measurement(request.trial, 0, reply.output))
+        return self._reset_reply
+
+    def _step(self, request):
+        if (request.session, request.trial) != self._current:
+            return self._error(request, "OUT_OF_ORDER", "STEP for a trial that was not RESET in this session")
+        if self._last is not None and request.sample == self._last[0]:
+            self.counts["cached"] += 1
+            return self._last[1]
+        expected = 0 if self._last is None else self._last[0] + 1
+        if request.sample != expected:
+            return self._error(request, "OUT_OF_ORDER", f"STEP for sample {request.sample}; expected {expected}")
+        n_samples = self.info.n_samples
+        if n_samples is not None and request.sample >= n_samples:
+            return self._error(request, "BEYOND_TRIAL", f"sample {request.sample} is past the {n_samples} samples")
+        if request.values.size != self.info.n_inputs:
+            return self._error(request, "WRONG_SIZE",
+                               f"STEP carries {request.values.size} inputs; this plant has {self.info.n_inputs}")
+        if not np.all(np.isfinite(request.values)):
+            return self._error(request, "NOT_FINITE", "the input must be finite")
+        reply = self.plant_io.exchange(request.sample, request.values)
+        encoded = self._reply(request, self._measurement(request.trial, request.sample + 1, reply.output))
+        self._last = (request.sample, encoded)
+        return encoded
+
+    def _dropped(self):
+        return self.drop > 0 and self._random.random() < self.drop
+
+    def serve(self, duration=None, max_requests=None):
+        """Answer requests until ``duration`` seconds or ``max_requests`` requests have passed (default: forever).
+
+        Parameters
+        ----------
+        duration : float, optional
+        max_requests : int, optional
+        """
+        stop = None if duration is None else time.monotonic() + as_float(duration, "duration")
+        while max_requests is None or self.counts["requests"] < max_requests:
+            if stop is not None:
+                remaining = stop - time.monotonic()
+                if remaining <= 0:
+                    return
+                self._socket.settimeout(remaining)
+            try:
+                data, sender = self._socket.recvfrom(65536)
+            except TimeoutError:
+                return
+            except ConnectionResetError:
+                continue
+            self.counts["requests"] += 1
+            if self._dropped():
+                self.counts["dropped_requests"] += 1
+                continue
+            reply = self.handle(data)
+            if reply is None:
+                continue
+            if self._dropped():
+                self.counts["dropped_replies"] += 1
+                continue
+            wait = self.delay + (self._random.random() * self.jitter if self.jitter > 0 else 0.0)
+            if wait > 0:
+                time.sleep(wait)
+            try:
+                self._socket.sendto(reply, sender)
+                self.counts["replies"] += 1
+            except OSError:
+                continue
+
+    def close(self):
+        """Close the socket."""
+        self._socket.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+    def __repr__(self):
+        return f"PlantServer({self.plant_io!r}, {self.url}, drop={self.drop}, delay={self.delay}, jitter={self.jitter})"
+
+
+def describe_injections(injections):
+    """Text for the server's start-up line."""
+    return ", ".join(f"{'nan' if math.isnan(i.value) else f'{i.value:g}'}@{i.trial}:{i.sample}" for i in injections)

@@ -1,0 +1,199 @@
+"""The runner against a real ``pilc serve-plant`` process over UDP on 127.0.0.1.
+
+Two server processes are started once for the module (a clean one and one
+with dropped packets, jitter and an injected NaN), on ports the system picks
+(``--port 0``; the server prints its address). Short trials (the chemical
+study's 400 samples), free-running or at dt = 1-2 ms.
+"""
+
+import json
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from pilc import machine
+from pilc.cli import main
+from pilc.errors import PlantNotAnsweringError
+from pilc.machine import FaultPolicy, UDPPlantIO, run_trials
+
+SEED = 2
+FAULTY = ("--drop", "0.03", "--jitter-ms", "1", "--inject", "nan@2:40", "--fault-seed", "5")
+
+
+class Server:
+    """A ``pilc serve-plant`` process; ``url`` once it listens, ``counts`` once it has stopped."""
+
+    def __init__(self, *options):
+        command = [sys.executable, "-m", "pilc.cli", "serve-plant", "chemical", "--port", "0", "--seed", str(SEED),
+                   *options]
+        self.process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+        self.url = None
+        self.counts = None
+
+    def wait_listening(self):
+        line = self.process.stderr.readline()
+        match = re.search(r"listening on (udp://[0-9.]+:\d+)", line)
+        assert match, f"the server did not start: {line!r}"
+        self.url = match[1]
+        return self
+
+    def stop(self):
+        if self.counts is None:
+            self.process.send_signal(signal.SIGTERM)
+            rest = self.process.communicate(timeout=30)[1]
+            found = re.search(r"stopped; (.*)", rest)
+            self.counts = {} if found is None else {
+                key.strip(): int(value) for key, value in (item.rsplit(" ", 1) for item in found[1].split(", "))}
+        return self.counts
+
+
+@pytest.fixture(scope="module")
+def servers():
+    started = {"clean": Server(), "faulty": Server(*FAULTY)}
+    try:
+        yield {name: server.wait_listening() for name, server in started.items()}
+    finally:
+        for server in started.values():
+            if server.process.poll() is None:
+                server.process.kill()
+                server.process.wait()
+
+
+@pytest.fixture(scope="module")
+def case():
+    return machine.load_case("chemical", SEED)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(case):
+    """Four trials of the case's law on the case's plant in this process (no network)."""
+    return run_trials(case.law(), case.plant(), case.reference, 4, 0.0)
+
+
+def test_loopback_run_equals_the_simulation_and_the_study(servers, case, uninterrupted, capsys):
+    with UDPPlantIO.from_url(servers["clean"].url) as plant:
+        result = run_trials(case.law(), plant, case.reference, 3, 0.001)
+    np.testing.assert_array_equal(result.E, uninterrupted.E[:3])
+    np.testing.assert_array_equal(result.inputs, uninterrupted.inputs[:3])
+    assert result.learned.all() and not result.faults
+    assert np.all(np.isnan(result.true_outputs))              # a machine reports measurements only
+    assert np.all(np.isfinite(result.latency)) and np.all(np.isfinite(result.slack))
+    assert main(["reproduce", "chemical", "--seed", str(SEED), "--trials", "3", "--json"]) == 0
+    study = json.loads(capsys.readouterr().out)
+    E = next(run["E"] for run in study["runs"] if run["label"] == case.main_law)
+    # The study runs the compiled engine (modal plant, sparse controller): the same sums rounded in another
+    # order. Measured: |dE| <= 3.2e-15 on E ~ 1.8e-3 (relative 1.8e-12); the step engine is bit-identical.
+    np.testing.assert_allclose(result.E, E, rtol=1e-11, atol=0)
+
+
+def test_dropped_packets_and_jitter_change_nothing_but_the_resends_and_a_nan_is_held(servers, case, uninterrupted):
+    faulty = servers["faulty"]
+    with UDPPlantIO.from_url(faulty.url, timeout=0.02, resends=8) as plant:
+        result = run_trials(case.law(), plant, case.reference, 3, 0.0)
+        resends = plant.resends_total
+    counts = faulty.stop()
+    n_samples = case.reference.shape[0]
+    distinct = 1 + 3 * (1 + n_samples)                       # HELLO, then per trial a RESET and a STEP per sample
+    assert resends == result.total_resends == counts["requests"] - distinct
+    assert counts["dropped requests"] + counts["dropped replies"] > 0
+    assert resends >= counts["dropped requests"] + counts["dropped replies"]
+    assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == [(2, 40, "nan", "hold")]
+    assert result.learned.tolist() == [True, False, True]
+    np.testing.assert_array_equal(result.E[0], uninterrupted.E[0])
+    np.testing.assert_array_equal(result.outputs[1, :40], uninterrupted.outputs[1, :40])
+    np.testing.assert_array_equal(result.E[2], uninterrupted.E[1])   # trial 2 was not learned from
+    assert counts["cached"] > 0                                       # resends answered from the cache
+
+
+def _free_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_a_dead_plant_is_a_clean_error_within_the_timeout(case, capsys):
+    url = f"udp://127.0.0.1:{_free_port()}"
+    start = time.monotonic()
+    with pytest.raises(PlantNotAnsweringError, match=rf"{url} did not answer HELLO .* 3 attempt\(s\) of 20 ms"):
+        run_trials(case.law(), UDPPlantIO.from_url(url, timeout=0.02, resends=2), case.reference, 1, 0.0)
+    assert time.monotonic() - start < 1.0
+    assert main(["machine", "run", "chemical", "--plant", url, "--trials", "1", "--timeout-ms", "10",
+                 "--resends", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did not answer HELLO" in err[0] and err[0].startswith("pilc: error:")
+
+
+def test_a_plant_that_dies_mid_trial_aborts_it_and_the_run_stops_cleanly(case):
+    server = machine.PlantServer(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 1 + 400 + 1 + 150))
+    thread.start()
+    trials = []
+    try:
+        with pytest.raises(PlantNotAnsweringError, match="did not answer RESET"):
+            run_trials(case.law(), UDPPlantIO.from_url(server.url, timeout=0.01, resends=1), case.reference, 3,
+                       0.0, progress=lambda record, result: trials.append(record))
+    finally:
+        thread.join()
+        server.close()
+    assert [record.learned for record in trials] == [True, False]
+    assert [(f.trial, f.sample, f.kind) for f in trials[1].faults] == [(2, 150, "no_reply")]
+
+
+def test_killed_mid_campaign_then_resumed_gives_the_uninterrupted_run(servers, uninterrupted, tmp_path, capsys):
+    log = tmp_path / "log"
+    command = [sys.executable, "-m", "pilc.cli", "machine", "run", "chemical", "--plant", servers["clean"].url,
+               "--trials", "4", "--dt", "0.002", "--log", str(log), "--json"]
+    client = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(log.glob("trial_0002.*")) and time.monotonic() < deadline and client.poll() is None:
+            time.sleep(0.02)
+        client.send_signal(signal.SIGKILL)
+    finally:
+        client.wait()
+    logged = machine.read_log(log)
+    assert 2 <= len(logged.trials) < 4, "the kill did not land mid-campaign"
+    np.testing.assert_array_equal(logged.result.E, uninterrupted.E[: len(logged.trials)])
+    assert main(["machine", "run", "chemical", "--plant", servers["clean"].url, "--trials", "4", "--dt", "0",
+                 "--log", str(log), "--resume", "--json"]) == 0
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert payload["E"] == uninterrupted.E.tolist()
+    assert payload["resends"] == 0 and payload["faults"] == []
+    assert payload["deadline_misses"] == logged.result.deadline_misses   # the resumed trials run free (--dt 0)
+    np.testing.assert_array_equal(machine.read_log(log).result.inputs, uninterrupted.inputs)
+    assert "trial 4/4" in captured.err
+
+
+@pytest.mark.parametrize("arguments, pattern", [
+    (["serve-plant", "chemical"], "the following arguments are required: --port"),
+    (["serve-plant", "chemical", "--port", "0", "--drop", "1.5"], r"--drop must be a probability in \[0, 1\)"),
+    (["serve-plant", "chemical", "--port", "0", "--inject", "nan"], "an injection must be VALUE@TRIAL:SAMPLE"),
+    (["serve-plant", "chemical", "--port", "0", "--delay-ms", "-1"], "argument --delay-ms: must be >= 0"),
+    (["serve-plant", "chemical", "--port", "70000"], "port must be an integer 0-65535"),
+    (["serve-plant", "pendulum", "--port", "0"], r"case must be one of \['chemical', 'robot'\]"),
+    (["machine", "run", "chemical", "--plant", "http://127.0.0.1:9", "--trials", "1"], "--plant must be udp://HOST"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "0"], "argument --trials"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--resume"],
+     "--resume needs --log DIR"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--on-measurement", "skip"],
+     "argument --on-measurement: invalid choice"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--timeout-ms", "0"],
+     "argument --timeout-ms: must be > 0"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--output-range", "1", "0"],
+     "output_range needs lower < upper"),
+    (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--law", "pid"],
+     r"law must be one of \['double_integrator', 'single_integrator'\]"),
+    (["machine", "run", "chemical", "--trials", "1"], "the following arguments are required: --plant"),
+])
+def test_cli_rejects_bad_options_in_one_line(arguments, pattern, capsys):
+    assert main(arguments) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(pattern, err[0]), err
