@@ -295,15 +295,16 @@ def test_state_is_refused_when_it_does_not_fit():
 # --------------------------------------------------------------------------
 def test_resume_gives_the_uninterrupted_campaign(tmp_path):
     full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0)
-    run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 2, 0.0, log=tmp_path)
-    (tmp_path / ".tmp-trial_0003.nc").write_bytes(b"half a trial")          # a killed run's trial in progress
+    run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 2, 0.0, log=tmp_path,
+               log_format="npz")
+    (tmp_path / ".tmp-trial_0003.npz").write_bytes(b"half a trial")          # a killed run's trial in progress
     resumed = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                          resume=True)
     np.testing.assert_array_equal(resumed.E, full.E)
     np.testing.assert_array_equal(resumed.inputs, full.inputs)
     assert not list(tmp_path.glob(".tmp-*"))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.json"] + [f"trial_000{k}.nc" for k in range(1, 6)]
-    assert pilc.load(tmp_path / "trial_0004.nc").E[0] == full.E[3]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.json"] + [f"trial_000{k}.npz" for k in range(1, 6)]
+    assert pilc.load(tmp_path / "trial_0004.npz").E[0] == full.E[3]
     again = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                        resume=True)
     np.testing.assert_array_equal(again.E, full.E)

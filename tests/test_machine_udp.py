@@ -7,6 +7,8 @@ study's 400 samples), free-running or at dt = 1-2 ms.
 """
 
 import json
+import multiprocessing
+import os
 import re
 import signal
 import socket
@@ -146,18 +148,28 @@ def test_a_plant_that_dies_mid_trial_aborts_it_and_the_run_stops_cleanly(case):
     assert [(f.trial, f.sample, f.kind) for f in trials[1].faults] == [(2, 150, "no_reply")]
 
 
+def _quiet_cli(argv):
+    """``pilc ARGV`` in a forked process (pilc already imported), output discarded."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os._exit(main(argv))
+
+
 def test_killed_mid_campaign_then_resumed_gives_the_uninterrupted_run(servers, uninterrupted, tmp_path, capsys):
     log = tmp_path / "log"
-    command = [sys.executable, "-m", "pilc.cli", "machine", "run", "chemical", "--plant", servers["clean"].url,
-               "--trials", "4", "--dt", "0.002", "--log", str(log), "--json"]
-    client = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    argv = ["machine", "run", "chemical", "--plant", servers["clean"].url, "--trials", "4", "--dt", "0.002",
+            "--log", str(log), "--json"]
+    client = multiprocessing.get_context("fork").Process(target=_quiet_cli, args=(argv,))
+    client.start()
     try:
         deadline = time.monotonic() + 120
-        while not list(log.glob("trial_0002.*")) and time.monotonic() < deadline and client.poll() is None:
+        while not list(log.glob("trial_0002.*")) and time.monotonic() < deadline and client.is_alive():
             time.sleep(0.02)
-        client.send_signal(signal.SIGKILL)
+        os.kill(client.pid, signal.SIGKILL)
     finally:
-        client.wait()
+        client.join()
+    assert client.exitcode == -signal.SIGKILL
     logged = machine.read_log(log)
     assert 2 <= len(logged.trials) < 4, "the kill did not land mid-campaign"
     np.testing.assert_array_equal(logged.result.E, uninterrupted.E[: len(logged.trials)])
@@ -197,3 +209,30 @@ def test_cli_rejects_bad_options_in_one_line(arguments, pattern, capsys):
     assert main(arguments) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(pattern, err[0]), err
+
+
+def test_the_c_plant_of_the_docs_speaks_the_protocol(tmp_path):
+    """examples/machine/udp_plant.c, written from docs/machine.md alone, serves the file's plant to pilc."""
+    import shutil
+    from pathlib import Path
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    examples = Path(__file__).resolve().parents[1] / "examples" / "machine"
+    binary = tmp_path / "udp_plant"
+    subprocess.run([compiler, "-O2", "-ffp-contract=off", "-o", str(binary), str(examples / "udp_plant.c"), "-lm"],
+                   check=True, capture_output=True)
+    plant = subprocess.Popen([str(binary), "0"], stderr=subprocess.PIPE, text=True)
+    try:
+        url = re.search(r"udp://[0-9.]+:\d+", plant.stderr.readline())[0]
+        case = machine.load_case(examples / "first_order.toml")
+        with UDPPlantIO.from_url(url) as io:
+            result = run_trials(case.law(), io, case.reference, 5, 0.0)
+    finally:
+        plant.kill()
+        plant.wait()
+    expected = run_trials(case.law(), case.plant(), case.reference, 5, 0.0)
+    np.testing.assert_allclose(result.E, expected.E, rtol=1e-12, atol=0)
+    assert result.learned.all() and result.total_resends == 0
+    assert expected.E[-1] < 1e-6 * expected.E[0]
