@@ -23,7 +23,7 @@ import pytest
 from pilc import machine
 from pilc.cli import main
 from pilc.errors import PlantNotAnsweringError
-from pilc.machine import FaultPolicy, UDPPlantIO, run_trials
+from pilc.machine import UDPPlantIO, run_trials
 
 SEED = 2
 FAULTY = ("--drop", "0.03", "--jitter-ms", "1", "--inject", "nan@2:40", "--fault-seed", "5")
@@ -154,6 +154,22 @@ def _quiet_cli(argv):
     os.dup2(devnull, 1)
     os.dup2(devnull, 2)
     os._exit(main(argv))
+
+
+def test_one_connection_runs_two_campaigns(case, uninterrupted):
+    """A second campaign on the same UDPPlantIO starts from a reset plant (each RESET is a new session)."""
+    server = machine.PlantServer(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 2 * (1 + 400)))
+    thread.start()
+    try:
+        with UDPPlantIO.from_url(server.url) as plant:
+            first = run_trials(case.law(), plant, case.reference, 1, 0.0)
+            second = run_trials(case.law(), plant, case.reference, 1, 0.0)
+    finally:
+        thread.join()
+        server.close()
+    np.testing.assert_array_equal(first.E, uninterrupted.E[:1])
+    np.testing.assert_array_equal(second.E, uninterrupted.E[:1])
 
 
 def test_killed_mid_campaign_then_resumed_gives_the_uninterrupted_run(servers, uninterrupted, tmp_path, capsys):

@@ -9,7 +9,7 @@ float64 values, all little-endian (``docs/machine.md`` has the byte table)::
     4       1     uint8     version (1)
     5       1     uint8     type (below)
     6       2     uint16    status: 0 in requests and replies, an error code in ERROR replies
-    8       4     uint32    session: chosen by the controller per run, echoed
+    8       4     uint32    session: drawn by the controller for each RESET, echoed
     12      4     uint32    trial index (0-based), echoed
     16      4     uint32    sample index p (0-based), echoed
     20      2     uint16    count of float64 values that follow

@@ -26,6 +26,10 @@ from .plant_io import PlantInfo, PlantIO, Reply
 __all__ = ["UDPPlantIO", "parse_udp_url"]
 
 
+def _new_session():
+    return int.from_bytes(os.urandom(4), "little")
+
+
 def parse_udp_url(url, name="plant"):
     """``(host, port)`` from ``"udp://HOST:PORT"``.
 
@@ -64,7 +68,7 @@ class UDPPlantIO(PlantIO):
     Attributes
     ----------
     session : int
-        Random 32-bit identifier of this connection, in every request.
+        Random 32-bit identifier in every request, drawn anew for each RESET.
     resends_total : int
         Resends so far (all requests).
     """
@@ -78,7 +82,7 @@ class UDPPlantIO(PlantIO):
         self.host = host
         self.timeout = as_positive(timeout, "timeout")
         self.resends = as_int(resends, "resends", 0)
-        self.session = int.from_bytes(os.urandom(4), "little")
+        self.session = _new_session()
         self.resends_total = 0
         try:
             self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -162,6 +166,9 @@ class UDPPlantIO(PlantIO):
 
     def reset(self, trial_index):
         trial_index = as_int(trial_index, "trial_index", 0)
+        # A fresh session per RESET: the plant then resets even for a trial index it has seen (a second
+        # campaign on this connection), and replies of an earlier trial never match.
+        self.session = _new_session()
         reply, resends = self._request(protocol.RESET, trial_index, 0)
         self._trial = trial_index
         return Reply(self._output(reply, "y(0)"), resends)
