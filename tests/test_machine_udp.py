@@ -220,7 +220,25 @@ def test_killed_mid_campaign_then_resumed_gives_the_uninterrupted_run(servers, u
     (["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", "--law", "pid"],
      r"law must be one of \['double_integrator', 'single_integrator'\]"),
     (["machine", "run", "chemical", "--trials", "1"], "the following arguments are required: --plant"),
-])
+    (["serve-plant", "chemical", "--port", "0", "--jitter-ms", "x"], "argument --jitter-ms: must be a number"),
+    (["serve-plant", "chemical", "--port", "0", "--fault-seed", "-1"], "argument --fault-seed: must be an integer"),
+    (["serve-plant", "chemical", "--port", "0", "--duration", "0"], "argument --duration: must be > 0"),
+    (["serve-plant", "chemical", "--port", "0", "--host", "256.1.1.1"], "cannot serve on udp://256.1.1.1:0"),
+    (["serve-plant", "chemical", "--port", "0", "--seed", "-3"], "argument --seed: must be an integer >= 0"),
+] + [(["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", *extra], pattern)
+     for extra, pattern in [
+    (["--dt", "-0.1"], "argument --dt: must be >= 0"),
+    (["--resends", "-1"], "argument --resends: must be an integer >= 0"),
+    (["--on-deadline", "retry"], "argument --on-deadline: invalid choice"),
+    (["--on-watchdog", "ignore"], "argument --on-watchdog: invalid choice"),
+    (["--fallback", "ones"], "argument --fallback: invalid choice"),
+    (["--late-ms", "-5"], "argument --late-ms: must be > 0"),
+    (["--error-limit", "nan"], "argument --error-limit: must be finite"),
+    (["--log-format", "hdf5"], "argument --log-format: invalid choice"),
+    (["--seed", "x"], "argument --seed: must be an integer"),
+    (["--log", __file__], "exists and is not a folder"),
+    (["--output-range", "1"], "argument --output-range: expected 2 arguments"),
+]])
 def test_cli_rejects_bad_options_in_one_line(arguments, pattern, capsys):
     assert main(arguments) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -32,7 +32,7 @@ from ..laws.base import ILCLaw
 from .faults import FAULT_BITS, Fault, FaultPolicy
 from .plant_io import PlantIO
 from .result import MachineResult, MachineTrial
-from .trial_log import TrialLog, read_log
+from .trial_log import TrialLog, _file_format, read_log
 
 __all__ = ["run_trials"]
 
@@ -205,6 +205,10 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
     if progress is not None and not callable(progress):
         raise PilcTypeError(f"progress must be callable, got {type(progress).__name__}")
 
+    if log is not None:
+        TrialLog.check(log, resume)
+        if not resume:
+            _file_format(log_format)
     info = plant_io.info()
     if (info.n_inputs, info.n_outputs) != (law.n_inputs, law.n_outputs):
         raise PilcValueError(f"the law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the plant has "

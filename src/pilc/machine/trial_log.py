@@ -167,6 +167,25 @@ class TrialLog:
             raise PilcValueError(f"log {str(folder)!r} exists and is not a folder")
         return folder
 
+    @classmethod
+    def check(cls, folder, resume=False):
+        """Raise now if ``folder`` cannot take a new log (``resume=False``) or be resumed: before any work.
+
+        Parameters
+        ----------
+        folder : str or pathlib.Path
+        resume : bool
+        """
+        folder = cls._folder(folder)
+        if folder.exists():
+            existing = _trial_files(folder)
+            if not resume and (existing or (folder / CAMPAIGN_FILE).exists()):
+                raise PilcValueError(f"log {str(folder)!r} already holds a campaign ({len(existing)} trial(s)); "
+                                     "resume it (resume=True, --resume) or give an empty folder")
+            if resume and (folder / CAMPAIGN_FILE).exists():
+                _read_campaign(folder)
+        return folder
+
     @staticmethod
     def _remove_partial(folder):
         for path in folder.glob(".tmp-*"):
@@ -188,11 +207,8 @@ class TrialLog:
         if not isinstance(campaign, dict) or not {"law", "n_samples"} <= set(campaign):
             raise PilcValueError("campaign must be a dict with at least 'law' and 'n_samples'")
         file_format = _file_format(file_format)
+        cls.check(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        existing = _trial_files(folder)
-        if existing or (folder / CAMPAIGN_FILE).exists():
-            raise PilcValueError(f"log {str(folder)!r} already holds a campaign ({len(existing)} trial(s)); resume it "
-                                 "(resume=True, --resume) or give an empty folder")
         cls._remove_partial(folder)
         from .. import __version__
 
