@@ -13,6 +13,10 @@ __all__ = [
     "PilcUsageError",
     "DivergenceError",
     "PilcFileError",
+
+
+    "PlantNotAnsweringError",
+    "PlantProtocolError",
     "PilcWarning",
     "PoleRadiusWarning",
     "LiftedMemoryWarning",
@@ -49,6 +53,14 @@ class DivergenceError(PilcError, ArithmeticError):
 
 class PilcFileError(PilcError, OSError):
     """A file or folder pilc was asked to read or write cannot be used (missing, not a folder, not writable)."""
+
+
+class PlantNotAnsweringError(PilcError, TimeoutError):
+    """A plant (:mod:`pilc.machine`) gave no reply within its timeout, resends included."""
+
+
+class PlantProtocolError(PilcError, RuntimeError):
+    """A plant (:mod:`pilc.machine`) refused a request or answered with a malformed message."""
 
 
 class PilcWarning(UserWarning):
