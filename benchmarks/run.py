@@ -346,9 +346,9 @@ def literal_design(law, Np=400):
     """K_mpc from (36)-(38) computed literally: the DARE, the sums of (19), the normal equations."""
     aug, bases = law.augmented, law.laguerre
     A, B = aug.A, aug.B
-    _, P = pilc.lqr_equivalent_gain(A, B, law.Q, law.R, law.pole_radius)
+    _, P = pilc.lqr_equivalent_gain(A, B, law.state_weight, law.R, law.pole_radius)
     ratio = law.pole_radius / law.alpha
-    Q_a, R_a = ratio**2 * law.Q + (1 - ratio**2) * P, ratio**2 * law.R
+    Q_a, R_a = ratio**2 * law.state_weight + (1 - ratio**2) * P, ratio**2 * law.R
     A_a, B_a = A / law.alpha, B / law.alpha
     columns = bases.columns(Np + 1)
     n = A.shape[0]

@@ -74,3 +74,22 @@ def test_a_bad_file_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["run", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "unknown key(s) ['speed']" in err and len(err.strip().splitlines()) == 1
+
+
+def test_several_files_run_in_one_call_with_one_json_object(capsys, tmp_path):
+    files = [str(EXAMPLES / "dc_motor.toml"), str(EXAMPLES / "mimo_2x2.toml")]
+    assert main(["run", *files, "--trials", "2", "--json", "--out", str(tmp_path)]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [run["case"] for run in payload["experiments"]] == ["dc-motor", "mimo-2x2"]
+    single = _run(capsys, "mimo_2x2.toml", "--trials", "2")
+    assert [law["E_per_seed"] for law in payload["experiments"][1]["laws"]] == [law["E_per_seed"] for law in single["laws"]]
+    for name in ("dc-motor", "mimo-2x2"):
+        assert (tmp_path / name / "summary.json").exists()
+
+
+def test_several_files_are_all_read_before_the_first_run(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n')
+    assert main(["run", str(EXAMPLES / "dc_motor.toml"), str(bad), "--out", str(tmp_path / "out")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "bad.toml" in captured.err

@@ -131,8 +131,9 @@ def _parser():
     _common(comparison, "number of trials (default 10)")
     comparison.add_argument("--seeds", nargs="+", type=_seed_range, default=[[0]], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
 
-    run = commands.add_parser("run", help="run an experiment file (TOML)")
-    run.add_argument("file", type=Path, help="the experiment file")
+    run = commands.add_parser("run", help="run experiment files (TOML)")
+    run.add_argument("files", type=Path, nargs="+", metavar="file",
+                     help="experiment files (several: each file's results in --out/NAME, one JSON object)")
     _common(run, "number of trials (default: the file's)")
     run.add_argument("--seeds", nargs="+", type=_seed_range, default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
@@ -189,28 +190,41 @@ def _compare(args):
 
 
 def _run(args):
+    """``pilc run FILE [FILE ...]``: every file is read and every folder checked before the first run."""
     from .experiment import run_experiment
     from .experiment_file import read_experiment
 
-    experiment, output = read_experiment(args.file, trials=args.trials,
-                                         seeds=None if args.seeds is None else _seeds(args.seeds))
-    folder = _prepare_folder(args.out or output.get("folder"))
-    suffix = "." + (args.format or output.get("format", "npz"))
-    if suffix not in (".npz", ".nc"):
-        raise PilcError(f"{args.file} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
-    result = run_experiment(experiment)
-    if folder is not None:
-        result.save(folder, suffix=suffix)
-        _figure_backend()
-        axes = result.plot()
-        axes.figure.tight_layout()
-        axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
-    if args.json:
-        print(result.to_json())
-    else:
-        print(result.table())
+    seeds = None if args.seeds is None else _seeds(args.seeds)
+    several = len(args.files) > 1
+    jobs = []
+    for path in args.files:
+        experiment, output = read_experiment(path, trials=args.trials, seeds=seeds)
+        suffix = "." + (args.format or output.get("format", "npz"))
+        if suffix not in (".npz", ".nc"):
+            raise PilcError(f"{path} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
+        folder = output.get("folder") if args.out is None else (Path(args.out) / experiment.name if several else args.out)
+        jobs.append((experiment, _prepare_folder(folder), suffix))
+    names = [experiment.name for experiment, _, _ in jobs]
+    if several and args.out is not None and len(set(names)) < len(names):
+        raise PilcError(f"--out with several files needs distinct experiment names, got {names}")
+    payloads = []
+    for experiment, folder, suffix in jobs:
+        result = run_experiment(experiment)
+        if folder is not None:
+            result.save(folder, suffix=suffix)
+            _figure_backend()
+            axes = result.plot()
+            axes.figure.tight_layout()
+            axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
+        if args.json:
+            payloads.append(result.to_dict())
+            continue
+        print(("\n" if payloads else "") + result.table())
+        payloads.append(None)
         if folder is not None:
             print(f"\nwrote the runs, summary.json and {result.name}.png to {folder}")
+    if args.json:
+        print(json.dumps({"experiments": payloads} if several else payloads[0]))
 
 
 def _reproduce_robot(args):
