@@ -94,8 +94,8 @@ def riccati_vs_length_and_order():
             rng = np.random.default_rng(1)
             u, e = rng.standard_normal((T, 2)), rng.standard_normal((T, 2))
             law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
-            law._next_input(u, e, None)
-            seconds = median_time(lambda: law._next_input(u, e, None), 3)
+            law.update(u, e)
+            seconds = median_time(lambda: law.update(u, e), 3)
             rows.append({"n": n, "T": T, "seconds": seconds, "per_sample_us": seconds / T * 1e6})
     return rows
 

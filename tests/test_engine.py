@@ -353,3 +353,20 @@ def test_projected_reading_matches_the_normal_equations_where_they_are_accurate(
     got = law._projected_feedforward(filtered)
     tolerance = 10 * np.linalg.cond(law.Omega) * np.finfo(float).eps
     np.testing.assert_allclose(got, expected, rtol=0, atol=tolerance * np.abs(expected).max())
+
+
+def test_a_model_given_as_the_plant_is_prepared_once_and_a_changed_model_is_prepared_again():
+    from pilc import simulate
+
+    model = _random_stable(6, 1, seed=7)
+    law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
+    reference = np.sin(np.linspace(0.0, 3.0, 50))[:, None]
+    first = pilc.simulate_trials(model, law, reference, 2)
+    copy = pilc.DiscreteModel(model.A.copy(), model.B.copy(), model.C.copy(), model.dt)
+    assert simulate._plant_structure(pilc.LinearPlant(copy)) is simulate._plant_structure(pilc.LinearPlant(model))
+    changed = pilc.DiscreteModel(model.A.copy(), model.B.copy(), model.C.copy(), model.dt)
+    changed.A[0, 0] += 0.05
+    assert simulate._plant_structure(pilc.LinearPlant(changed)) is not simulate._plant_structure(pilc.LinearPlant(model))
+    _assert_same(pilc.simulate_trials(changed, law, reference, 2),
+                 pilc.simulate_trials(pilc.PerturbedPlant(changed), law, reference, 2, engine="steps"))
+    np.testing.assert_array_equal(pilc.simulate_trials(model, law, reference, 2).E, first.E)

@@ -45,7 +45,7 @@ from .laws.base import ILCLaw, LinearILCLaw
 from .laws.description import TrialRecord
 from .models import modal_form
 from .packing import pack, structure
-from .plants import as_plant
+from .plants import LinearPlant, as_plant
 from .results import TrialResult
 
 __all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
@@ -407,7 +407,26 @@ _CONTROLLER_CACHE = weakref.WeakKeyDictionary()
 _PACK_CACHE = weakref.WeakKeyDictionary()
 
 
+# A plain model given as the plant is wrapped in a new LinearPlant on every call, so its
+# structure is cached by the model's content (a few microseconds to key, against a
+# millisecond or more for the modal form and the packing).
+_MODEL_CACHE = {}
+_MODEL_CACHE_SIZE = 32
+
+
+def _model_key(model):
+    return (model.A.shape, model.B.shape, model.dt, model.A.tobytes(), model.B.tobytes(), model.C.tobytes())
+
+
 def _plant_structure(plant):
+    if type(plant) is LinearPlant:
+        key = _model_key(plant.model)
+        cached = _MODEL_CACHE.get(key)
+        if cached is None:
+            if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+                _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+            cached = _MODEL_CACHE[key] = _PlantStructure(plant.engine_form())
+        return cached
     cached = _PLANT_CACHE.get(plant)
     if cached is None:
         cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
@@ -416,6 +435,8 @@ def _plant_structure(plant):
 
 def _engine_form(plant):
     """The plant's :class:`~pilc.plants.PlantForm` (cached with its structure), or ``None``."""
+    if type(plant) is LinearPlant:
+        return _plant_structure(plant).form
     cached = _PLANT_CACHE.get(plant)
     if cached is not None:
         return cached.form
