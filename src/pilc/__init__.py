@@ -19,6 +19,7 @@ from .design import (
 )
 from .errors import (
     DivergenceError,
+    InfeasibleError,
     NotStabilisableError,
     PilcError,
     PilcTypeError,
@@ -43,6 +44,7 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
+from .constraints import InputConstraints, LimitedActuator
 from .experiment import Experiment, LawSpec, run_experiment
 from .experiment_file import load_experiment
 from .io import load
@@ -50,6 +52,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
+from .physical_limit import PhysicalLimit, physical_limit
 from . import analysis, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
@@ -64,6 +67,7 @@ __all__ = [
     "augment",
     "lqr_equivalent_gain",
     "DivergenceError",
+    "InfeasibleError",
     "NotStabilisableError",
     "PilcError",
     "PilcTypeError",
@@ -97,6 +101,10 @@ __all__ = [
     "LinearPlant",
     "PerturbedPlant",
     "Plant",
+    "InputConstraints",
+    "LimitedActuator",
+    "physical_limit",
+    "PhysicalLimit",
     "simulate_trials",
     "simulate_seeds",
     "analysis",

@@ -12,6 +12,7 @@ __all__ = [
     "NotStabilisableError",
     "PilcUsageError",
     "DivergenceError",
+    "InfeasibleError",
     "PilcWarning",
     "PoleRadiusWarning",
 ]
@@ -43,6 +44,10 @@ class PilcUsageError(PilcError, RuntimeError):
 
 class DivergenceError(PilcError, ArithmeticError):
     """A simulation produced a non-finite signal; the run is stopped, not returned."""
+
+
+class InfeasibleError(PilcError, ArithmeticError):
+    """A constrained law's QP has no solution (with ``on_infeasible="raise"``)."""
 
 
 class PilcWarning(UserWarning):

@@ -14,6 +14,7 @@ taken as zero.
 import numpy as np
 
 from .._validation import as_int, as_real_matrix
+from ..constraints import reject_constraints
 from ..errors import PilcValueError
 from ..models import as_discrete_model
 from .feedforward import TrialInputILC
@@ -103,7 +104,8 @@ class PhaseLeadILC(TrialInputILC):
     _described = ("gain", "lead")
 
     def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None):
+                 weights="absolute", model=None, reference=None, *, constraints=None):
+        reject_constraints(type(self).__name__, constraints, "its update has no model to plan a feasible input with")
         self.gain = as_gain_matrix(gain, channels, allow_negative)
         if weights != "absolute":
             if model is None:
@@ -147,9 +149,9 @@ class DTypeILC(PhaseLeadILC):
     """
 
     def __init__(self, gain, lead=1, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None):
+                 weights="absolute", model=None, reference=None, *, constraints=None):
         super().__init__(gain, as_int(lead, "lead", 1), channels, first_input, allow_negative, weights, model,
-                         reference)
+                         reference, constraints=constraints)
 
     def _learning_signal(self, e):
         return _shift(e, self.lead) - _shift(e, self.lead - 1)

@@ -40,6 +40,11 @@ def _settling_time(pole_radius, dt):
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
 
+CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
+                           enforce="qp", on_infeasible="raise")
+"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.laws.constrained_predictive`)."""
+CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
+
 
 class PredictiveILC(LinearILCLaw):
     """Predictive iterative learning control of eqs. (15)-(25), with Sec. 4's pole radius.
@@ -99,6 +104,13 @@ class PredictiveILC(LinearILCLaw):
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
         sentence before (16).
+    constraints : InputConstraints, optional
+        Hard bounds on the plant input (beyond the paper). With them the
+        constructor returns a :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`
+        of this design, which solves a QP at every sample and takes the
+        further keyword arguments ``constraint_horizon``, ``anti_windup``,
+        ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
+        (docs/constraints.md).
 
     Attributes
     ----------
@@ -148,7 +160,15 @@ class PredictiveILC(LinearILCLaw):
         state_weight=None,
         weights="absolute",
         reference=None,
+        *,
+        constraints=None,
+        **constraint_options,
     ):
+        if constraint_options and type(self) is PredictiveILC:
+            raise PilcTypeError(
+                f"PredictiveILC got unexpected keyword arguments {sorted(constraint_options)}; the options "
+                f"{list(CONSTRAINT_OPTIONS)} need constraints="
+            )
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
                 f"internal_model must be a pilc.InternalModel, got {type(internal_model).__name__}"
@@ -217,6 +237,40 @@ class PredictiveILC(LinearILCLaw):
         K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
         self._K_eta_modal = K_eta
         self._reset()
+
+    def __new__(cls, *args, constraints=None, **kwargs):
+        if constraints is not None and cls is PredictiveILC:
+            from .constrained_predictive import ConstrainedPredictiveILC
+
+            cls = ConstrainedPredictiveILC
+        return super().__new__(cls)
+
+    def with_constraints(self, constraints, reference=None, **options):
+        """This design under input constraints: a new :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`.
+
+        The design (gains, observer) is shared, not recomputed; the new law
+        starts from a first trial.
+
+        Parameters
+        ----------
+        constraints : InputConstraints
+        reference : array_like, optional
+            One trial of the reference (for ``preview=True``).
+        **options
+            ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
+            ``preview``, ``enforce``, ``on_infeasible``.
+        """
+        from .constrained_predictive import ConstrainedPredictiveILC
+
+        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
+        if unknown:
+            raise PilcTypeError(f"with_constraints got unexpected options {unknown}; allowed: {list(CONSTRAINT_OPTIONS)}")
+        checked = ConstrainedPredictiveILC._check_options(reference, **{**CONSTRAINT_DEFAULTS, **options})
+        law = object.__new__(ConstrainedPredictiveILC)
+        law.__dict__.update({key: value for key, value in self.__dict__.items() if not key.startswith("_description")})
+        law.trials_completed, law.trial_length, law._in_trial, law._sample = 0, None, False, 0
+        law._configure(constraints, reference, **checked)
+        return law
 
     @staticmethod
     def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):

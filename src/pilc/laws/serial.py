@@ -35,6 +35,7 @@ Trial 1 (``w_1 = 0``) is the paper's predictive ILC trial 1, sample for sample.
 
 import numpy as np
 
+from ..constraints import reject_constraints
 from ..errors import PilcTypeError, PilcValueError
 from .base import LinearILCLaw
 from .description import INJECTIONS, TrialPlan
@@ -82,9 +83,12 @@ class SerialPredictiveILC(LinearILCLaw):
     _described = ("feedback", "injection", "learning")
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati",
-                 weights="absolute", reference=None):
+                 weights="absolute", reference=None, *, constraints=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
+        why = "its learned signal is learnt on the linear closed loop, which saturation breaks"
+        reject_constraints("SerialPredictiveILC", constraints, why)
+        reject_constraints("SerialPredictiveILC", getattr(feedback, "constraints", None), why + " (a constrained feedback)")
         if injection not in INJECTIONS:
             raise PilcValueError(f"injection must be one of {INJECTIONS}, got {injection!r}")
         self.feedback = feedback
