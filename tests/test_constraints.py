@@ -74,6 +74,7 @@ def test_per_channel_bounds_and_broadcast_to_the_law():
     wide = InputConstraints.symmetric(0.5, rate=0.1).for_inputs(3)
     assert wide.lower.tolist() == [-0.5] * 3 and wide.rate.tolist() == [0.1] * 3
     assert InputConstraints(rate=0.3).describe() == {"lower": [None], "upper": [None], "rate": [0.3]}
+    assert str(InputConstraints([-1.0, -2.0], 1.0, rate=0.1)) == "[-1, -2] <= u <= 1, |du| <= 0.1"
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -91,6 +91,21 @@ def _common(parser, trials_help, json_help="print one JSON object and nothing el
     parser.add_argument("--json", action="store_true", help=json_help)
 
 
+def _positive(text):
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _limit_options(parser):
+    """Input constraints (docs/constraints.md): every law saturated, clipped and constrained."""
+    parser.add_argument("--input-limit", type=_positive, default=None, metavar="U",
+                        help="instead, bound the input to [-U, U]: every law saturated, clipped and constrained")
+    parser.add_argument("--rate-limit", type=_positive, default=None, metavar="DU",
+                        help="bound the input change per sample to DU (with or without --input-limit)")
+
+
 def _parser():
     parser = _Parser(prog="pilc", description="Predictive iterative learning control")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -102,6 +117,7 @@ def _parser():
     chemical.add_argument("--seed", type=_seed, default=0, help="disturbance noise seed (default 0)")
     chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
                           help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
+    _limit_options(chemical)
 
     robot = cases.add_parser("robot", help="Sec. 6: the two-joint robot, simulated")
     _common(robot, "number of trials (default 5)")
@@ -117,6 +133,7 @@ def _parser():
                        help="also print E against the number of harmonics l and the pole radius against N, Np")
     robot.add_argument("--mismatch-grid", action="store_true",
                        help="instead, run every law over gain error 0/5/30%%, delay 0/1/2, noise off/on")
+    _limit_options(robot)
 
     comparison = commands.add_parser("compare", help="run every ILC law on one case study")
     comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
@@ -204,6 +221,8 @@ def _run(args):
 def _reproduce_robot(args):
     from .studies import robot
 
+    if args.input_limit is not None or args.rate_limit is not None:
+        return _reproduce_constrained(args)
     folder = _prepare_folder(args.out)
     mismatch = {
         "gain_error": robot.GAIN_ERROR if args.gain_error is None else tuple(args.gain_error),
@@ -308,6 +327,8 @@ def _print_mismatch_grid(rows):
 def _reproduce_chemical(args):
     from .studies import chemical
 
+    if args.input_limit is not None or args.rate_limit is not None:
+        return _reproduce_constrained(args)
     folder = _prepare_folder(args.out)
     results = chemical.run(n_trials=args.trials or 6, seed=args.seed, previous_trial=args.previous_trial)
     integrators = dict(chemical.DESIGNS)
@@ -338,6 +359,42 @@ def _print_table(results, integrators, seed):
     if {"double_integrator", "single_integrator"} <= set(labels):
         ratio = results["single_integrator"].E[-1] / results["double_integrator"].E[-1]
         print(f"\nlast-trial ratio single/double integrator: {ratio:.3g} (paper: 7.5)")
+
+
+def _reproduce_constrained(args):
+    """``pilc reproduce robot|chemical --input-limit U [--rate-limit DU]``: one table (docs/constraints.md)."""
+    from .constraints import InputConstraints
+    from .studies import chemical, constrained, robot
+
+    others = [flag for flag, given in (("--out", args.out is not None),
+                                       ("--tables", getattr(args, "tables", False)),
+                                       ("--mismatch-grid", getattr(args, "mismatch_grid", False)),
+                                       ("--previous-trial", getattr(args, "previous_trial", "stored") != "stored"))
+              if given]
+    if others:
+        raise PilcError(f"--input-limit / --rate-limit print one table; they do not take {', '.join(others)}")
+    limit = args.input_limit
+    c = InputConstraints(None if limit is None else -limit, limit, args.rate_limit)
+    if args.case == "robot":
+        mismatch = {name: getattr(args, name) for name in ("delay", "noise_std", "quantisation")
+                    if getattr(args, name) is not None}
+        if args.gain_error is not None:
+            mismatch["gain_error"] = tuple(args.gain_error)
+        study = robot.build(**mismatch)
+        case, floor = constrained.robot_case(study, c), study.noise_floor
+        header = (f"Robot study (Sec. 6), {c}: gain error {study.plant.gain_error.tolist()}, delay "
+                  f"{study.plant.delay}, noise std {study.noise_std:g}, seed {args.seed}")
+    else:
+        study = chemical.build(args.seed)
+        case, floor = constrained.chemical_case(study, c), 0.0
+        header = f"Chemical study (Sec. 5), {c}: disturbance seed {args.seed}, added after the actuator"
+    runs, limit_result = constrained.run(case, n_trials=args.trials or 10, seed=args.seed)
+    if args.json:
+        print(json.dumps({"case": args.case, "constraints": c.describe(), "physical_limit": limit_result.E,
+                          "noise_floor": floor, "physical_limit_active": limit_result.active_fraction,
+                          "runs": [r.as_json() for r in runs]}))
+    else:
+        print(constrained.table(runs, limit_result, floor, header))
 
 
 def main(argv=None):

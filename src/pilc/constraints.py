@@ -191,6 +191,18 @@ class InputConstraints:
         rate = "" if self.rate is None else f", rate={self.rate.tolist()}"
         return f"InputConstraints(lower={self.lower.tolist()}, upper={self.upper.tolist()}{rate})"
 
+    def __str__(self):
+        """Compact: ``-0.7 <= u <= 0.7, |du| <= 0.04`` (one value when the channels agree)."""
+        def value(array):
+            return f"{array[0]:g}" if np.all(array == array[0]) else "[" + ", ".join(f"{v:g}" for v in array) + "]"
+
+        parts = []
+        if self.has_amplitude:
+            parts.append(f"{value(self.lower)} <= u <= {value(self.upper)}")
+        if self.rate is not None:
+            parts.append(f"|du| <= {value(self.rate)}")
+        return ", ".join(parts) or "no bounds"
+
 
 def as_constraints(value, n_inputs, name="constraints"):
     """``None`` or :class:`InputConstraints` for ``n_inputs`` channels; anything else is an error."""
