@@ -14,7 +14,6 @@ Checks, each against an independent computation:
 
 import warnings
 
-import control
 import numpy as np
 import pytest
 import quadprog
@@ -22,7 +21,7 @@ import scipy.linalg
 import scipy.optimize
 
 import pilc
-from pilc import InputConstraints, PilcError, PilcTypeError, PilcValueError
+from pilc import InputConstraints, PilcTypeError, PilcValueError
 from pilc.box_lq import BoxLQ, rate_form
 from pilc.constraints import LimitedActuator
 from pilc.errors import InfeasibleError, PilcUsageError

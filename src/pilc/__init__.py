@@ -44,7 +44,7 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
-from .constraints import InputConstraints, LimitedActuator
+from .constraints import ClippedILC, InputConstraints, LimitedActuator
 from .experiment import Experiment, LawSpec, run_experiment
 from .experiment_file import load_experiment
 from .io import load
@@ -103,6 +103,7 @@ __all__ = [
     "Plant",
     "InputConstraints",
     "LimitedActuator",
+    "ClippedILC",
     "physical_limit",
     "PhysicalLimit",
     "simulate_trials",

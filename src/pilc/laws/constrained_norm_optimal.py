@@ -30,7 +30,6 @@ reference sample by sample).
 import time
 
 import numpy as np
-import scipy.linalg
 
 from .._validation import as_float
 from ..box_lq import BoxLQ, rate_form

@@ -47,11 +47,11 @@ annihilate, ``eps = D(q^-1) r``, to the window prediction:
 References
 ----------
 Zaccarian, L. and Teel, A. R. (2011). Modern Anti-windup Synthesis: Control
-Augmentation for Actuator Saturation. Princeton University Press, ch. 3
-(model recovery anti-windup).
+Augmentation for Actuator Saturation. Princeton University Press (model
+recovery anti-windup).
 Wang, L. (2009). Model Predictive Control System Design and Implementation
-Using MATLAB. Springer, ch. 3 (constraints on Laguerre-based predictive
-control) and ch. 4 (prescribed degree of stability).
+Using MATLAB. Springer (constraints on Laguerre-based predictive control;
+prescribed degree of stability).
 """
 
 import inspect
@@ -59,8 +59,9 @@ import time
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg.blas import dtrsv as _solve_upper  # T^-1 z, T upper triangular: ~1 us
 
-from .._validation import as_choice, as_float, as_int
+from .._validation import as_choice, as_float, as_int, as_signal
 from ..constraints import as_constraints
 from ..design.gains import _psd_root, lqr_equivalent_gain
 from ..errors import InfeasibleError, PilcTypeError, PilcUsageError, PilcValueError
@@ -267,6 +268,7 @@ class ConstrainedPredictiveILC(PredictiveILC):
         self._L0T = np.ascontiguousarray(self.laguerre.L0.T)
         self._K_eta = g.K_eta
         self._triangular = g.triangular
+        self._triangular_f = np.asfortranarray(g.triangular)
         self._recovery = None
         if anti_windup == "model":
             if spectral_radius(model.A) >= 1.0:
@@ -279,8 +281,6 @@ class ConstrainedPredictiveILC(PredictiveILC):
                 self._recovery, _ = lqr_equivalent_gain(model.A, model.B, weight, self.R)
         self._eps = None
         if preview:
-            from .._validation import as_signal
-
             self._K_r = preview_gain(self)
             self._eps = _filtered_reference(self, as_signal(reference, "reference", self.n_outputs))
         self._build_rows()
@@ -427,7 +427,7 @@ class ConstrainedPredictiveILC(PredictiveILC):
             solution = self._qp.solve(self._triangular @ eta, lower, upper)
             solved, iterations, active = 1, solution.iterations, solution.n_active
             if solution.ok:
-                eta = scipy.linalg.solve_triangular(self._triangular, solution.x, check_finite=False)
+                eta = _solve_upper(self._triangular_f, solution.x)
             else:
                 self.qp_stats.infeasible += 1
                 if self.on_infeasible == "raise":
