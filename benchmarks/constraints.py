@@ -10,7 +10,9 @@ Usage::
   ``law.qp_stats`` gives the time of the constrained part of every step.
   Every QP solved is recorded and solved again by daqp hot-started (pilc),
   daqp cold and quadprog (the reference), timed one by one; accuracy against
-  quadprog. Targets: median <= 50 us, p99 <= 500 us in the step API.
+  quadprog. The seeded run and each replay are repeated three times and every
+  sample's time is the minimum over the repeats (preemption on a shared machine
+  otherwise sets the p99). Targets: median <= 50 us, p99 <= 500 us in the step API.
 * ``norm_optimal_221`` - one constrained norm-optimal update at T = 221
   (robot, Q = 100, |u| <= 0.7, four successive trials): the lifted QP by daqp,
   the long-trial method, and the lifted QP by quadprog.
@@ -52,6 +54,7 @@ def _quadprog_projection(A, target, lower, upper):
 
 
 def step_qp(quick):
+    repeats = 1 if quick else 3
     study = robot.build()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
@@ -78,23 +81,34 @@ def step_qp(quick):
         finally:
             ProjectionQP.solve = original
         stats = law.qp_stats
-        times = stats.times * 1e6
         solved = stats.solved
-        replay = {"daqp (hot start, pilc)": [], "daqp (cold)": [], "quadprog": []}
+        # the same seeded run again: every sample's time is the minimum over the runs, which
+        # removes the preemptions of a shared machine (the trajectory is identical)
+        times = stats.times * 1e6
+        for _ in range(repeats - 1):
+            again = design.with_constraints(c, **options)
+            pilc.simulate_trials(study.plant, again, study.reference, 2 if quick else 5, noise_std=study.noise_std, seed=0)
+            assert np.array_equal(again.qp_stats.solved, solved)
+            times = np.minimum(times, again.qp_stats.times * 1e6)
+        # each solver replays the whole sequence ``repeats`` times (the hot start follows the
+        # sequence, as in the law); per QP the minimum over the passes
+        replay = {name: np.full(len(recorded), np.inf) for name in ("daqp (hot start, pilc)", "daqp (cold)", "quadprog")}
         errors = []
-        hot = ProjectionQP(recorded[0][0])
-        for A, target, lower, upper in recorded:
-            start = time.perf_counter()
-            x_hot = hot.solve(target, lower, upper).x
-            replay["daqp (hot start, pilc)"].append(time.perf_counter() - start)
-            cold = ProjectionQP(A)
-            start = time.perf_counter()
-            cold.solve(target, lower, upper)
-            replay["daqp (cold)"].append(time.perf_counter() - start)
-            start = time.perf_counter()
-            x_ref = _quadprog_projection(A, target, lower, upper)
-            replay["quadprog"].append(time.perf_counter() - start)
-            errors.append(np.abs(x_hot - x_ref).max())
+        for _ in range(repeats):
+            hot = ProjectionQP(recorded[0][0])
+            errors = []
+            for i, (A, target, lower, upper) in enumerate(recorded):
+                start = time.perf_counter()
+                x_hot = hot.solve(target, lower, upper).x
+                replay["daqp (hot start, pilc)"][i] = min(replay["daqp (hot start, pilc)"][i], time.perf_counter() - start)
+                cold = ProjectionQP(A)
+                start = time.perf_counter()
+                cold.solve(target, lower, upper)
+                replay["daqp (cold)"][i] = min(replay["daqp (cold)"][i], time.perf_counter() - start)
+                start = time.perf_counter()
+                x_ref = _quadprog_projection(A, target, lower, upper)
+                replay["quadprog"][i] = min(replay["quadprog"][i], time.perf_counter() - start)
+                errors.append(np.abs(x_hot - x_ref).max())
         row = {
             "name": f"step_qp: {name}", "samples": len(times), "qp_fraction": float(solved.mean()),
             "rows": int(recorded[0][0].shape[0]), "step_median_us": float(np.median(times)),
@@ -111,15 +125,16 @@ def step_qp(quick):
         row["ratio_quadprog_over_daqp_median"] = row["quadprog median_us"] / row["daqp (hot start, pilc) median_us"]
         rows.append(row)
     # the unconstrained step for scale
-    unconstrained.reset()
-    unconstrained.start_trial()
     y = np.zeros(2)
-    seconds = []
-    for p in range(study.reference.shape[0]):
-        start = time.perf_counter()
-        unconstrained.step(y, study.reference[p])
-        seconds.append(time.perf_counter() - start)
-    unconstrained.end_trial()
+    seconds = np.full(study.reference.shape[0], np.inf)
+    for _ in range(repeats):
+        unconstrained.reset()
+        unconstrained.start_trial()
+        for p in range(study.reference.shape[0]):
+            start = time.perf_counter()
+            unconstrained.step(y, study.reference[p])
+            seconds[p] = min(seconds[p], time.perf_counter() - start)
+        unconstrained.end_trial()
     rows.append({"name": "step_qp: unconstrained PredictiveILC.step (scale)",
                  "step_median_us": float(np.median(seconds) * 1e6), "step_p99_us": float(np.percentile(seconds, 99) * 1e6)})
     return rows

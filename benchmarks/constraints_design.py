@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/constraints_design.py [plan|variants|recovery] [--json]
+    python benchmarks/constraints_design.py [plan|variants|recovery|rate] [--json]
 
 * ``plan`` - how well the window plans the plant input: rms of
   ``u(p+m|p) - u(p+m)`` over a trial of the unconstrained Table 1 law on the
@@ -12,6 +12,10 @@ Usage::
   with 1e-3 rad of noise) and the chemical study, for the constrained horizon,
   the two anti-windup modes, QP or clipping, with and without preview.
 * ``recovery`` - E_1 against ``recovery_weight`` (model-recovery anti-windup).
+* ``rate`` - constrained norm-optimal ILC on the robot under ``|du| <= 0.04``
+  (noise-free): E_k / E* over 100 trials for Q = 100 and 1000, with the
+  plant's 5% gain error and without it (is the trial-10 gap slow convergence
+  or a wrong fixed point?).
 
 These are first-trial errors of single runs (seed 0): the engine is
 deterministic, so they are exact, not timings.
@@ -146,12 +150,28 @@ def recovery():
     return out
 
 
+def rate():
+    c = pilc.InputConstraints(rate=0.04)
+    trials = (1, 5, 10, 20, 50, 100)
+    out = {}
+    for label, gain_error in (("plant +-5% gain error", None), ("plant without gain error", (0.0, 0.0))):
+        study = robot.build(noise_std=0.0) if gain_error is None else robot.build(noise_std=0.0, gain_error=gain_error)
+        E_star = pilc.physical_limit(study.plant, study.reference, c).E
+        rows = {}
+        for Q in (100.0, 1000.0):
+            law = pilc.NormOptimalILC(study.model, Q=Q, R=1.0, first_input="reference", constraints=c)
+            E = pilc.simulate_trials(study.plant, law, study.reference, trials[-1]).E
+            rows[f"Q = {Q:g}"] = {f"E_{k} / E*": float(E[k - 1] / E_star) for k in trials}
+        out[label] = rows
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("what", nargs="?", choices=["plan", "variants", "recovery"], default=None)
+    parser.add_argument("what", nargs="?", choices=["plan", "variants", "recovery", "rate"], default=None)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    chosen = [args.what] if args.what else ["plan", "variants", "recovery"]
+    chosen = [args.what] if args.what else ["plan", "variants", "recovery", "rate"]
     results = {name: globals()[name]() for name in chosen}
     if args.json:
         print(json.dumps(results))
