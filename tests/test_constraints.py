@@ -388,6 +388,25 @@ def test_constrained_warm_start_stays_feasible_and_learns(study, design):
     assert same.constraints is not None
 
 
+@pytest.mark.parametrize("make", [
+    lambda st, c: chemical.design(st, 2).with_constraints(c),
+    lambda st, c: pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference", constraints=c),
+    lambda st, c: pilc.PredictiveWarmStartILC(chemical.design(st, 2), Q=1.0, R=0.01, constraints=c),
+    lambda st, c: pilc.ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
+], ids=["predictive", "norm_optimal", "warm_start", "clipped"])
+def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
+    c = InputConstraints.symmetric(1.3)
+    run = lambda law, reset=True: pilc.simulate_trials(chem.plant, law, chem.reference, 2, reset=reset,  # noqa: E731
+                                                       input_disturbance=chem.disturbance)
+    law = make(chem, c)
+    run(law)
+    restored = make(chem, c)
+    restored.load_state(law.state())
+    continued, resumed, fresh = run(law, False), run(restored, False), run(make(chem, c))
+    assert np.abs(resumed.inputs - continued.inputs).max() == 0.0
+    assert np.abs(fresh.inputs - continued.inputs).max() > 1e-2  # the state carries what was learnt
+
+
 @pytest.mark.parametrize("build", [
     lambda s, d, c: pilc.PhaseLeadILC(0.5, lead=3, constraints=c),
     lambda s, d, c: pilc.DTypeILC(0.5, constraints=c),

@@ -20,6 +20,7 @@ from .design import (
 from .errors import (
     DivergenceError,
     InfeasibleError,
+    PilcFileError,
     NotStabilisableError,
     PilcError,
     PilcTypeError,
@@ -27,6 +28,7 @@ from .errors import (
     PilcValueError,
     PilcWarning,
     PoleRadiusWarning,
+    LiftedMemoryWarning,
 )
 from .laws import (
     DTypeILC,
@@ -53,7 +55,7 @@ from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
 from .physical_limit import PhysicalLimit, physical_limit
-from . import analysis, studies  # noqa: E402  (after the names they use)
+from . import analysis, machine, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
 
@@ -68,6 +70,7 @@ __all__ = [
     "lqr_equivalent_gain",
     "DivergenceError",
     "InfeasibleError",
+    "PilcFileError",
     "NotStabilisableError",
     "PilcError",
     "PilcTypeError",
@@ -75,6 +78,7 @@ __all__ = [
     "PilcValueError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
     "ILCLaw",
     "LinearILCLaw",
     "LTIController",
@@ -109,5 +113,6 @@ __all__ = [
     "simulate_trials",
     "simulate_seeds",
     "analysis",
+    "machine",
     "studies",
 ]

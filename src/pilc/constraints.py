@@ -15,7 +15,7 @@ it.
 
 import numpy as np
 
-from ._validation import as_real_array
+from ._validation import as_real_array, as_signal
 from .errors import PilcTypeError, PilcValueError
 from .laws.base import ILCLaw
 from .plants import Plant, as_plant
@@ -149,7 +149,7 @@ class InputConstraints:
 
     def clip_signal(self, u):
         """Saturate a whole trial ``(time, channel)`` sample by sample from rest (``u(-1) = 0``)."""
-        u = np.asarray(u, dtype=float)
+        u = as_real_array(u, "u", "an input signal (time, channel)")
         if self.rate is None:
             return np.minimum(np.maximum(u, self.lower), self.upper)
         out = np.empty_like(u)
@@ -164,7 +164,7 @@ class InputConstraints:
 
     def violation(self, u):
         """Largest violation of any bound over a trial ``(time, channel)`` (0 when feasible)."""
-        u = np.asarray(u, dtype=float)
+        u = as_real_array(u, "u", "an input signal (time, channel)")
         worst = max(0.0, float(np.max(u - self.upper)), float(np.max(self.lower - u)))
         if self.rate is not None:
             worst = max(worst, float(np.max(np.abs(self._changes(u)) - self.rate)))
@@ -172,7 +172,7 @@ class InputConstraints:
 
     def active(self, u, tolerance=1e-7):
         """Boolean ``(time,)``: whether any channel is at (within ``tolerance`` of) a bound."""
-        u = np.asarray(u, dtype=float)
+        u = as_real_array(u, "u", "an input signal (time, channel)")
         at = (u >= self.upper - tolerance) | (u <= self.lower + tolerance)
         if self.rate is not None:
             at |= np.abs(self._changes(u)) >= self.rate - tolerance
@@ -256,8 +256,6 @@ class LimitedActuator(Plant):
         self.dt = getattr(self.plant, "dt", None)
         self.input_disturbance = None
         if input_disturbance is not None:
-            from ._validation import as_signal
-
             self.input_disturbance = as_signal(input_disturbance, "input_disturbance", self.n_inputs)
         self.reset()
 
@@ -303,6 +301,7 @@ class ClippedILC(ILCLaw):
     """
 
     _described = ("law", "constraints")
+    _learned = ("_input",)
 
     def __init__(self, law, constraints):
         from .laws.feedforward import TrialInputILC

@@ -13,8 +13,14 @@ __all__ = [
     "PilcUsageError",
     "DivergenceError",
     "InfeasibleError",
+    "PilcFileError",
+
+
+    "PlantNotAnsweringError",
+    "PlantProtocolError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
 ]
 
 
@@ -50,6 +56,18 @@ class InfeasibleError(PilcError, ArithmeticError):
     """A constrained law's QP has no solution (with ``on_infeasible="raise"``)."""
 
 
+class PilcFileError(PilcError, OSError):
+    """A file or folder pilc was asked to read or write cannot be used (missing, not a folder, not writable)."""
+
+
+class PlantNotAnsweringError(PilcError, TimeoutError):
+    """A plant (:mod:`pilc.machine`) gave no reply within its timeout, resends included."""
+
+
+class PlantProtocolError(PilcError, RuntimeError):
+    """A plant (:mod:`pilc.machine`) refused a request or answered with a malformed message."""
+
+
 class PilcWarning(UserWarning):
     """Base class of every warning emitted by pilc."""
 
@@ -60,4 +78,12 @@ class PoleRadiusWarning(PilcWarning):
     Finite Laguerre order ``N`` and prediction horizon ``Np`` only approximate
     the Riccati gain of eq. (36); when the achieved spectral radius of
     ``A - B K_mpc`` exceeds ``pole_radius`` this warning says by how much.
+    """
+
+
+class LiftedMemoryWarning(PilcWarning):
+    """A method whose memory grows as ``T^2`` (lifted matrices) will need a lot of it.
+
+    Above :data:`pilc.models.LIFTED_MEMORY_LIMIT` pilc refuses instead; the
+    message names an alternative (for norm-optimal ILC, ``method="riccati"``).
     """

@@ -93,6 +93,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
     """
 
     _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
+    _learned = ("_input", "watchdog_fired")
 
     def __new__(cls, feedback=None, *args, constraints=None, **kwargs):
         if cls is PredictiveWarmStartILC and (constraints is not None or getattr(feedback, "constraints", None)
