@@ -19,6 +19,7 @@ from .design import (
 )
 from .errors import (
     DivergenceError,
+    InfeasibleError,
     PilcFileError,
     NotStabilisableError,
     PilcError,
@@ -45,6 +46,7 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
+from .constraints import ClippedILC, InputConstraints, LimitedActuator
 from .experiment import Experiment, LawSpec, run_experiment
 from .experiment_file import load_experiment
 from .io import load
@@ -52,6 +54,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
+from .physical_limit import PhysicalLimit, physical_limit
 from . import analysis, machine, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
@@ -66,6 +69,7 @@ __all__ = [
     "augment",
     "lqr_equivalent_gain",
     "DivergenceError",
+    "InfeasibleError",
     "PilcFileError",
     "NotStabilisableError",
     "PilcError",
@@ -101,6 +105,11 @@ __all__ = [
     "LinearPlant",
     "PerturbedPlant",
     "Plant",
+    "InputConstraints",
+    "LimitedActuator",
+    "ClippedILC",
+    "physical_limit",
+    "PhysicalLimit",
     "simulate_trials",
     "simulate_seeds",
     "analysis",
