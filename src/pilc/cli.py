@@ -8,6 +8,8 @@
 * ``pilc sweep EXPERIMENT.toml --axis NAME=V1,V2,... [--seeds 0-99] [--trials K] --store OUT.nc
   [--resume] [--scheduler ADDRESS|local] [--workers N] [--batch N] [--json]``
 * ``pilc plot-sweep OUT.nc [--trial K] [--x AXIS] [--y AXIS] [--at NAME=VALUE ...] [--out DIR] [--json]``
+* ``pilc serve-plant CASE --port P ...`` and ``pilc machine run CASE --plant udp://HOST:PORT --trials K ...``
+  (:mod:`pilc.machine.cli`)
 
 Every failure is one line on standard error and exit status 2 (argparse's
 own errors included); output folders are created and checked before any
@@ -62,18 +64,19 @@ def _non_negative(text):
     return value
 
 
-def _seeds(texts):
-    """``["0-9"]`` or ``["0", "3"]`` -> list of int."""
-    seeds = []
-    for text in texts:
-        if "-" in text.strip("-"):
-            first, last = (_seed(part) for part in text.split("-", 1))
-            if last < first:
-                raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
-            seeds.extend(range(first, last + 1))
-        else:
-            seeds.append(_seed(text))
-    return seeds
+def _seed_range(text):
+    """argparse type of one ``--seeds`` item: ``"3"`` -> [3], ``"0-9"`` -> [0, ..., 9]."""
+    if "-" in text.strip("-"):
+        first, last = (_seed(part) for part in text.split("-", 1))
+        if last < first:
+            raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
+        return list(range(first, last + 1))
+    return [_seed(text)]
+
+
+def _seeds(ranges):
+    """The ``--seeds`` items (lists from :func:`_seed_range`) as one list of int."""
+    return [seed for items in ranges for seed in items]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -81,6 +84,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):
         raise SystemExit(_fail(f"{message} (see: {self.prog} --help)"))
+
+
+def _warn_on_stderr(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line on stderr (never stdout, so ``--json`` output stays one object)."""
+    print(f"pilc: warning: {category.__name__}: {message}", file=sys.stderr)
 
 
 def _fail(message):
@@ -94,6 +102,21 @@ def _common(parser, trials_help, json_help="print one JSON object and nothing el
     parser.add_argument("--json", action="store_true", help=json_help)
 
 
+def _positive(text):
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _limit_options(parser):
+    """Input constraints (docs/constraints.md): every law saturated, clipped and constrained."""
+    parser.add_argument("--input-limit", type=_positive, default=None, metavar="U",
+                        help="instead, bound the input to [-U, U]: every law saturated, clipped and constrained")
+    parser.add_argument("--rate-limit", type=_positive, default=None, metavar="DU",
+                        help="bound the input change per sample to DU (with or without --input-limit)")
+
+
 def _parser():
     parser = _Parser(prog="pilc", description="Predictive iterative learning control")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -105,6 +128,7 @@ def _parser():
     chemical.add_argument("--seed", type=_seed, default=0, help="disturbance noise seed (default 0)")
     chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
                           help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
+    _limit_options(chemical)
 
     robot = cases.add_parser("robot", help="Sec. 6: the two-joint robot, simulated")
     _common(robot, "number of trials (default 5)")
@@ -121,16 +145,18 @@ def _parser():
     robot.add_argument("--mismatch-grid", action="store_true",
                        help="instead, run every law over gain error 0/5/30%%, delay 0/1/2, noise off/on (a sweep)")
     _sweep_options(robot, "with --mismatch-grid: ")
+    _limit_options(robot)
 
     comparison = commands.add_parser("compare", help="run every ILC law on one case study")
     comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
     _common(comparison, "number of trials (default 10)")
-    comparison.add_argument("--seeds", nargs="+", default=["0"], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
+    comparison.add_argument("--seeds", nargs="+", type=_seed_range, default=[[0]], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
 
-    run = commands.add_parser("run", help="run an experiment file (TOML)")
-    run.add_argument("file", type=Path, help="the experiment file")
+    run = commands.add_parser("run", help="run experiment files (TOML)")
+    run.add_argument("files", type=Path, nargs="+", metavar="file",
+                     help="experiment files (several: each file's results in --out/NAME, one JSON object)")
     _common(run, "number of trials (default: the file's)")
-    run.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
+    run.add_argument("--seeds", nargs="+", type=_seed_range, default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
 
     sweep = commands.add_parser("sweep", help="run an experiment file over a grid of axes and seeds, into a store")
@@ -138,7 +164,8 @@ def _parser():
     sweep.add_argument("--axis", action="append", default=[], metavar="NAME=V1,V2,...",
                        help="an axis: law, gain_error, delay, quantisation, input_limits, noise_std or LABEL.PARAMETER; "
                             "values V1,V2,..., START:STOP:COUNT[:log] or a JSON list (repeat for more axes)")
-    sweep.add_argument("--seeds", nargs="+", default=None, help="seeds (e.g. 0-99; default: the file's)")
+    sweep.add_argument("--seeds", nargs="+", type=_seed_range, default=None,
+                       help="seeds (e.g. 0-99; default: the file's)")
     sweep.add_argument("--trials", type=_positive_int, default=None, help="trials per run (default: the file's)")
     _sweep_options(sweep, "", store_required=True)
     sweep.add_argument("--json", action="store_true", help="print one JSON object at the end and nothing else")
@@ -152,6 +179,10 @@ def _parser():
                       help="value of an axis not drawn (default: its first)")
     plot.add_argument("--out", type=Path, default=None, help="folder for the figures (default: the store's)")
     plot.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+
+    from .machine.cli import add_commands
+
+    add_commands(commands)
     return parser
 
 
@@ -213,33 +244,48 @@ def _compare(args):
 
 
 def _run(args):
+    """``pilc run FILE [FILE ...]``: every file is read and every folder checked before the first run."""
     from .experiment import run_experiment
     from .experiment_file import read_experiment
 
-    experiment, output = read_experiment(args.file, trials=args.trials,
-                                         seeds=None if args.seeds is None else _seeds(args.seeds))
-    folder = _prepare_folder(args.out or output.get("folder"))
-    suffix = "." + (args.format or output.get("format", "npz"))
-    if suffix not in (".npz", ".nc"):
-        raise PilcError(f"{args.file} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
-    result = run_experiment(experiment)
-    if folder is not None:
-        result.save(folder, suffix=suffix)
-        _figure_backend()
-        axes = result.plot()
-        axes.figure.tight_layout()
-        axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
-    if args.json:
-        print(result.to_json())
-    else:
-        print(result.table())
+    seeds = None if args.seeds is None else _seeds(args.seeds)
+    several = len(args.files) > 1
+    jobs = []
+    for path in args.files:
+        experiment, output = read_experiment(path, trials=args.trials, seeds=seeds)
+        suffix = "." + (args.format or output.get("format", "npz"))
+        if suffix not in (".npz", ".nc"):
+            raise PilcError(f"{path} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
+        folder = output.get("folder") if args.out is None else (Path(args.out) / experiment.name if several else args.out)
+        jobs.append((experiment, _prepare_folder(folder), suffix))
+    names = [experiment.name for experiment, _, _ in jobs]
+    if several and args.out is not None and len(set(names)) < len(names):
+        raise PilcError(f"--out with several files needs distinct experiment names, got {names}")
+    payloads = []
+    for experiment, folder, suffix in jobs:
+        result = run_experiment(experiment)
+        if folder is not None:
+            result.save(folder, suffix=suffix)
+            _figure_backend()
+            axes = result.plot()
+            axes.figure.tight_layout()
+            axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
+        if args.json:
+            payloads.append(result.to_dict())
+            continue
+        print(("\n" if payloads else "") + result.table())
+        payloads.append(None)
         if folder is not None:
             print(f"\nwrote the runs, summary.json and {result.name}.png to {folder}")
+    if args.json:
+        print(json.dumps({"experiments": payloads} if several else payloads[0]))
 
 
 def _reproduce_robot(args):
     from .studies import robot
 
+    if args.input_limit is not None or args.rate_limit is not None:
+        return _reproduce_constrained(args)
     folder = _prepare_folder(args.out)
     mismatch = {
         "gain_error": robot.GAIN_ERROR if args.gain_error is None else tuple(args.gain_error),
@@ -345,6 +391,8 @@ def _print_mismatch_grid(rows):
 def _reproduce_chemical(args):
     from .studies import chemical
 
+    if args.input_limit is not None or args.rate_limit is not None:
+        return _reproduce_constrained(args)
     folder = _prepare_folder(args.out)
     results = chemical.run(n_trials=args.trials or 6, seed=args.seed, previous_trial=args.previous_trial)
     integrators = dict(chemical.DESIGNS)
@@ -377,6 +425,47 @@ def _print_table(results, integrators, seed):
         print(f"\nlast-trial ratio single/double integrator: {ratio:.3g} (paper: 7.5)")
 
 
+def _reproduce_constrained(args):
+    """``pilc reproduce robot|chemical --input-limit U [--rate-limit DU]``: one table (docs/constraints.md)."""
+    from .constraints import InputConstraints
+    from .studies import chemical, constrained, robot
+
+    others = [flag for flag, given in (("--out", args.out is not None),
+                                       ("--tables", getattr(args, "tables", False)),
+                                       ("--mismatch-grid", getattr(args, "mismatch_grid", False)),
+                                       ("--store", getattr(args, "store", None) is not None),
+                                       ("--resume", getattr(args, "resume", False)),
+                                       ("--scheduler", getattr(args, "scheduler", None) is not None),
+                                       ("--workers", getattr(args, "workers", None) is not None),
+                                       ("--batch", getattr(args, "batch", None) is not None),
+                                       ("--previous-trial", getattr(args, "previous_trial", "stored") != "stored"))
+              if given]
+    if others:
+        raise PilcError(f"--input-limit / --rate-limit print one table; they do not take {', '.join(others)}")
+    limit = args.input_limit
+    c = InputConstraints(None if limit is None else -limit, limit, args.rate_limit)
+    if args.case == "robot":
+        mismatch = {name: getattr(args, name) for name in ("delay", "noise_std", "quantisation")
+                    if getattr(args, name) is not None}
+        if args.gain_error is not None:
+            mismatch["gain_error"] = tuple(args.gain_error)
+        study = robot.build(**mismatch)
+        case, floor = constrained.robot_case(study, c), study.noise_floor
+        header = (f"Robot study (Sec. 6), {c}: gain error {study.plant.gain_error.tolist()}, delay "
+                  f"{study.plant.delay}, noise std {study.noise_std:g}, seed {args.seed}")
+    else:
+        study = chemical.build(args.seed)
+        case, floor = constrained.chemical_case(study, c), 0.0
+        header = f"Chemical study (Sec. 5), {c}: disturbance seed {args.seed}, added after the actuator"
+    runs, limit_result = constrained.run(case, n_trials=args.trials or 10, seed=args.seed)
+    if args.json:
+        print(json.dumps({"case": args.case, "constraints": c.describe(), "physical_limit": limit_result.E,
+                          "noise_floor": floor, "physical_limit_active": limit_result.active_fraction,
+                          "runs": [r.as_json() for r in runs]}))
+    else:
+        print(constrained.table(runs, limit_result, floor, header))
+
+
 def main(argv=None):
     """Entry point of the ``pilc`` console script; returns the exit status.
 
@@ -396,6 +485,7 @@ def main(argv=None):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
+            warnings.showwarning = _warn_on_stderr
             if args.command == "reproduce":
                 status = commands[(args.command, args.case)](args)
             elif args.command == "compare":
@@ -409,10 +499,11 @@ def main(argv=None):
 
                 _figure_backend()
                 status = run_plot_sweep(args)
+            elif hasattr(args, "handler"):
+                args.handler(args)
+                status = 0
             else:
                 status = _run(args)
-    except argparse.ArgumentTypeError as exc:
-        return _fail(f"--seeds: {exc}")
     except (PilcError, OSError) as exc:
         return _fail(str(exc))
     return status or 0

@@ -31,18 +31,21 @@ Measurement noise: all noise of a run is drawn before the first trial,
 so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
 
+import math
+import numbers
+import threading
 import weakref
 
 import numpy as np
 
 from . import kernels
-from ._validation import as_int, as_signal
+from ._validation import as_int, as_real_array, as_signal, require_memory
 from .errors import DivergenceError, PilcTypeError, PilcValueError
 from .laws.base import ILCLaw, LinearILCLaw
 from .laws.description import TrialRecord
 from .models import modal_form
 from .packing import pack, structure
-from .plants import as_plant
+from .plants import LinearPlant, as_plant
 from .results import TrialResult
 
 __all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
@@ -58,10 +61,7 @@ def _per_trial(signal, name, n_trials, n_samples, n_channels):
     """A disturbance as ``(trial, time, channel)``: repeated unless given per trial."""
     if signal is None:
         return np.zeros((1, n_samples, n_channels))
-    try:
-        array = np.asarray(signal, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(f"{name} must be a real array shaped (time, channel) or (trial, time, channel)") from exc
+    array = as_real_array(signal, name, "a real array shaped (time, channel) or (trial, time, channel)")
     if array.ndim == 3:
         if array.shape[0] != n_trials:
             raise PilcValueError(f"{name} given per trial must have {n_trials} trials, got {array.shape[0]}")
@@ -75,10 +75,7 @@ def _noise_std(noise_std, n_outputs):
     if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
         return np.full(n_outputs, noise_std)
     message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
-    try:
-        std = np.asarray(noise_std, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise PilcTypeError(message) from exc
+    std = np.array(as_real_array(noise_std, "noise_std", f"a non-negative scalar or {n_outputs} values"))
     if std.ndim == 0:
         std = np.full(n_outputs, float(std))
     if std.shape != (n_outputs,) or not np.all(np.isfinite(std)) or np.any(std < 0):
@@ -86,12 +83,70 @@ def _noise_std(noise_std, n_outputs):
     return std
 
 
+_LARGEST_ENERGY = 1e300
+"""The largest error energy ``E`` pilc accepts as a number (beyond it squares overflow)."""
+
+
+def _safe_peak(n_values):
+    """A magnitude below which ``n_values`` squared errors cannot reach :data:`_LARGEST_ENERGY`."""
+    return math.sqrt(_LARGEST_ENERGY / max(n_values, 1)) / 2.0
+
+
+def _divergence_limit(value):
+    """``divergence_limit``: a positive float, or ``None`` for no limit (only non-finite outputs stop a trial)."""
+    if value is None:
+        return np.inf
+    allowed = "a positive number, or None for no limit"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise PilcTypeError(f"divergence_limit must be {allowed}, got {value!r}")
+    if not (0.0 < value < np.inf):
+        raise PilcValueError(f"divergence_limit must be {allowed}, got {value!r}")
+    return float(value)
+
+
+def _seed(value):
+    """``seed``: ``None``, an integer >= 0 or a ``numpy.random.Generator``."""
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    allowed = "None, an integer >= 0 or a numpy.random.Generator"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise PilcTypeError(f"seed must be {allowed}, got {value!r}")
+    if value < 0:
+        raise PilcValueError(f"seed must be {allowed}, got {value!r}")
+    return int(value)
+
+
+_SEEDED = threading.local()
+_SEEDED_STATES = {}
+"""``PCG64`` states of ``numpy.random.default_rng(seed)`` for the integer seeds seen (at most 4096)."""
+
+
+def _generator(seed):
+    """``numpy.random.default_rng(seed)``, without hashing the seed again for an integer seen before.
+
+    Setting a cached bit-generator state gives the same stream as
+    ``default_rng(seed)`` (checked in the tests) at a tenth of its cost.
+    """
+    if not isinstance(seed, int):
+        return np.random.default_rng(seed)
+    state = _SEEDED_STATES.get(seed)
+    if state is None:
+        generator = np.random.default_rng(seed)
+        if len(_SEEDED_STATES) < 4096:
+            _SEEDED_STATES[seed] = generator.bit_generator.state
+        return generator
+    generator = getattr(_SEEDED, "generator", None)
+    if generator is None:
+        generator = _SEEDED.generator = np.random.Generator(np.random.PCG64(0))
+    generator.bit_generator.state = state
+    return generator
+
+
 def _noise(seed, std, n_trials, n_samples):
     """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
     if not std.any():
         return np.zeros((n_trials, n_samples, std.size))
-    rng = np.random.default_rng(seed)
-    noise = rng.standard_normal((n_trials, n_samples, std.size))
+    noise = _generator(seed).standard_normal((n_trials, n_samples, std.size))
     noise *= std
     return noise
 
@@ -100,12 +155,16 @@ class _Run:
     """Everything of one run that does not depend on the law's learning: validated once."""
 
     def __init__(self, plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
-                 divergence_limit, engine, on_divergence):
+                 divergence_limit, engine, on_divergence, label="", reset=True):
         self.plant = as_plant(plant)
         if not isinstance(law, ILCLaw):
             raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
         self.law = law
         self.n_trials = as_int(n_trials, "n_trials", 1)
+        if not isinstance(label, str):
+            raise PilcTypeError(f"label must be a str, got {label!r}")
+        if not isinstance(reset, (bool, np.bool_)):
+            raise PilcTypeError(f"reset must be True or False, got {reset!r}")
         if law.n_inputs != self.plant.n_inputs or law.n_outputs != self.plant.n_outputs:
             raise PilcValueError(
                 f"law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the "
@@ -118,12 +177,26 @@ class _Run:
         self.on_divergence = on_divergence
         self.reference = np.ascontiguousarray(as_signal(reference, "reference", self.plant.n_outputs))
         self.n_samples = self.reference.shape[0]
-        self.limit = float(divergence_limit) * max(1.0, float(np.max(np.abs(self.reference))))
+        channels = 2 * self.plant.n_outputs + self.plant.n_inputs
+        require_memory(8.0 * self.n_trials * self.n_samples * channels,
+                       f"n_trials={self.n_trials} trials of {self.n_samples} samples", "run fewer trials per call")
+        self.peak = float(np.max(np.abs(self.reference)))
+        if self.peak > _safe_peak(self.reference.size):
+            with np.errstate(over="ignore"):
+                energy = np.sum(self.reference**2)
+            if not energy < _LARGEST_ENERGY:
+                raise PilcValueError(
+                    f"reference is too large for float64 arithmetic: its largest entry {self.peak:.3g} makes the "
+                    "squared error sum overflow; rescale its units"
+                )
+        self.limit = _divergence_limit(divergence_limit) * max(1.0, self.peak)
+        if not math.isfinite(self.limit):
+            self.limit = np.finfo(float).max
         shape = (self.n_trials, self.n_samples)
         self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
         self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
         self.std = _noise_std(noise_std, self.plant.n_outputs)
-        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) else None
+        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) and law.linear else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
                 "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
@@ -186,16 +259,19 @@ def simulate_trials(
     noise_std : float or array_like, optional
         Standard deviation of white Gaussian measurement noise, scalar or one
         per output. New noise is drawn on every trial.
-    seed : int or numpy.random.Generator, optional
+    seed : int >= 0 or numpy.random.Generator, optional
         Seed of the measurement noise (module docstring: the stream).
     reset : bool, default True
         Call ``law.reset()`` first, so that the run starts from a first trial.
     label : str
         Stored in the result.
-    divergence_limit : float, default 1e6
+    divergence_limit : float > 0 or None, default 1e6
         A trial stops once an output exceeds
         ``divergence_limit * max(1, max |r|)`` in magnitude: by then the loop
-        is unstable and the numbers that follow would overflow.
+        is unstable and the numbers that follow would overflow. ``None``: no
+        limit; a trial stops only when an output stops being finite. Either
+        way a finished run whose error energy ``E`` overflows float64 counts
+        as diverged.
     engine : {"auto", "compiled", "steps"}
         ``"auto"``: the compiled kernel when the law is linear along the trial
         and the plant has an engine form and numba is available, else the
@@ -215,10 +291,15 @@ def simulate_trials(
     ------
     DivergenceError
         With ``on_divergence="raise"``, if an output leaves the divergence
-        limit or stops being finite, or the law returns a non-finite input.
+        limit or stops being finite, the law returns a non-finite input, or
+        ``E`` overflows; the same class on every engine.
+    PilcValueError, PilcTypeError
+        For bad arguments, before any trial runs (a reference so large that
+        its squared error sum overflows float64 included).
     """
     run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
-               divergence_limit, engine, on_divergence)
+               divergence_limit, engine, on_divergence, label, reset)
+    seed = _seed(seed)
     noise = _noise(seed, run.std, run.n_trials, run.n_samples)
     if reset:
         law.reset()
@@ -228,6 +309,9 @@ def simulate_trials(
     else:
         inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
     diverged = None
+    if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
+            run.reference.size):
+        stop = _energy_overflow(run.reference, measured, true_outputs)
     if stop is not None:
         diverged = _divergence_message(stop, run.limit)
         if run.on_divergence == "raise":
@@ -236,10 +320,30 @@ def simulate_trials(
                        metadata=run.metadata(seed))
 
 
+STOP_ENERGY = -1
+"""Stop reason of a finished run whose error energy ``E`` overflowed (every sample finite)."""
+
+
+def _energy_overflow(reference, measured, true_outputs):
+    """``(trial, 0, STOP_ENERGY)`` of the first trial whose ``E`` or ``E_true`` is not a finite number."""
+    for outputs in (measured, true_outputs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            energy = np.sum((reference[None] - outputs) ** 2, axis=(1, 2))
+        bad = np.flatnonzero(~(energy < _LARGEST_ENERGY))
+        if bad.size:
+            return int(bad[0]), 0, STOP_ENERGY
+    return None
+
+
 def _divergence_message(stop, limit):
     trial, sample, reason = stop
+    if reason == STOP_ENERGY:
+        return (f"the error energy E of trial {trial + 1} overflowed float64 although every sample is finite: "
+                "the loop is unstable or the signals need rescaling")
     if reason == kernels.STOP_INPUT:
         return f"the law returned a non-finite input at trial {trial + 1}, sample {sample}"
+    if limit >= np.finfo(float).max:
+        return f"the plant output stopped being finite at trial {trial + 1}, sample {sample}: the closed loop is unstable"
     return (
         f"the plant output left the divergence limit {limit:.3g} (or stopped being finite) at trial "
         f"{trial + 1}, sample {sample}: the closed loop is unstable"
@@ -303,7 +407,26 @@ _CONTROLLER_CACHE = weakref.WeakKeyDictionary()
 _PACK_CACHE = weakref.WeakKeyDictionary()
 
 
+# A plain model given as the plant is wrapped in a new LinearPlant on every call, so its
+# structure is cached by the model's content (a few microseconds to key, against a
+# millisecond or more for the modal form and the packing).
+_MODEL_CACHE = {}
+_MODEL_CACHE_SIZE = 32
+
+
+def _model_key(model):
+    return (model.A.shape, model.B.shape, model.dt, model.A.tobytes(), model.B.tobytes(), model.C.tobytes())
+
+
 def _plant_structure(plant):
+    if type(plant) is LinearPlant:
+        key = _model_key(plant.model)
+        cached = _MODEL_CACHE.get(key)
+        if cached is None:
+            if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+                _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+            cached = _MODEL_CACHE[key] = _PlantStructure(plant.engine_form())
+        return cached
     cached = _PLANT_CACHE.get(plant)
     if cached is None:
         cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
@@ -312,6 +435,8 @@ def _plant_structure(plant):
 
 def _engine_form(plant):
     """The plant's :class:`~pilc.plants.PlantForm` (cached with its structure), or ``None``."""
+    if type(plant) is LinearPlant:
+        return _plant_structure(plant).form
     cached = _PLANT_CACHE.get(plant)
     if cached is not None:
         return cached.form
@@ -408,13 +533,13 @@ def _run_compiled(run, law, noise):
             if dead.all():
                 break
         if S == 1:
-            record = TrialRecord(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
+            record = TrialRecord.trusted(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
         else:
             outputs_k, inputs_k = measured[:, k], inputs[:, k]
             if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
                 outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
                 outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
-            record = TrialRecord(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
+            record = TrialRecord.trusted(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
         law.complete_trial(record)
     for s, stop in enumerate(stops):
         if stop is not None:
@@ -454,6 +579,8 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
     inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
     results = []
     for s, stop in enumerate(stops):
+        if stop is None:
+            stop = _energy_overflow(run.reference, measured[s], true_outputs[s])
         diverged = None if stop is None else _divergence_message(stop, run.limit)
         if diverged is not None and on_divergence == "raise":
             raise DivergenceError(f"seed {seeds[s]}: {diverged}")
@@ -509,11 +636,13 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
         raise PilcValueError("give the seeds in seeds=, not seed= in the options")
     if np.ndim(seeds) != 1:
         raise PilcTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
-    seeds = [as_int(seed, "seed", 0) for seed in seeds]
+    seeds = [as_int(seed, "seeds entry", 0) for seed in seeds]
+    if not seeds:
+        raise PilcValueError("seeds must hold at least one seed, got an empty sequence")
     processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
     options.setdefault("on_divergence", "flag")
     batched = (
-        isinstance(law, LinearILCLaw) and law.batchable and kernels.FAST
+        isinstance(law, LinearILCLaw) and law.linear and law.batchable and kernels.FAST
         and as_plant(plant).engine_form() is not None and options.get("engine", "auto") != "steps"
     )
     options.pop("engine", None) if batched else None

@@ -23,8 +23,8 @@ import numpy as np
 import scipy.linalg
 
 from .. import kernels
-from .._validation import as_weight
-from ..errors import PilcValueError
+from .._validation import as_weight, require_memory
+from ..errors import PilcTypeError, PilcValueError
 from ..models import as_discrete_model, lifted_matrix
 from .feedforward import TrialInputILC
 from .weights import normalisation
@@ -53,6 +53,10 @@ class NormOptimalILC(TrialInputILC):
         Weight ``S`` on the input itself (symmetric positive semidefinite).
     first_input : {"zeros", "reference"} or array_like
         Input of the first trial (NOTES item 24).
+    constraints : InputConstraints, optional
+        Hard bounds on the input (beyond the paper). With them the
+        constructor returns a :class:`~pilc.laws.constrained_norm_optimal.ConstrainedNormOptimalILC`,
+        which solves a QP per trial (option ``tolerance``; docs/constraints.md).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
         reference's frequencies (:mod:`pilc.laws.weights`): the law uses
@@ -64,8 +68,20 @@ class NormOptimalILC(TrialInputILC):
 
     _described = ("Q", "R", "S", "method")
 
+    def __new__(cls, *args, constraints=None, **kwargs):
+        if constraints is not None and cls is NormOptimalILC:
+            from .constrained_norm_optimal import ConstrainedNormOptimalILC
+
+            cls = ConstrainedNormOptimalILC
+        return super().__new__(cls)
+
     def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
-                 weights="absolute", reference=None):
+                 weights="absolute", reference=None, *, constraints=None, **constraint_options):
+        if constraint_options and type(self) is NormOptimalILC:
+            raise PilcTypeError(
+                f"NormOptimalILC got unexpected keyword arguments {sorted(constraint_options)}; 'tolerance' needs "
+                "constraints="
+            )
         model = as_discrete_model(model)
         if method not in METHODS:
             raise PilcValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -98,13 +114,31 @@ class NormOptimalILC(TrialInputILC):
         rhs = e.reshape(-1, T * self.n_outputs) @ GtQ.T - (u @ self.S.T).reshape(-1, T * self.n_inputs)
         return scipy.linalg.cho_solve(factor, rhs.T).T.reshape(batch + (T, self.n_inputs))
 
+    def _plan(self, n_samples):
+        if n_samples is not None and self.method == "lifted":
+            self._require_lifted_memory(n_samples)
+        return super()._plan(n_samples)
+
+    def lifted_memory(self, n_samples):
+        """Peak bytes of ``method="lifted"`` at trial length ``n_samples``: ``G``, ``G^T Q``, ``H`` and its factor."""
+        m_u, m_y = self.n_inputs, self.n_outputs
+        return 8.0 * n_samples**2 * (2 * m_u * m_y + 2 * m_u * m_u)
+
+    def _require_lifted_memory(self, n_samples):
+        require_memory(self.lifted_memory(n_samples), f"NormOptimalILC(method='lifted') at n_samples={n_samples}",
+                       "use method='riccati' (the same result with memory independent of T)", growth="T^2")
+
     def _lifted_factor(self, T):
         key = ("lifted", T)
         if key not in self._cache:
+            self._require_lifted_memory(T)
+            m_u, m_y = self.n_inputs, self.n_outputs
             G = lifted_matrix(self.model, T)
-            GtQ = G.T @ np.kron(np.eye(T), self.Q)
-            H = GtQ @ G + np.kron(np.eye(T), self.R + self.S)
-            self._cache[key] = (scipy.linalg.cho_factor(H), GtQ)
+            GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
+            H = GtQ @ G
+            blocks = H.reshape(T, m_u, T, m_u)
+            blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+            self._cache[key] = (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ)
         return self._cache[key]
 
     def lifted_update(self, n_samples):

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 
 from .._validation import as_float, as_int, as_weight
-from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains
+from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, weight_scale_hint
 from ..design.internal_model import InternalModel, augment
 from ..design.laguerre import StackedLaguerre, as_bases
 from ..design.observer import as_observer, observer_gain
@@ -31,6 +31,10 @@ from .description import LTIController, TrialPlan
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
 
 
+MAX_HORIZON = 1_000_000
+"""Longest prediction horizon ``Np`` accepted (the design's work grows as ``Np N^2``)."""
+
+
 def _settling_time(pole_radius, dt):
     """The 2% settling time (s) of a pole of this radius: inverse of the rule in :mod:`pilc.design.suggest`."""
     radius = float(pole_radius)
@@ -39,6 +43,11 @@ def _settling_time(pole_radius, dt):
 
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
+
+CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
+                           enforce="qp", on_infeasible="raise")
+"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.laws.constrained_predictive`)."""
+CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
 
 
 class PredictiveILC(LinearILCLaw):
@@ -99,6 +108,13 @@ class PredictiveILC(LinearILCLaw):
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
         sentence before (16).
+    constraints : InputConstraints, optional
+        Hard bounds on the plant input (beyond the paper). With them the
+        constructor returns a :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`
+        of this design, which solves a QP at every sample and takes the
+        further keyword arguments ``constraint_horizon``, ``anti_windup``,
+        ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
+        (docs/constraints.md).
 
     Attributes
     ----------
@@ -131,6 +147,7 @@ class PredictiveILC(LinearILCLaw):
 
     _described = ("internal_model", "bases", "Np", "Q", "R", "pole_radius", "alpha", "observer", "previous_trial",
                   "achieved_pole_radius")
+    _learned = ("_feedforward", "_coefficient_feedforward", "_eta_previous")
 
     def __init__(
         self,
@@ -148,7 +165,15 @@ class PredictiveILC(LinearILCLaw):
         state_weight=None,
         weights="absolute",
         reference=None,
+        *,
+        constraints=None,
+        **constraint_options,
     ):
+        if constraint_options and type(self) is PredictiveILC:
+            raise PilcTypeError(
+                f"PredictiveILC got unexpected keyword arguments {sorted(constraint_options)}; the options "
+                f"{list(CONSTRAINT_OPTIONS)} need constraints="
+            )
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
                 f"internal_model must be a pilc.InternalModel, got {type(internal_model).__name__}"
@@ -172,7 +197,7 @@ class PredictiveILC(LinearILCLaw):
             N = suggestion.N if N is None else N
             Np = suggestion.Np if Np is None else Np
         bases = as_bases(a, N, m_u)
-        Np = as_int(Np, "Np", 1)
+        Np = as_int(Np, "Np", 1, maximum=MAX_HORIZON)
         for basis in bases:
             if basis.a == 0.0 and basis.N > Np + 1:
                 raise PilcValueError(f"with a = 0 (pulse functions) N must not exceed Np + 1 = {Np + 1}, got {basis.N}")
@@ -208,7 +233,7 @@ class PredictiveILC(LinearILCLaw):
             warnings.warn(
                 f"closed-loop pole radius {self.achieved_pole_radius:.4f} exceeds pole_radius={pole_radius} "
                 f"by {excess:.4f}: N={[b.N for b in bases]} and Np={Np} do not reach the Riccati gain of "
-                "eq. (36); increase N or Np",
+                "eq. (36); increase N or Np" + weight_scale_hint(aug.A, aug.B, state_weight, R),
                 PoleRadiusWarning,
                 stacklevel=2,
             )
@@ -217,6 +242,40 @@ class PredictiveILC(LinearILCLaw):
         K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
         self._K_eta_modal = K_eta
         self._reset()
+
+    def __new__(cls, *args, constraints=None, **kwargs):
+        if constraints is not None and cls is PredictiveILC:
+            from .constrained_predictive import ConstrainedPredictiveILC
+
+            cls = ConstrainedPredictiveILC
+        return super().__new__(cls)
+
+    def with_constraints(self, constraints, reference=None, **options):
+        """This design under input constraints: a new :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`.
+
+        The design (gains, observer) is shared, not recomputed; the new law
+        starts from a first trial.
+
+        Parameters
+        ----------
+        constraints : InputConstraints
+        reference : array_like, optional
+            One trial of the reference (for ``preview=True``).
+        **options
+            ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
+            ``preview``, ``enforce``, ``on_infeasible``.
+        """
+        from .constrained_predictive import ConstrainedPredictiveILC
+
+        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
+        if unknown:
+            raise PilcTypeError(f"with_constraints got unexpected options {unknown}; allowed: {list(CONSTRAINT_OPTIONS)}")
+        checked = ConstrainedPredictiveILC._check_options(reference, **{**CONSTRAINT_DEFAULTS, **options})
+        law = object.__new__(ConstrainedPredictiveILC)
+        law.__dict__.update({key: value for key, value in self.__dict__.items() if not key.startswith("_description")})
+        law.trials_completed, law.trial_length, law._in_trial, law._sample = 0, None, False, 0
+        law._configure(constraints, reference, **checked)
+        return law
 
     @staticmethod
     def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
