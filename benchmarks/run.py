@@ -427,17 +427,29 @@ def main(argv=None):
     if args.json:
         print(json.dumps({"benchmarks": rows, **meta}))
         return
-    print(f"pilc {pilc.__version__}, compiled: {kernels.FAST}, {os.cpu_count()} cores, "
-          f"load average {meta['load_average'][0]:.2f}")
-    print(f"{'benchmark':<28} {'pilc':>11} {'reference':>11} {'ratio':>9}  unit; target")
-    for entry in rows:
-        print(f"{entry['name']:<28} {entry['pilc_s']:>11.3e} {entry['reference_s']:>11.3e} {entry['ratio']:>9.1f}  "
-              f"{entry['unit']}; {entry['target']}")
-        extras = {k: v for k, v in entry.items() if k in ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample",
-                                                          "dlsim_ratio", "overhead_s_per_trial", "trials_per_second")}
-        if extras:
-            print(" " * 29 + ", ".join(f"{k} {v:.3g}" for k, v in extras.items()))
+    print(text_report(rows, meta))
 
+
+def text_report(rows, meta):
+    """The text output: aligned columns of at most 100 characters, four significant digits, one table."""
+    from pilc.tables import format_number, text_table, wrap
+
+    lines = [f"pilc {pilc.__version__}, compiled: {meta['compiled']}, {meta['cores']} cores, "
+             f"load average {meta['load_average'][0]:.2f}",
+             "pilc and reference: medians in each row's unit (listed below with its target); "
+             "ratio = reference / pilc", ""]
+    table = [[entry["name"], format_number(entry["pilc_s"]), format_number(entry["reference_s"]),
+              format_number(entry["ratio"])] for entry in rows]
+    lines += text_table(["benchmark", "pilc", "reference", "ratio"], table)
+    lines.append("")
+    extras_keys = ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample", "dlsim_ratio", "overhead_s_per_trial",
+                   "trials_per_second")
+    for entry in rows:
+        lines.append(wrap(f"{entry['name']}: {entry['unit']}; target {entry['target']}"))
+        extras = {k: v for k, v in entry.items() if k in extras_keys}
+        if extras:
+            lines.append(wrap("    " + ", ".join(f"{k} {format_number(v)}" for k, v in extras.items()), indent="    "))
+    return "\n".join(lines)
 
 if __name__ == "__main__":
     main()

@@ -13,7 +13,9 @@ from pilc.studies import chemical, robot
 
 @pytest.fixture(scope="module")
 def chem():
-    return chemical.build(0)
+    # The laws' chemical claims were made on the disturbance that repeats exactly ("input" reading);
+    # docs/beyond_the_paper.md gives their numbers on the default reading too.
+    return chemical.build(0, "input")
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +25,7 @@ def arm():
 
 def _chemical_run(study, law, n_trials=10, plant=None):
     return pilc.simulate_trials(
-        study.plant if plant is None else plant, law, study.reference, n_trials, input_disturbance=study.disturbance
+        study.plant if plant is None else plant, law, study.reference, n_trials, **study.simulation_inputs(n_trials)
     )
 
 
@@ -103,7 +105,7 @@ def test_robot_trial_three_and_noise_floor_targets(robot_runs, arm):
 
 
 def test_chemical_trial_three_target(chem):
-    comparison = pilc.run_experiment(chemical.experiment("compare", n_trials=3))
+    comparison = pilc.run_experiment(chemical.experiment("compare", n_trials=3, disturbance="input"))
     baselines = [label for label in comparison.labels if label not in ("predictive_warm_start", "predictive_serial")]
     best_third = min(comparison.E(label)[2] for label in baselines)
     assert comparison.E("predictive_warm_start")[2] <= 2.0 * best_third

@@ -42,7 +42,8 @@ def _both(plant, make_law, reference, n_trials, **options):
 
 @pytest.fixture(scope="module")
 def chem():
-    return chemical.build(0)
+    # The input reading: its disturbance is the signal these comparisons were calibrated on.
+    return chemical.build(0, "input")
 
 
 @pytest.fixture(scope="module")

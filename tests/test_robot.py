@@ -31,8 +31,13 @@ def study():
 
 
 @pytest.fixture(scope="module")
-def experiments(study):
-    runs, sweep = robot.run(study=study)
+def runs_and_sweep(study):
+    return robot.run(study=study)
+
+
+@pytest.fixture(scope="module")
+def experiments(runs_and_sweep):
+    runs, sweep = runs_and_sweep
     return {run.label: run for run in runs}, sweep
 
 
@@ -89,11 +94,9 @@ def test_k_mpc_reaches_the_riccati_gain_on_the_ill_conditioned_robot_design(stud
     assert law.achieved_pole_radius < 0.7
 
 
-def test_json_has_all_seven_runs_with_five_finite_error_norms(capsys, tmp_path):
-    main(["reproduce", "robot", "--json", "--out", str(tmp_path)])
+def test_json_has_all_seven_runs_with_five_finite_error_norms(capsys):
+    main(["reproduce", "robot", "--json"])
     payload = json.loads(capsys.readouterr().out)
-    figures = {8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25}
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"figure{n}.png" for n in figures)
     assert payload["case"] == "robot"
     assert [run["label"] for run in payload["runs"]][: len(LABELS)] == LABELS
     assert [run["label"] for run in payload["runs"]][len(LABELS) :] == ["predictive_warm_start", "predictive_serial"]
@@ -181,3 +184,23 @@ def test_an_unmodelled_delay_makes_predictive_ilc_diverge_but_not_norm_optimal()
     assert by_label["predictive"].E is None and "divergence limit" in by_label["predictive"].diverged
     E = by_label["norm_optimal_Q100"].E
     assert E is not None and E[-1] < E[0]
+
+
+def test_the_text_report_fits_in_100_columns_flags_growth_and_writes_every_figure(
+        runs_and_sweep, monkeypatch, capsys, tmp_path):
+    """`pilc reproduce robot --out DIR`: no line over 100 characters, the growing serial run flagged in
+    its row, Figures 8-25 as PNG and SVG (the study itself is the module's run, the same defaults)."""
+
+    def cached_run(n_trials, seed, study):
+        assert (n_trials, seed) == (5, 0) and study.plant.gain_error.tolist() == [0.05, -0.05]
+        return runs_and_sweep
+
+    monkeypatch.setattr(robot, "run", cached_run)
+    assert main(["reproduce", "robot", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert max(len(line) for line in out.splitlines()) <= 100
+    serial = next(line for line in out.splitlines() if line.startswith("predictive_serial "))
+    assert "GROWS" in serial
+    figures = {8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25}
+    expected = sorted(f"figure{n}.{suffix}" for n in figures for suffix in ("png", "svg"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == expected

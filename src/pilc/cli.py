@@ -1,9 +1,10 @@
 """Command line.
 
-* ``pilc reproduce chemical [--trials 6] [--seed 0] [--out DIR] [--json] [--previous-trial R]``
+* ``pilc reproduce chemical [--trials 6] [--seed 0] [--out DIR] [--json] [--previous-trial R]
+  [--disturbance output-fitted|output|input]``
 * ``pilc reproduce robot [--trials 5] [--seed 0] [--out DIR] [--json] [--tables]
   [--gain-error G1 G2] [--delay D] [--noise-std S] [--quantisation Q] [--mismatch-grid]``
-* ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json]``
+* ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json] [--disturbance NAME]``
 * ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--json]``
 
 Every failure is one line on standard error and exit status 2 (argparse's
@@ -91,6 +92,14 @@ def _common(parser, trials_help, json_help="print one JSON object and nothing el
     parser.add_argument("--json", action="store_true", help=json_help)
 
 
+def _disturbance_option(parser, prefix=""):
+    from .studies.chemical.figure1 import DEFAULT_READING, READINGS
+
+    parser.add_argument("--disturbance", choices=list(READINGS), default=None,
+                        help=f"{prefix}reading of Figure 1's disturbance and reference (docs/reproduction.md; "
+                             f"default {DEFAULT_READING}: fitted to the paper's E values)")
+
+
 def _parser():
     parser = _Parser(prog="pilc", description="Predictive iterative learning control")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -102,6 +111,7 @@ def _parser():
     chemical.add_argument("--seed", type=_seed, default=0, help="disturbance noise seed (default 0)")
     chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
                           help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
+    _disturbance_option(chemical)
 
     robot = cases.add_parser("robot", help="Sec. 6: the two-joint robot, simulated")
     _common(robot, "number of trials (default 5)")
@@ -122,6 +132,7 @@ def _parser():
     comparison.add_argument("case", choices=["chemical", "robot"], help="which study")
     _common(comparison, "number of trials (default 10)")
     comparison.add_argument("--seeds", nargs="+", default=["0"], help="seeds (e.g. 0 1 2, or 0-9; default 0)")
+    _disturbance_option(comparison, "chemical only: ")
 
     run = commands.add_parser("run", help="run an experiment file (TOML)")
     run.add_argument("file", type=Path, help="the experiment file")
@@ -158,8 +169,11 @@ def _compare(args):
     folder = _prepare_folder(args.out)
     trials = args.trials or 10
     if args.case == "chemical":
-        experiment = chemical.experiment("compare", n_trials=trials, seeds=seeds)
+        experiment = chemical.experiment("compare", n_trials=trials, seeds=seeds,
+                                         disturbance=args.disturbance or chemical.DEFAULT_READING)
     else:
+        if args.disturbance is not None:
+            raise PilcError("--disturbance applies to the chemical study only")
         experiment = robot.experiment(n_trials=trials, seeds=seeds)
     result = run_experiment(experiment)
     if args.json:
@@ -168,12 +182,19 @@ def _compare(args):
         print(result.table())
     if folder is not None:
         _figure_backend()
-        axes = result.plot()
-        path = folder / f"compare_{result.name}.png"
-        axes.figure.tight_layout()
-        axes.figure.savefig(path, dpi=100)
+        from .plots import plot_experiment
+        from .style import save_figure
+
+        if args.case == "chemical":
+            from .studies.chemical import figures as case
+        else:
+            from .studies.robot import figures as case
+        reading = f", reading '{experiment.settings['disturbance']}'" if args.case == "chemical" else ""
+        axes = plot_experiment(result, units=case.UNITS,
+                               title=f"{case.CASE}: E_k per law (seeds {seeds}{reading})")
+        path = save_figure(axes.figure, folder / f"compare_{result.name}.png")[0]
         if not args.json:
-            print(f"\nwrote {path}")
+            print(f"\nwrote {path} (and .svg)")
 
 
 def _run(args):
@@ -190,15 +211,15 @@ def _run(args):
     if folder is not None:
         result.save(folder, suffix=suffix)
         _figure_backend()
-        axes = result.plot()
-        axes.figure.tight_layout()
-        axes.figure.savefig(folder / f"{result.name}.png", dpi=100)
+        from .style import save_figure
+
+        save_figure(result.plot().figure, folder / f"{result.name}.png")
     if args.json:
         print(result.to_json())
     else:
         print(result.table())
         if folder is not None:
-            print(f"\nwrote the runs, summary.json and {result.name}.png to {folder}")
+            print(f"\nwrote the runs, summary.json and {result.name}.png (and .svg) to {folder}")
 
 
 def _reproduce_robot(args):
@@ -251,93 +272,49 @@ def _reproduce_robot(args):
 
 
 def _print_robot(runs, sweep, study, mismatch, seed):
-    print(
-        "Robot study (Sec. 6), simulated: gain error {gain_error}, delay {delay}, noise std {noise_std}, "
-        "quantisation {quantisation}, seed {seed}".format(seed=seed, **mismatch)
-    )
-    print(f"E_k = sum_p ||r(p) - y_k(p)||^2 on the measured output; noise floor {study.noise_floor:.3g}")
-    n_trials = max(len(run.E) for run in runs if run.E is not None) if any(run.E is not None for run in runs) else 0
-    print(f"{'run':<20}{'radius':>8}" + "".join(f"{f'E_{k + 1}':>11}" for k in range(n_trials)))
-    for run in runs:
-        radius = "-" if run.pole_radius is None else f"{run.pole_radius:.3f}"
-        values = "   diverged: " + run.diverged if run.E is None else "".join(f"{e:>11.4g}" for e in run.E)
-        print(f"{run.label:<20}{radius:>8}" + values)
-    print("\nphase-lead sweep (lead 3, u_1 = r):")
-    for row in sweep:
-        E = "diverged" if row["E"] is None else " ".join(f"{e:.4g}" for e in row["E"])
-        radius = "" if row["spectral_radius"] is None else f"  (trial-operator spectral radius {row['spectral_radius']:.4f})"
-        print(f"  gain {row['gain']:<5g} {E}{radius}")
-    finished = [row for row in sweep if row["E"] is not None]
-    if finished:
-        best = min(finished, key=lambda row: min(row["E"]))
-        print(f"lowest E {min(best['E']):.4g} at gain {best['gain']:g} (paper, on the robot: 1.72)")
-    growing = [row["gain"] for row in sweep if row["E"] is None or (len(row["E"]) > 1 and row["E"][-1] > row["E"][-2])]
-    if growing:
-        print(f"E grows on the last trial from gain {min(growing):g} on")
+    from .reports import robot_report
+
+    print(robot_report(runs, sweep, study, mismatch, seed))
 
 
 def _print_robot_tables(robot, study, n_trials, seed):
-    print("\nE against the harmonics l embedded in D(z) (Table 1 design):")
-    print(f"{'l':>3}{'energy':>9}{'radius':>9}{'E_1':>11}{'E_last':>11}")
-    for row in robot.harmonics_table(study, n_trials=n_trials, seed=seed):
-        if "error" in row:
-            print(f"{row['harmonics']:>3}{row['energy_fraction']:>9.4f}   no design: {row['error']}")
-        else:
-            print(
-                f"{row['harmonics']:>3}{row['energy_fraction']:>9.4f}{row['pole_radius']:>9.3f}"
-                f"{row['E_first']:>11.4g}{row['E_last']:>11.4g}"
-            )
-    print("\nachieved closed-loop pole radius against N and Np (lambda = 0.7):")
-    table = robot.pole_radius_table(study)
-    for (N, Np), radius in table.items():
-        print(f"  N = {N:>2}, Np = {Np:>3}: {radius:.4f}")
+    from .reports import robot_tables_report
+
+    print(robot_tables_report(robot.harmonics_table(study, n_trials=n_trials, seed=seed),
+                              robot.pole_radius_table(study)))
 
 
 def _print_mismatch_grid(rows):
-    labels = [run["label"] for run in rows[0]["runs"]]
-    print("E_1 / E_last per run over the mismatch grid ('div' = diverged)")
-    print(f"{'gain':>5}{'delay':>6}{'noise':>7} " + " ".join(f"{label:>21}" for label in labels))
-    for row in rows:
-        cells = []
-        for run in row["runs"]:
-            E = run["E"]
-            cells.append(f"{'div':>21}" if E is None else f"{E[0]:>10.3g}/{E[-1]:<10.3g}")
-        print(f"{row['gain_error']:>5g}{row['delay']:>6d}{str(row['noise']):>7} " + " ".join(cells))
+    from .reports import mismatch_grid_report
+
+    print(mismatch_grid_report(rows))
 
 
 def _reproduce_chemical(args):
     from .studies import chemical
 
     folder = _prepare_folder(args.out)
-    results = chemical.run(n_trials=args.trials or 6, seed=args.seed, previous_trial=args.previous_trial)
+    reading = chemical.READINGS[args.disturbance or chemical.DEFAULT_READING]
+    results = chemical.run(n_trials=args.trials or 6, seed=args.seed, disturbance=reading,
+                           previous_trial=args.previous_trial)
     integrators = dict(chemical.DESIGNS)
     if args.json:
         runs = [
             {"label": label, "integrators": integrators[label], "E": [float(e) for e in result.E]}
             for label, result in results.items()
         ]
-        print(json.dumps({"case": "chemical", "runs": runs}))
+        print(json.dumps({"case": "chemical", "disturbance": reading.name, "fitted": list(reading.fitted),
+                          "runs": runs}))
     else:
-        _print_table(results, integrators, args.seed)
+        from .reports import chemical_report
+
+        print(chemical_report(results, reading, args.seed, integrators))
     if folder is not None:
         from .studies.chemical.figures import write_figures
 
-        paths = write_figures(results, chemical.build(args.seed), folder)
+        paths = write_figures(results, chemical.build(args.seed, reading), folder)
         if not args.json:
             print(f"\nwrote {len(paths)} figures to {folder}")
-
-
-def _print_table(results, integrators, seed):
-    labels = list(results)
-    print(f"Chemical-process study (Sec. 5), disturbance seed {seed}: E_k = sum_p (r(p) - y_k(p))^2")
-    header = f"{'trial':>5} " + " ".join(f"{f'{label} (D=(1-z^-1)^{integrators[label]})':>34}" for label in labels)
-    print(header)
-    n_trials = next(iter(results.values())).n_trials
-    for k in range(n_trials):
-        print(f"{k + 1:>5} " + " ".join(f"{results[label].E[k]:>34.6g}" for label in labels))
-    if {"double_integrator", "single_integrator"} <= set(labels):
-        ratio = results["single_integrator"].E[-1] / results["double_integrator"].E[-1]
-        print(f"\nlast-trial ratio single/double integrator: {ratio:.3g} (paper: 7.5)")
 
 
 def main(argv=None):

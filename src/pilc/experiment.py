@@ -81,7 +81,8 @@ class Experiment:
     noise_std : float, sequence or None
         Measurement noise standard deviation per output.
     input_disturbance, output_disturbance : array, callable or None
-        As in :func:`pilc.simulate_trials`, or ``seed -> array``.
+        As in :func:`pilc.simulate_trials`, or ``seed -> array``, or
+        ``(seed, n_trials) -> array`` (a disturbance that differs per trial).
     description : str
     settings : dict
         Free-form, JSON types: what built the experiment (stored with the
@@ -166,8 +167,20 @@ class Experiment:
         ----------
         seed : int
         """
-        return tuple(value(seed) if callable(value) else value
+        return tuple(_disturbance(value, seed, self.n_trials)
                      for value in (self.input_disturbance, self.output_disturbance))
+
+
+def _required_positional(function):
+    return [p for p in inspect.signature(function).parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+
+
+def _disturbance(value, seed, n_trials):
+    """A disturbance of an experiment for one run: an array, ``seed -> array`` or ``(seed, n_trials) -> array``."""
+    if not callable(value):
+        return value
+    return value(seed, n_trials) if len(_required_positional(value)) >= 2 else value(seed)
 
 
 @dataclass
@@ -225,14 +238,22 @@ class ExperimentResult:
         """``sum_p ||u_k(p)||^2`` of the last trial, averaged over the seeds (NaN if diverged)."""
         return float(np.mean([np.sum(result.inputs[-1] ** 2) for result in self.runs[label]]))
 
-    def best_at(self, trial):
-        """The labels with the lowest E at the 1-based ``trial`` (several when they tie to 1e-12)."""
+    def best_at(self, trial, rtol=1e-9):
+        """The labels with the lowest E at the 1-based ``trial``, all of those within ``rtol`` of it (ties).
+
+        Parameters
+        ----------
+        trial : int
+        rtol : float
+            Relative tolerance of a tie: laws that run the same trial by
+            different arithmetic agree to about 1e-12, not exactly.
+        """
         values = {label: self.E(label)[trial - 1] for label in self.labels}
         finite = {label: value for label, value in values.items() if np.isfinite(value)}
         if not finite:
             return []
         best = min(finite.values())
-        return [label for label, value in finite.items() if value <= best * (1 + 1e-12) + 1e-300]
+        return [label for label, value in finite.items() if value <= best * (1 + rtol) + 1e-300]
 
     def table(self):
         """A text table: E_k per trial per law, then the summary rows."""

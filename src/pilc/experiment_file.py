@@ -44,6 +44,12 @@ samples ``t = duration`` too):
   ``pick``, ``via1``, ``via2``, ``place``, ``segment_duration``, ``dwell``,
   ``profile``, ``elbow``, as joint angles relative to the start.
 
+A disturbance table also takes ``between_trials = "reset" | "rest"``:
+every trial sees the same disturbance from the zero state (``"reset"``, the
+default), or the disturbance keeps acting between trials and every trial
+after the first starts at rest under it (``"rest"``,
+:func:`pilc.signals.per_trial_from_rest`).
+
 ``[laws.LABEL]`` - one table per law
 ------------------------------------
 ``kind`` (one of :data:`pilc.experiment.LAW_KINDS`) and the parameters of
@@ -303,9 +309,17 @@ def _signal(section, dt, folder, seeded):
 def _disturbance(table, dt, folder, where):
     if table is None:
         return None
+    if not isinstance(table, dict):
+        raise PilcTypeError(f"{where} must be a table, got {type(table).__name__}")
+    table = dict(table)
+    between = table.pop("between_trials", "reset")
+    if between not in ("reset", "rest"):
+        raise PilcValueError(f"{where} between_trials must be 'reset' or 'rest', got {between!r}")
     section = _Section(table, where)
     kind = section.table.get("kind")
     make = _signal(section, dt, folder, seeded=True)
+    if between == "rest":
+        return lambda seed, n_trials: signals.per_trial_from_rest(make(seed), n_trials)
     if kind == "filtered_square":
         return make
     return make(0)

@@ -12,6 +12,8 @@ channel.
 * :func:`filtered_square` - a square wave through a first-order low-pass,
   with white noise added after the filter or passed through it (the chemical
   study's disturbance), seeded.
+* :func:`per_trial_from_rest` - the disturbance of every trial when it keeps
+  acting between trials and each trial after the first starts at rest.
 """
 
 import numpy as np
@@ -19,7 +21,8 @@ import numpy as np
 from ._validation import as_choice, as_finite_array, as_float, as_int, as_per_item, as_positive
 from .errors import PilcTypeError, PilcValueError
 
-__all__ = ["sample_times", "sine", "piecewise_linear", "step", "filtered_square", "first_order_filter", "NOISE_PLACES"]
+__all__ = ["sample_times", "sine", "piecewise_linear", "step", "filtered_square", "first_order_filter",
+           "per_trial_from_rest", "NOISE_PLACES"]
 
 NOISE_PLACES = ("after", "filtered")
 """Where :func:`filtered_square` adds its white noise: after the filter, or before it (filtered with the wave)."""
@@ -222,3 +225,49 @@ def filtered_square(dt, duration, amplitude, period, time_constant, noise_varian
     if noise == "after":
         return first_order_filter(square, dt, time_constant, initial) + white
     return first_order_filter(square + white, dt, time_constant, initial)
+
+
+def per_trial_from_rest(signal, n_trials):
+    """A disturbance that keeps acting across trials, as the zero-state trials see it.
+
+    Every trial starts from the zero state and meets ``d`` on trial 1 and
+    ``d - d(0)`` on every later trial: the disturbance's starting offset
+    ``d(0)`` is met once, on trial 1, and is compensated before the later
+    trials begin. Every law sees the same sequence.
+
+    The physical picture is a loop that stays closed between trials: the
+    disturbance acts before, during and after the trials, trial 1 starts
+    from the zero state (so it meets the offset ``d(0)``), and after each
+    trial the loop brings the plant back to rest at its starting output under
+    the disturbance. For a linear plant, a reference with ``r(0) = 0`` and a
+    law whose along-the-trial feedback integrates (``D(1) = 0``, so the
+    constant input that holds the rest does not enter it), a trial that
+    starts at rest equals a zero-state trial with ``d - d(0)``. A law
+    without such feedback cannot hold the rest by itself; for it the
+    sequence is a disturbance whose offset changes once, after trial 1.
+
+    Parameters
+    ----------
+    signal : array_like, shape (time, channel)
+        The disturbance ``d`` of trial 1.
+    n_trials : int
+
+    Returns
+    -------
+    ndarray, shape (n_trials, time, channel)
+        ``d`` for trial 1, ``d - d(0)`` for every later trial.
+
+    Examples
+    --------
+    >>> per_trial_from_rest([[0.5], [0.75]], 3)[:, :, 0].tolist()
+    [[0.5, 0.75], [0.0, 0.25], [0.0, 0.25]]
+    """
+    signal = as_finite_array(signal, "signal")
+    if signal.ndim == 1:
+        signal = signal[:, None]
+    if signal.ndim != 2 or signal.shape[0] < 1:
+        raise PilcValueError(f"signal must be shaped (time, channel), got {signal.shape}")
+    n_trials = as_int(n_trials, "n_trials", 1)
+    trials = np.repeat((signal - signal[0])[None], n_trials, axis=0)
+    trials[0] = signal
+    return trials

@@ -6,17 +6,20 @@ Plant ``G_p(s) = 0.8 / ((5s+1)(3s+1))``, design model
 ``R = 1`` and pole radius ``lambda = 0.4``, designed with ``D = (1 - z^-1)^2``
 and, for comparison, ``D = 1 - z^-1``.
 
-The paper shows the reference and disturbance only as Figure 1; the shapes
-below are pilc's reconstruction (documented in ``docs/reproduction.md``):
+The paper shows the reference and disturbance only as Figure 1; pilc's
+readings of them are :mod:`pilc.studies.chemical.figure1` (compared in
+``docs/reproduction.md``):
 
 * reference: piecewise linear through the knots :data:`REFERENCE_KNOTS`
-  (ramps and constants), 100 s long;
-* disturbance: a square wave of amplitude :data:`SQUARE_AMPLITUDE` and
-  period :data:`SQUARE_PERIOD` s through the first-order low-pass
-  ``1 / (FILTER_TIME_CONSTANT s + 1)`` (ZOH), plus zero-mean white Gaussian
-  noise of variance 0.005, added to the plant input; the same realisation on
-  every trial (the paper's E_k settle to a constant, so the disturbance
-  repeats).
+  (ramps and constants), 100 s long, scaled by the reading;
+* disturbance: a square wave through a first-order low-pass with white
+  noise of variance 0.005. The default reading, ``"output-fitted"``
+  (:data:`DEFAULT_READING`), adds it to the plant output with the noise
+  passed through the filter, acting before trial 1 and between trials; its
+  amplitude, filter time constant and the reference's scale are fitted to
+  the paper's six seed-0 E values (a reconstruction). ``"output"`` is the
+  same reading unfitted, ``"input"`` pilc's first reading (on the input,
+  noise after the filter, the same disturbance on every trial).
 
 Unstated in Sec. 5 and taken from Table 1 (NOTES item 14): ``alpha = 1.1``
 and ``Np = 100`` (``K_mpc`` is then within 2e-5 of the Riccati gain).
@@ -36,11 +39,26 @@ from ...laws.qfilter import QFilterILC
 from ...laws.serial import SerialPredictiveILC
 from ...laws.warm_start import PredictiveWarmStartILC
 from ...models import DiscreteModel, zoh
-from ...signals import filtered_square, piecewise_linear
+from .figure1 import (
+    DEFAULT_READING,
+    DT,
+    DURATION,
+    FILTER_TIME_CONSTANT,
+    NOISE_VARIANCE,
+    READINGS,
+    REFERENCE_KNOTS,
+    SQUARE_AMPLITUDE,
+    SQUARE_PERIOD,
+    DisturbanceReading,
+    as_reading,
+)
 
 __all__ = [
     "DT",
     "REFERENCE_KNOTS",
+    "READINGS",
+    "DEFAULT_READING",
+    "DisturbanceReading",
     "ChemicalStudy",
     "plant_transfer_function",
     "model_transfer_function",
@@ -54,20 +72,6 @@ __all__ = [
     "comparison_laws",
     "beyond_laws",
 ]
-
-DT = 0.25
-"""Sampling interval (s)."""
-
-DURATION = 100.0
-"""Trial length (s); 400 samples."""
-
-REFERENCE_KNOTS = ((0.0, 0.0), (20.0, 1.0), (45.0, 1.0), (65.0, 0.5), (100.0, 0.5))
-"""(time in s, value) knots of the piecewise-linear reference: ramp, constant, ramp, constant."""
-
-SQUARE_AMPLITUDE = 0.1
-SQUARE_PERIOD = 40.0
-FILTER_TIME_CONSTANT = 5.0
-NOISE_VARIANCE = 0.005
 
 DESIGN_PARAMETERS = dict(a=0.35, N=10, Np=100, R=1.0, pole_radius=0.4, alpha=1.1)
 """Sec. 5 parameters, with alpha and Np from Table 1."""
@@ -86,49 +90,86 @@ def model_transfer_function():
     return control.tf([1.2], np.polymul([6.0, 1.0], [3.0, 1.0]))
 
 
-def reference(dt=DT, duration=DURATION):
-    """Ramp-and-constant reference, shape ``(n_samples, 1)``."""
-    return piecewise_linear(dt, duration, REFERENCE_KNOTS)
+def reference(dt=DT, duration=DURATION, disturbance=DEFAULT_READING):
+    """Ramp-and-constant reference of a reading, shape ``(n_samples, 1)``.
+
+    Parameters
+    ----------
+    dt, duration : float
+        Seconds.
+    disturbance : str or DisturbanceReading
+        The reading (its ``reference_scale`` scales :data:`REFERENCE_KNOTS`).
+    """
+    return as_reading(disturbance).reference(dt, duration)
 
 
-def disturbance(seed=0, dt=DT, duration=DURATION):
-    """Filtered square wave plus white noise (variance 0.005), shape ``(n_samples, 1)``.
+def disturbance(seed=0, dt=DT, duration=DURATION, reading=DEFAULT_READING):
+    """The disturbance of trial 1 under a reading, shape ``(n_samples, 1)``.
 
     Parameters
     ----------
     seed : int
         Seed of the white noise (the paper reports seeds 0 and 6).
+    dt, duration : float
+        Seconds.
+    reading : str or DisturbanceReading
+        A name of :data:`READINGS` or a reading.
     """
-    return filtered_square(dt, duration, SQUARE_AMPLITUDE, SQUARE_PERIOD, FILTER_TIME_CONSTANT, NOISE_VARIANCE,
-                           noise="after", seed=seed)
+    return as_reading(reading).trial_disturbance(seed, dt, duration)
 
 
 @dataclass(frozen=True)
 class ChemicalStudy:
-    """Plant, design model, reference and disturbance of Sec. 5."""
+    """Plant, design model, reference and disturbance of Sec. 5 under one reading.
+
+    Attributes
+    ----------
+    plant, model : DiscreteModel
+        ``G_p`` and ``G_m`` sampled at :data:`DT`.
+    reference : ndarray, shape (400, 1)
+    disturbance : ndarray, shape (400, 1)
+        The disturbance of trial 1 (on ``reading.side``).
+    seed : int
+    reading : DisturbanceReading
+    dt : float
+    """
 
     plant: DiscreteModel
     model: DiscreteModel
     reference: np.ndarray
     disturbance: np.ndarray
     seed: int
+    reading: DisturbanceReading = READINGS[DEFAULT_READING]
     dt: float = DT
 
+    def simulation_inputs(self, n_trials):
+        """The disturbance keyword of :func:`pilc.simulate_trials` for ``n_trials`` trials.
 
-def build(seed=0):
+        Parameters
+        ----------
+        n_trials : int
+        """
+        return self.reading.simulation_inputs(self.seed, n_trials)
+
+
+def build(seed=0, disturbance=DEFAULT_READING):
     """Assemble the study with the disturbance noise drawn from ``seed``.
 
     Parameters
     ----------
     seed : int
         Seed of the disturbance's white noise.
+    disturbance : str or DisturbanceReading
+        The reading of Figure 1 (:data:`READINGS`).
     """
+    reading = as_reading(disturbance)
     return ChemicalStudy(
         plant=zoh(plant_transfer_function(), DT),
         model=zoh(model_transfer_function(), DT),
-        reference=reference(),
-        disturbance=disturbance(seed),
+        reference=reading.reference(),
+        disturbance=reading.trial_disturbance(seed),
         seed=seed,
+        reading=reading,
     )
 
 
@@ -149,7 +190,7 @@ def design(study, integrators, **overrides):
     return PredictiveILC(study.model, InternalModel(integrators=integrators), **parameters)
 
 
-def experiment(laws="paper", n_trials=6, seeds=(0,), **overrides):
+def experiment(laws="paper", n_trials=6, seeds=(0,), disturbance=DEFAULT_READING, **overrides):
     """The study as a :class:`pilc.Experiment`: the disturbance's noise is drawn from each seed.
 
     Parameters
@@ -160,25 +201,35 @@ def experiment(laws="paper", n_trials=6, seeds=(0,), **overrides):
     n_trials : int
     seeds : sequence of int
         Seeds of the disturbance noise (the paper reports 0 and 6).
+    disturbance : str or DisturbanceReading
+        The reading of Figure 1 (:data:`READINGS`).
     **overrides
         Passed to :func:`design` for the paper's designs (e.g. ``previous_trial``).
     """
-    study = build(0)
+    reading = as_reading(disturbance)
+    study = build(0, reading)
     if laws == "paper":
         named = {label: (lambda ex, i=integrators: design(ex, i, **overrides)) for label, integrators in DESIGNS}
     elif laws == "compare":
         named = {label: (lambda ex, label=label: comparison_laws_for(ex)[label]) for label in COMPARISON_LABELS}
     else:
         raise ValueError(f"laws must be 'paper' or 'compare', got {laws!r}")
+
+    def trial_disturbances(seed, n_trials):
+        return reading.disturbance(seed, n_trials)
+
+    side = {f"{reading.side}_disturbance": trial_disturbances}
+    settings = {"study": "chemical", "disturbance": reading.name, "side": reading.side,
+                "fitted": list(reading.fitted),
+                **{k: v for k, v in overrides.items() if isinstance(v, (str, int, float))}}
     return Experiment(
         "chemical", study.model, study.plant, study.reference, named, n_trials=n_trials, seeds=tuple(seeds),
-        input_disturbance=disturbance, description="Sec. 5: chemical process, disturbance on the input",
-        settings={"study": "chemical", "disturbance": "input", **{k: v for k, v in overrides.items()
-                                                                 if isinstance(v, (str, int, float))}},
+        description=f"Sec. 5: chemical process, disturbance reading {reading.name!r} ({reading.side} side)",
+        settings=settings, **side,
     )
 
 
-def run(n_trials=6, seed=0, **overrides):
+def run(n_trials=6, seed=0, disturbance=DEFAULT_READING, **overrides):
     """Run both designs of Sec. 5; returns ``{label: TrialResult}``.
 
     Parameters
@@ -186,10 +237,12 @@ def run(n_trials=6, seed=0, **overrides):
     n_trials : int
     seed : int
         Seed of the disturbance noise.
+    disturbance : str or DisturbanceReading
+        The reading of Figure 1 (:data:`READINGS`).
     **overrides
         Passed to :func:`design`.
     """
-    result = run_experiment(experiment("paper", n_trials, (seed,), **overrides))
+    result = run_experiment(experiment("paper", n_trials, (seed,), disturbance, **overrides))
     return {label: runs[0] for label, runs in result.runs.items()}
 
 
@@ -199,7 +252,7 @@ CLASSIC_TUNING = dict(
     phase_lead=dict(gain=1.0, lead=7),
     q_filter=dict(gain=1.0, lead=7, cutoff=0.5, order=2),
 )
-"""Tuning of the classic laws for :func:`pilc.compare` on this study (first input zeros).
+"""Tuning of the classic laws for ``pilc compare chemical`` on this study (first input zeros).
 
 Norm-optimal: error weight Q = 1 (the paper's ``Q = C^T C`` on the state) with
 the paper's ``R = 1``, and with ``R = 0.01``. Phase-lead: gain 1.0 (so ``1 - L G_m = -0.2`` at DC, as G_m(1) = 1.2);
