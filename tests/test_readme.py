@@ -23,4 +23,4 @@ def test_ci_runs_the_readme_test_command():
     text = README.read_text()
     after_marker = text.split("<!-- ci: test command -->", 1)[1]
     command = next(line for line in after_marker.splitlines() if "pytest" in line)
-    assert "pip install" in command and ".[test]" in command
+    assert "pip install" in command and (".[test]" in command or ".[test," in command)

@@ -97,7 +97,7 @@ class ILCLaw:
     def describe(self):
         """The law and its parameters as JSON types: ``{"law": class name, parameter: value, ...}``.
 
-        Stored with every result (:attr:`pilc.TrialResult.metadata`), so a
+        Stored with every result (``metadata`` of :class:`pilc.TrialResult`), so a
         saved run says which law produced it. A law's parameters do not
         change after construction, so the description is computed once.
         """

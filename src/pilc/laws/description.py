@@ -198,7 +198,7 @@ class TrialPlan:
 
 
 class TrialRecord:
-    """A complete trial as the law saw it, handed to :meth:`~pilc.laws.base.LinearILCLaw.learn`.
+    """A complete trial as the law saw it, handed to the law when the trial ends (:meth:`~pilc.laws.base.ILCLaw.end_trial`).
 
     Arrays are ``(time, channel)``, or ``(seed, time, channel)`` when the
     engine runs several seeds at once.

@@ -279,7 +279,7 @@ class PredictiveILC(LinearILCLaw):
 
         Inputs ``v = [y; r; f]`` with ``f`` the feedforward added to the
         filtered input ``u^s`` (the learning term of (22)); see
-        :meth:`_feedback_controller` for its realisation.
+        ``_feedback_controller`` for its realisation.
         """
         return self._controller
 
@@ -393,7 +393,7 @@ class PredictiveILC(LinearILCLaw):
         ----------
         model : control.StateSpace, (A, B, C[, dt]) or None
             Strictly proper model (default: the design model; for analysis, a
-            model of another plant, e.g. :func:`pilc.analysis.closed_loop`).
+            model of another plant, such as the simulated plant).
         injection : {"reference", "input"}
             The closed loop's input: a signal added to the reference the
             controller sees, or to the model's input behind the controller.

@@ -131,7 +131,7 @@ BEYOND_TUNING = dict(Q=100.0, R=1.0)
 """Learning weights of the laws beyond the paper: those of the better norm-optimal baseline."""
 
 WARM_START = dict(fallback="reference", error_limit=0.2, smoothing=0.1)
-"""Warm-start options: fall back to u = r if |e| passes 0.2 rad on trial 1 (five times the largest
+"""Warm-start options: fall back to u = r if ``|e|`` passes 0.2 rad on trial 1 (five times the largest
 error of a normal first trial); smooth the trial-1 input at 0.1 of Nyquist (measurement noise)."""
 
 
