@@ -97,7 +97,10 @@ def _resolve_alias(app, env, node, contnode):
     target = node.get("reftarget", "")
     module = node.get("py:module") or ""
     domain = env.get_domain("py")
-    candidates = [target] if target.startswith("pilc") else [f"{module}.{target}", f"pilc.{target}"]
+    # A short name: the current module's, then each enclosing package's (a re-export there), then pilc's.
+    packages = [module.rsplit(".", depth)[0] for depth in range(module.count(".") + 1)] if module else []
+    candidates = [target] if target.startswith("pilc") else [f"{package}.{target}" for package in packages] + [
+        f"pilc.{target}"]
     for candidate in candidates:
         parent_path, short = candidate.rsplit(".", 1)
         parent = _object(parent_path)

@@ -54,9 +54,12 @@ def test_reproduce_chemical_json_names_the_reading(capsys):
     assert payload["disturbance"] == "output" and payload["fitted"] == []
 
 
-def test_disturbance_is_rejected_for_the_robot_comparison(capsys):
-    assert main(["compare", "robot", "--disturbance", "input"]) == 2
-    assert "chemical study only" in capsys.readouterr().err
+def test_disturbance_is_rejected_for_the_robot_comparison(capsys, tmp_path):
+    out = tmp_path / "never"
+    assert main(["compare", "robot", "--disturbance", "input", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "chemical study only" in err and "'robot'" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()  # rejected before any work
 
 
 def test_bad_trial_count_is_rejected(capsys):

@@ -5,8 +5,12 @@ holds a link to the repository's ``examples/``, so that a page can read the
 examples and write files without touching the checkout. What a block prints
 is inserted after it as a ``text`` block. A block that raises fails the
 build (the warning names the page and the block's line; ``sphinx-build -W``
-turns it into an error). A block right after the line
-``<!-- not executed -->`` is shown but not run (pseudo-code).
+turns it into an error). A block written as an interactive session
+(``>>>`` prompts, the expected output under each) is run as a doctest
+instead: it already shows its output, and any difference from it fails the
+build. A block right after the line ``<!-- not executed -->`` is shown but
+not run (code that needs something the build does not have, such as a
+running plant server).
 
 Configuration: ``executed_code_root`` (the repository's root, default the
 folder above the source folder), ``executed_code_pages`` (glob patterns of
@@ -16,6 +20,7 @@ to write files the page then shows, such as figures).
 """
 
 import contextlib
+import doctest
 import fnmatch
 import io
 import os
@@ -50,6 +55,9 @@ def _run_blocks(source, docname, root, workdir=None):
                 if match.group("skip"):
                     continue
                 line = source.count("\n", 0, match.start()) + 2
+                if match.group("code").lstrip().startswith(">>>"):
+                    _run_session(match.group("code"), namespace, docname, line)
+                    continue
                 output = io.StringIO()
                 try:
                     with contextlib.redirect_stdout(output):
@@ -69,6 +77,18 @@ def _run_blocks(source, docname, root, workdir=None):
     pieces.append(source[last:])
     logger.info("executed the code of %s in %.1f s", docname, time.perf_counter() - started)
     return "".join(pieces)
+
+
+def _run_session(code, namespace, docname, line):
+    """Run an interactive-session block as a doctest in ``namespace``; warn with the report if it differs."""
+    test = doctest.DocTestParser().get_doctest(code, namespace, f"{docname}.md", f"{docname}.md", line - 1)
+    report = io.StringIO()
+    runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    runner.run(test, out=report.write, clear_globs=False)
+    namespace.update(test.globs)  # later blocks see the session's names
+    if runner.failures:
+        logger.warning("code block failed (its output differs from the page):\n%s", report.getvalue(),
+                       location=(docname, line), type="executed_code", subtype="failed")
 
 
 def _source_read(app, docname, source):

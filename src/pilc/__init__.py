@@ -19,6 +19,7 @@ from .design import (
 )
 from .errors import (
     DivergenceError,
+    PilcFileError,
     NotStabilisableError,
     PilcError,
     PilcTypeError,
@@ -26,6 +27,7 @@ from .errors import (
     PilcValueError,
     PilcWarning,
     PoleRadiusWarning,
+    LiftedMemoryWarning,
 )
 from .laws import (
     DTypeILC,
@@ -50,7 +52,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
-from . import analysis, studies  # noqa: E402  (after the names they use)
+from . import analysis, machine, studies  # noqa: E402  (after the names they use)
 
 __version__ = "0.2.0"
 
@@ -64,6 +66,7 @@ __all__ = [
     "augment",
     "lqr_equivalent_gain",
     "DivergenceError",
+    "PilcFileError",
     "NotStabilisableError",
     "PilcError",
     "PilcTypeError",
@@ -71,6 +74,7 @@ __all__ = [
     "PilcValueError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
     "ILCLaw",
     "LinearILCLaw",
     "LTIController",
@@ -100,5 +104,6 @@ __all__ = [
     "simulate_trials",
     "simulate_seeds",
     "analysis",
+    "machine",
     "studies",
 ]
