@@ -436,8 +436,8 @@ def text_report(rows, meta):
 
     lines = [f"pilc {pilc.__version__}, compiled: {meta['compiled']}, {meta['cores']} cores, "
              f"load average {meta['load_average'][0]:.2f}",
-             "pilc and reference: medians in each row's unit (listed below with its target); "
-             "ratio = reference / pilc", ""]
+             wrap("pilc and reference: medians in each row's unit (listed below with its target); "
+                  "ratio = reference / pilc"), ""]
     table = [[entry["name"], format_number(entry["pilc_s"]), format_number(entry["reference_s"]),
               format_number(entry["ratio"])] for entry in rows]
     lines += text_table(["benchmark", "pilc", "reference", "ratio"], table)
@@ -450,6 +450,7 @@ def text_report(rows, meta):
         if extras:
             lines.append(wrap("    " + ", ".join(f"{k} {format_number(v)}" for k, v in extras.items()), indent="    "))
     return "\n".join(lines)
+
 
 if __name__ == "__main__":
     main()

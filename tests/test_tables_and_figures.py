@@ -107,3 +107,32 @@ def test_the_comparison_figure_has_one_style_per_law(growing_experiment):
     lines = ax.get_lines()
     assert len({(line.get_color(), line.get_marker()) for line in lines}) == len(lines) == 2
     assert ax.get_legend() is not None
+
+
+def test_the_benchmark_text_report_keeps_its_columns_apart(monkeypatch):
+    """benchmarks/run.py's text output: one aligned table, no two numbers run together, <= 100 columns."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    for variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.setenv(variable, "1")  # what the script sets; restored after the test
+    monkeypatch.syspath_prepend(str(folder))
+    spec = importlib.util.spec_from_file_location("pilc_benchmarks_run", folder / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)
+    spec.loader.exec_module(module)
+    rows = [dict(name="norm_optimal_riccati_T20000", pilc_s=0.006869, reference_s=78571143756.4, ratio=1.1e13,
+                 unit="s per update", target="< 5 s " + "and a long target text " * 5, gflops=1.234),
+            dict(name="step", pilc_s=2.1e-6, reference_s=1.05e-5, ratio=5.0, unit="s per step",
+                 target=">= 2x", pilc_p99=3.3e-6)]
+    lines = module.text_report(rows, {"compiled": True, "cores": 2, "load_average": (3.0, 2.0, 1.0)}).splitlines()
+    assert max(len(line) for line in lines) <= WIDTH
+    header = next(i for i, line in enumerate(lines) if line.startswith("benchmark"))
+    table = lines[header:header + 3]
+    assert table[1].split() == ["norm_optimal_riccati_T20000", "0.006869", "7.857e+10", "1.100e+13"]
+    assert table[2].split() == ["step", "2.100e-06", "1.050e-05", "5.000"]
+    for column in ("pilc", "reference", "ratio"):  # right-aligned under its header
+        end = table[0].index(column) + len(column)
+        assert all(line[end - 1] != " " and (len(line) == end or line[end] == " ") for line in table)

@@ -71,7 +71,7 @@ import control
 import numpy as np
 
 from . import signals
-from ._validation import as_int
+from ._validation import as_choice, as_int
 from .errors import PilcTypeError, PilcValueError
 from .experiment import Experiment, LawSpec
 from .models import as_discrete_model, zoh
@@ -312,9 +312,7 @@ def _disturbance(table, dt, folder, where):
     if not isinstance(table, dict):
         raise PilcTypeError(f"{where} must be a table, got {type(table).__name__}")
     table = dict(table)
-    between = table.pop("between_trials", "reset")
-    if between not in ("reset", "rest"):
-        raise PilcValueError(f"{where} between_trials must be 'reset' or 'rest', got {between!r}")
+    between = as_choice(table.pop("between_trials", "reset"), f"{where} between_trials", ("reset", "rest"))
     section = _Section(table, where)
     kind = section.table.get("kind")
     make = _signal(section, dt, folder, seeded=True)
