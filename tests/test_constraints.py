@@ -47,7 +47,7 @@ def design(study):
 
 @pytest.fixture(scope="module")
 def chem():
-    return chemical.build(0)
+    return chemical.build(0, "input")  # the disturbance enters after the actuator
 
 
 def _run(study, law, n_trials=2, noise=1e-3, plant=None):

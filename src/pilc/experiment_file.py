@@ -44,6 +44,12 @@ samples ``t = duration`` too):
   ``pick``, ``via1``, ``via2``, ``place``, ``segment_duration``, ``dwell``,
   ``profile``, ``elbow``, as joint angles relative to the start.
 
+A disturbance table also takes ``between_trials = "reset" | "rest"``:
+every trial sees the same disturbance from the zero state (``"reset"``, the
+default), or the disturbance keeps acting between trials and every trial
+after the first starts at rest under it (``"rest"``,
+:func:`pilc.signals.per_trial_from_rest`).
+
 ``[laws.LABEL]`` - one table per law
 ------------------------------------
 ``kind`` (one of :data:`pilc.experiment.LAW_KINDS`) and the parameters of
@@ -65,7 +71,7 @@ import control
 import numpy as np
 
 from . import signals
-from ._validation import as_int
+from ._validation import as_choice, as_int
 from .errors import PilcTypeError, PilcValueError
 from .experiment import Experiment, LawSpec
 from .models import as_discrete_model, zoh
@@ -303,9 +309,15 @@ def _signal(section, dt, folder, seeded):
 def _disturbance(table, dt, folder, where):
     if table is None:
         return None
+    if not isinstance(table, dict):
+        raise PilcTypeError(f"{where} must be a table, got {type(table).__name__}")
+    table = dict(table)
+    between = as_choice(table.pop("between_trials", "reset"), f"{where} between_trials", ("reset", "rest"))
     section = _Section(table, where)
     kind = section.table.get("kind")
     make = _signal(section, dt, folder, seeded=True)
+    if between == "rest":
+        return lambda seed, n_trials: signals.per_trial_from_rest(make(seed), n_trials)
     if kind == "filtered_square":
         return make
     return make(0)
