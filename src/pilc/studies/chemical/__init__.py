@@ -31,6 +31,7 @@ import control
 import numpy as np
 
 from ...design.internal_model import InternalModel
+from ...errors import PilcValueError
 from ...experiment import Experiment, run_experiment
 from ...laws.norm_optimal import NormOptimalILC
 from ...laws.phase_lead import PhaseLeadILC
@@ -213,7 +214,7 @@ def experiment(laws="paper", n_trials=6, seeds=(0,), disturbance=DEFAULT_READING
     elif laws == "compare":
         named = {label: (lambda ex, label=label: comparison_laws_for(ex)[label]) for label in COMPARISON_LABELS}
     else:
-        raise ValueError(f"laws must be 'paper' or 'compare', got {laws!r}")
+        raise PilcValueError(f"laws must be 'paper' or 'compare', got {laws!r}")
 
     def trial_disturbances(seed, n_trials):
         return reading.disturbance(seed, n_trials)
