@@ -84,6 +84,6 @@ class PoleRadiusWarning(PilcWarning):
 class LiftedMemoryWarning(PilcWarning):
     """A method whose memory grows as ``T^2`` (lifted matrices) will need a lot of it.
 
-    Above :data:`pilc.models.LIFTED_MEMORY_LIMIT` pilc refuses instead; the
+    Above pilc's memory budget (8 GiB) pilc refuses instead; the
     message names an alternative (for norm-optimal ILC, ``method="riccati"``).
     """

@@ -127,7 +127,7 @@ def encode(kind, session, trial, sample, values=(), status=0, text="", version=V
     Parameters
     ----------
     kind : int
-        :data:`HELLO`, :data:`RESET`, :data:`STEP`, a reply type or :data:`ERROR`.
+        ``HELLO``, ``RESET``, ``STEP``, a reply type or ``ERROR`` (module docstring).
     session, trial, sample : int
         Unsigned 32-bit.
     values : sequence of float
