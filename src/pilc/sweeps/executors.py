@@ -7,7 +7,7 @@
   Workers run with one BLAS thread and exit when the parent dies
   (:mod:`pilc.sweeps.processes`).
 * ``"serial"`` - in this process, one task after another.
-* any :class:`concurrent.futures.Executor` - the sweep travels pickled
+* any ``concurrent.futures.Executor`` - the sweep travels pickled
   (cloudpickle when installed, so lambdas work; else pickle). A thread pool
   shares this process's sweep.
 * a Dask cluster - :func:`dask_executor` (``"local"`` for a ``LocalCluster``

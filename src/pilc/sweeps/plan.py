@@ -6,7 +6,7 @@ cell a flat index in C order.
 
 A **task** is what a worker runs: one law at one value of the axes that law
 depends on (the plant and experiment axes and its own parameter axes), for a
-group of consecutive seeds (:attr:`SweepSpec.seed_group`; the seeds of a group
+group of consecutive seeds (``seed_group`` of :class:`SweepSpec`; the seeds of a group
 run together in one compiled kernel call when the law allows it). A task fills
 the cells of its seeds at every value of the axes its law does not depend on
 (another law's parameters), so no run is computed twice. The partition into

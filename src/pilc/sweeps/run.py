@@ -8,9 +8,9 @@ about a quarter of a batch per worker, so each worker has work queued.
 
 Unless ``batch`` is given, the batch follows the cost of a run: after every
 write it becomes the runs of about :data:`WINDOW_SECONDS` of work on all
-workers (between :func:`_smallest_batch` and :data:`LARGEST_BATCH`), so cheap
-runs are not slowed by writes and chunk round trips, and a kill of slow runs
-loses little time.
+workers (at least ``max(64, 32 x workers, seed_group)`` runs, at most
+:data:`LARGEST_BATCH`), so cheap runs are not slowed by writes and chunk
+round trips, and a kill of slow runs loses little time.
 """
 
 import time
