@@ -97,18 +97,23 @@ def test_pacing_holds_the_deadlines_without_drift():
     sample would start sample p at p (dt + 2 ms): its median lateness over 30
     samples would be about 30 ms; a deadline loop's is scheduling noise.
     """
-    starts = []
+    starts, ends = [], []
 
     class Clocked(SimulatedPlantIO):
         def exchange(self, sample, u):
             starts.append(time.monotonic())
             time.sleep(0.002)
-            return super().exchange(sample, u)
+            reply = super().exchange(sample, u)
+            ends.append(time.monotonic())
+            return reply
 
     dt = 0.004
     io = Clocked(PLANT, 30, input_disturbance=DISTURBANCE[:30])
     result = run_trials(pilc.PhaseLeadILC(0.5), io, REFERENCE[:30], 1, dt)
-    lateness = np.array(starts) - starts[0] - np.arange(30) * dt
+    # The runner's t0, from sample 0's slack (slack = t0 + dt - finished, finished just after ends[0]);
+    # measured from starts[0] instead, a late first sample would make the others look early.
+    t0 = result.slack[0, 0] + ends[0] - dt
+    lateness = np.array(starts) - t0 - np.arange(30) * dt
     assert np.all(lateness >= -1e-4)                  # never early (to the clock's resolution)
     assert np.median(lateness) < 0.01
     assert np.all(result.latency >= 0.002) and np.all(np.isfinite(result.slack))
