@@ -20,6 +20,9 @@ Benchmarks (targets of the engine issue):
   vs ``control.forced_response`` and ``scipy.signal.dlsim`` of the same closed
   loop (plant and the law's first-trial controller, built with python-control,
   inputs reference and measurement noise). Target >= 20x.
+  Timed interleaved (pilc, forced_response, dlsim, repeated), which leaves
+  each call cold caches, and also back to back (``back_to_back_ratio``), as a
+  loop of calls runs.
 * ``trial_sim_mimo_n`` - the same on random stable 2x2 plants of order 10, 20
   and 50 with a predictive law. Targets >= 15x (10, 20), >= 8x (50).
 * ``kernel_peak`` - GFLOP/s of a tight numba dense matrix-vector loop of
@@ -213,9 +216,15 @@ def trial_sim_row(name, plant, law, reference, noise_std, quick, target):
         forced_s.append(timed(lambda: control.forced_response(loop, U=U), 1)[0])
         dlsim_s.append(timed(lambda: scipy.signal.dlsim((A, B, C, D, loop.dt), U.T), 1)[0])
     pilc_s, forced_s, dlsim_s = (statistics.median(x) / T for x in (pilc_s, forced_s, dlsim_s))
+    # Interleaved with forced_response, every pilc call starts with cold caches; a loop of
+    # simulate_trials calls (what a user runs) does not, so that is reported beside it.
+    back_to_back_s = timed(simulate_one, repeats)[0] / T
+    forced_back_to_back_s = timed(lambda: control.forced_response(loop, U=U), repeats)[0] / T
     kernel_s = _kernel_seconds(plant, law, reference, noise_std, repeats) / T
     flops = simulate.engine_flops(plant, law.controller)
     return row(name, pilc_s, forced_s, "s per sample", dlsim_s=dlsim_s, dlsim_ratio=dlsim_s / pilc_s,
+               back_to_back_s=back_to_back_s, forced_back_to_back_s=forced_back_to_back_s,
+               back_to_back_ratio=forced_back_to_back_s / back_to_back_s,
                kernel_s=kernel_s, overhead_s_per_trial=(pilc_s - kernel_s) * T, flops_per_sample=flops,
                dense_flops_per_sample=2 * loop.nstates * (loop.nstates + loop.ninputs) + 2 * loop.noutputs * (
                    loop.nstates + loop.ninputs),
