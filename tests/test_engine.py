@@ -371,3 +371,13 @@ def test_a_model_given_as_the_plant_is_prepared_once_and_a_changed_model_is_prep
     _assert_same(pilc.simulate_trials(changed, law, reference, 2),
                  pilc.simulate_trials(pilc.PerturbedPlant(changed), law, reference, 2, engine="steps"))
     np.testing.assert_array_equal(pilc.simulate_trials(model, law, reference, 2).E, first.E)
+
+
+def test_a_controller_is_immutable_so_law_copies_can_share_it(chem):
+    import copy
+
+    law = chemical.design(chem, 2)
+    controller = law.controller
+    assert copy.deepcopy(law).controller is controller
+    with pytest.raises(ValueError):
+        controller.A[0, 0] = 1.0

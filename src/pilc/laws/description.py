@@ -77,7 +77,9 @@ class LTIController:
 
     def __post_init__(self):
         for name in ("A", "B", "B_u", "C", "D", "C_s", "D_s"):
-            object.__setattr__(self, name, as_real_matrix(getattr(self, name), f"LTIController.{name}"))
+            matrix = np.array(as_real_matrix(getattr(self, name), f"LTIController.{name}"))
+            matrix.setflags(write=False)  # shared by law copies and cached by identity in the engine
+            object.__setattr__(self, name, matrix)
         object.__setattr__(self, "n_outputs", as_int(self.n_outputs, "LTIController.n_outputs", 1))
         n_c, m_u = self.A.shape[0], self.C.shape[0]
         n_v = self.B.shape[1]
