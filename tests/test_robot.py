@@ -96,10 +96,11 @@ def test_json_has_all_seven_runs_with_five_finite_error_norms(capsys, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"figure{n}.png" for n in figures)
     assert payload["case"] == "robot"
     assert [run["label"] for run in payload["runs"]][: len(LABELS)] == LABELS
-    assert [run["label"] for run in payload["runs"]][len(LABELS) :] == ["predictive_warm_start", "predictive_serial"]
+    assert [run["label"] for run in payload["runs"]][len(LABELS) :] == ["predictive_warm_start", "predictive_serial",
+                                                                        "robust"]
     for run in payload["runs"]:
         assert len(run["E"]) == 5 and all(np.isfinite(run["E"]))
-        if run["label"].startswith("predictive"):
+        if run["label"].startswith("predictive") or run["label"] == "robust":
             assert 0 < run["pole_radius"] < 1
         else:
             assert run["pole_radius"] is None

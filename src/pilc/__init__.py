@@ -50,7 +50,8 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
-from . import analysis, studies  # noqa: E402  (after the names they use)
+from . import analysis, robust, studies  # noqa: E402  (after the names they use)
+from .robust import RobustPredictiveILC, Uncertainty  # noqa: E402
 
 __version__ = "0.2.0"
 
@@ -101,4 +102,7 @@ __all__ = [
     "simulate_seeds",
     "analysis",
     "studies",
+    "robust",
+    "RobustPredictiveILC",
+    "Uncertainty",
 ]

@@ -443,10 +443,27 @@ def _kinds():
         "q_filter": _phase_lead_kind(QFilterILC),
         "warm_start": _composite(PredictiveWarmStartILC),
         "serial": _composite(SerialPredictiveILC),
+        "robust": _robust,
     }
 
 
-LAW_KINDS = ("predictive", "norm_optimal", "phase_lead", "d_type", "q_filter", "warm_start", "serial")
+def _robust(experiment, design, **overrides):
+    """A RobustPredictiveILC from a stored design: a JSON file, or the name of a study's ("robot", "chemical")."""
+    from .robust.design import RobustDesign
+
+    stored = {"robot": "pilc.studies.robot.robust", "chemical": "pilc.studies.chemical.robust"}
+    if not isinstance(design, str):
+        raise PilcTypeError(f"robust: design must be a file name or one of {sorted(stored)}, got {design!r}")
+    if design in stored:
+        import importlib
+
+        loaded = importlib.import_module(stored[design]).stored_design()
+    else:
+        loaded = RobustDesign.load(design)
+    return loaded.law(experiment.model, experiment.reference, **overrides)
+
+
+LAW_KINDS = ("predictive", "norm_optimal", "phase_lead", "d_type", "q_filter", "warm_start", "serial", "robust")
 """Law kinds :class:`LawSpec` and experiment files name."""
 
 
@@ -460,7 +477,11 @@ def build_law(kind, experiment, **parameters):
     ``"pole_radius"`` or ``"poles"`` and its parameters) and an optional
     ``settling_time`` (s) that fills ``a``, ``N``, ``Np`` and ``pole_radius``
     from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
-    take a ``feedback`` table of predictive parameters. The others take their
+    take a ``feedback`` table of predictive parameters. ``"robust"`` takes
+    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
+    or ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
+    study's design model) and keyword arguments of
+    :class:`pilc.robust.RobustPredictiveILC`. The others take their
     class's parameters. With ``weights = "normalised"`` the experiment's
     reference (and model) are passed on.
 

@@ -214,7 +214,7 @@ plant; ``tests/test_compare.py`` checks these statements.
 
 COMPARISON_LABELS = (
     "predictive_double_integrator", "predictive_single_integrator", "norm_optimal_R1", "norm_optimal_R001",
-    "phase_lead", "q_filter", "predictive_warm_start", "predictive_serial",
+    "phase_lead", "q_filter", "predictive_warm_start", "predictive_serial", "robust",
 )
 """Labels of :func:`comparison_laws`, in order."""
 
@@ -232,6 +232,9 @@ def comparison_laws_for(study):
     laws["phase_lead"] = PhaseLeadILC(**CLASSIC_TUNING["phase_lead"])
     laws["q_filter"] = QFilterILC(**CLASSIC_TUNING["q_filter"])
     laws.update(beyond_laws(study))
+    from .robust import robust_law
+
+    laws["robust"] = robust_law(study)
     return laws
 
 

@@ -31,7 +31,8 @@ data allow (``docs/reproduction.md``, robot section):
 The runs are Table 1 and its variations, norm-optimal ILC with
 ``Q = C^T C`` and ``100 C^T C`` (``R = I``, first input ``u_1 = r``: the joints
 have inner position loops with DC gain I), and phase-lead ILC with lead 3
-over a sweep of gains (:data:`PHASE_LEAD_GAINS`).
+over a sweep of gains (:data:`PHASE_LEAD_GAINS`), the two laws beyond the
+paper and the robust predictive ILC of :mod:`pilc.studies.robot.robust`.
 """
 
 import warnings
@@ -273,7 +274,14 @@ def paper_laws(study, harmonics=HARMONICS, phase_lead_gain=0.5):
     laws["phase_lead_best"] = _phase_lead(phase_lead_gain)
     for label in ("predictive_warm_start", "predictive_serial"):
         laws[label] = lambda ex, label=label: beyond_laws(study, harmonics)[label]
+    laws["robust"] = lambda ex: _robust_law(study)
     return laws
+
+
+def _robust_law(study):
+    from .robust import robust_law
+
+    return robust_law(study)
 
 
 def experiment(study=None, laws=None, n_trials=5, seeds=(0,), harmonics=HARMONICS, phase_lead_gain=0.5):
@@ -343,7 +351,9 @@ def run(n_trials=5, seed=0, study=None, harmonics=HARMONICS):
         ``predictive_Np400``, ``norm_optimal_Q1``, ``norm_optimal_Q100``,
         ``phase_lead_best`` (the gain of the sweep with the lowest E), then the
         laws beyond the paper ``predictive_warm_start`` and
-        ``predictive_serial`` (their ``pole_radius`` is that of the trial-1 feedback).
+        ``predictive_serial`` (their ``pole_radius`` is that of the trial-1 feedback)
+        and ``robust`` (:mod:`pilc.studies.robot.robust`, one stored design
+        for every mismatch; its ``pole_radius`` is that of the learning-trial feedback).
     sweep : list of dict
         The phase-lead sweep (:func:`phase_lead_sweep`).
     """

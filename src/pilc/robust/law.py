@@ -1,0 +1,359 @@
+"""Robust predictive ILC: feedback on in every trial, a model feedforward on trial 1, learning to the noise floor.
+
+Built for a plant known only to lie in an :class:`~pilc.robust.Uncertainty`
+set (issue 12). Along every trial a predictive feedback runs (the paper's
+law as on its first trial, Sec. 3-4) with the learned signal ``w_k`` added
+to the reference it tracks (the serial architecture):
+
+* **trial 1** - the feedback ``K_1`` (designed for a small worst-case first
+  trial error over the set, :func:`pilc.robust.design_robust`) and the model
+  feedforward ``w_1 = argmin ||r - T_1 (r + w)||^2 + rho_0 ||w||^2`` on the
+  nominal closed loop ``T_1``: the reference is known before trial 1, so the
+  feedback only has to remove what the model got wrong;
+* **after each trial** - the plant's place in the set, ``(k_hat, d_hat)``,
+  is estimated from the trial's input and output
+  (:class:`~pilc.robust.StructuredEstimator`). When the delay is identified
+  and the gains are known to within ``residual_gain`` (three standard
+  deviations), the learning model is the design model with those gains and
+  delay; otherwise the centre of the set with a smaller gain
+  ``beta_fallback`` and filter ``cutoff_fallback`` (the fallback);
+* **trials 2, 3, ...** - the feedback ``K_2`` (designed for disturbance
+  rejection at low noise amplification) and
+  ``w_k = w_base + v_k``, where ``w_base`` is the model feedforward on the
+  ``K_2`` loop of the learning model and
+
+      v_{k+1} = Q (v_k + gamma_k L e_k),    L = (T^T T + rho I)^{-1} T^T,
+
+  the norm-optimal step on that loop in a zero-phase filter ``Q`` of cutoff
+  ``cutoff``, with the decreasing gain ``gamma_k`` of
+  :class:`~pilc.robust.DecreasingGain` (:mod:`pilc.robust.learning`).
+
+The law is linear along the trial (:class:`~pilc.LinearILCLaw`): each trial
+is its feedback controller and the feedforward ``w_k``, so the compiled
+engine runs it; the estimate and the learning happen between trials and use
+only the design model, the reference, the applied inputs and the measured
+outputs. :func:`pilc.robust.analyse` says whether a law of this kind is
+robust over a set, and where it is not.
+"""
+
+import math
+
+import numpy as np
+
+from .._validation import as_choice, as_float, as_signal
+from ..errors import PilcTypeError, PilcValueError
+from ..laws.base import LinearILCLaw
+from ..laws.description import TrialPlan
+from ..laws.predictive import PredictiveILC
+from .learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
+from .loops import closed_loop
+from .refinement import StructuredEstimator
+from .uncertainty import Uncertainty
+
+__all__ = ["RobustPredictiveILC", "LearningModel", "EVIDENCE_MIN"]
+
+EVIDENCE_MIN = 2.0 * math.log(100.0)
+"""Default log-likelihood ratio the best delay needs over the runner-up (odds of 100:1, squared)."""
+
+GAIN_QUANTUM = 1e-4
+"""Estimated gain errors are rounded to this before a learning model is built on them: far below their
+own uncertainty, and the model then does not change with the rounding of the data (the feedforward on
+it solves a problem regularised by only ``rho0``)."""
+
+
+def _reference_feedforward(controller):
+    """The controller with its feedforward columns replaced by the reference's: ``f`` is added to ``r``."""
+    m_y = controller.n_outputs
+    return controller.with_feedforward(controller.B[:, m_y : 2 * m_y], controller.D[:, m_y : 2 * m_y])
+
+
+class LearningModel:
+    """The learning operators on one hypothesis of the plant (``K_2`` closed around it).
+
+    Attributes
+    ----------
+    hypothesis : (tuple, int)
+        ``(gain_error, delay)`` of the learning model.
+    fallback : bool
+        Whether this is the fallback (centre of the set, reduced gain).
+    T : ndarray
+        Lifted closed loop ``w -> y`` on the hypothesis.
+    L : ndarray
+        Learning matrix (times ``beta_fallback`` for the fallback).
+    Q : ndarray
+        Lifted robustness filter.
+    band : ndarray
+        ``P_B = T Q L``: the part of an error the learning removes.
+    floor : float
+        Expected in-band energy of the measurement noise (the prior of ``F``).
+    dof : float
+        Degrees of freedom of the in-band energy.
+    """
+
+    def __init__(self, hypothesis, fallback, T, L, Q, band, floor, dof):
+        self.hypothesis = hypothesis
+        self.fallback = fallback
+        self.T, self.L, self.Q, self.band = T, L, Q, band
+        self.floor, self.dof = floor, dof
+
+
+class _Learner:
+    """What one run (one noise seed) has learnt: estimate, learning model, ``v``, gain."""
+
+    def __init__(self, law):
+        self.law = law
+        self.estimator = StructuredEstimator(law.model, law.uncertainty) if law.refine else None
+        self.gain = None
+        self.learning = None
+        self.base = None
+        self.v = None
+        self.previous = None
+        self.log = []
+
+    def learn(self, inputs, outputs, first):
+        law = self.law
+        errors = (law.reference - outputs).reshape(-1)
+        entry = {"trial": len(self.log) + 1}
+        hypothesis, fallback = law.centre, True
+        if self.estimator is not None:
+            estimate = self.estimator.update(inputs, outputs)
+            entry["estimate"] = estimate.to_dict()
+            if estimate.evidence >= law.evidence_min and 3.0 * float(np.max(estimate.gain_std)) <= law.residual_gain:
+                # Quantised: the learning model must not depend on the rounding of the data (engine vs steps).
+                gains = tuple(round(g / GAIN_QUANTUM) * GAIN_QUANTUM for g in estimate.gain_error)
+                hypothesis, fallback = (gains, estimate.delay), False
+        if first:
+            self.learning = law.learning_model(hypothesis, fallback)
+            self.base = law.base_feedforward(self.learning).reshape(-1)
+            self.v = np.zeros_like(self.base)
+            self.gain = law.new_gain(self.learning)
+            self.previous = None
+        else:
+            if self._changed(hypothesis, fallback):
+                self.learning = law.learning_model(hypothesis, fallback)
+                if isinstance(self.gain, DecreasingGain):
+                    self.gain.prior_floor = self.learning.floor
+            model = self.learning
+            prediction_error = None
+            if self.previous is not None:
+                previous_errors, change = self.previous
+                predicted = previous_errors - model.T @ change
+                prediction_error = float(np.sum((model.band @ (errors - predicted)) ** 2))
+            band = float(np.sum((model.band @ errors) ** 2))
+            gamma = self.gain(band, prediction_error) if callable(self.gain) else self.gain
+            v_next = model.Q @ (self.v + gamma * (model.L @ errors))
+            self.previous = (errors, v_next - self.v)
+            self.v = v_next
+            entry.update(gamma=gamma, band=band, prediction_error=prediction_error)
+        entry.update(hypothesis=[list(self.learning.hypothesis[0]), self.learning.hypothesis[1]],
+                     fallback=self.learning.fallback)
+        self.log.append(entry)
+        return (self.base + self.v).reshape(law.reference.shape)
+
+    def _changed(self, hypothesis, fallback):
+        old_gains, old_delay = self.learning.hypothesis
+        if fallback != self.learning.fallback or hypothesis[1] != old_delay:
+            return True
+        return float(np.max(np.abs(np.subtract(hypothesis[0], old_gains)))) > self.law.refine_tol
+
+
+class RobustPredictiveILC(LinearILCLaw):
+    """Robust predictive ILC (module docstring).
+
+    Parameters
+    ----------
+    first_feedback : PredictiveILC
+        ``K_1``, the trial-1 feedback (its own learning term is not used).
+    feedback : PredictiveILC
+        ``K_2``, the feedback of trials 2, 3, ...; the same design model as ``K_1``.
+    reference : array_like, shape (time, m_y)
+        The reference of every trial (known before trial 1).
+    uncertainty : Uncertainty
+        The set the plant is assumed to lie in (bounds the estimate; its
+        ``noise_std`` is the prior of the noise floor, 0 if not given).
+    cutoff : float or None
+        Cutoff (fraction of Nyquist) of the robustness filter ``Q`` with a
+        refined learning model; ``None``: no filter.
+    cutoff_fallback : float or None
+        The same for the fallback learning model.
+    beta_fallback : float
+        Learning gain factor of the fallback, in (0, 1].
+    rho : float
+        Regularisation of the learning step (``L``), > 0.
+    rho0 : float
+        Regularisation of the model feedforward, > 0.
+    refine : bool
+        Estimate the plant's gain and delay after each trial; ``False``
+        always uses the fallback.
+    residual_gain : float
+        Largest relative gain uncertainty (3 sigma) with which a refined
+        estimate is used, > 0; the analysis certifies the learning for plants
+        within this of the estimate.
+    evidence_min : float
+        Log-likelihood ratio the estimated delay needs (:data:`EVIDENCE_MIN`).
+    refine_tol : float
+        A new estimate replaces the learning model when a gain moves by more than this.
+    learning_gain : "decreasing" or float
+        :class:`DecreasingGain` (default), or a constant gain in (0, 1].
+
+    Attributes
+    ----------
+    model : DiscreteModel
+        The design model.
+    first_feedforward : ndarray
+        ``w_1``.
+    log : list of dict
+        Per learning update (single runs): estimate, hypothesis used,
+        ``gamma``, in-band energy.
+    """
+
+    _described = ("first_feedback", "feedback", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho",
+                  "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain")
+
+    def __init__(self, first_feedback, feedback, reference, uncertainty, cutoff=0.35, cutoff_fallback=0.3,
+                 beta_fallback=0.5, rho=1e-2, rho0=1e-8, refine=True, residual_gain=0.05,
+                 evidence_min=EVIDENCE_MIN, refine_tol=0.01, learning_gain="decreasing"):
+        for name, value in (("first_feedback", first_feedback), ("feedback", feedback)):
+            if not isinstance(value, PredictiveILC):
+                raise PilcTypeError(f"{name} must be a pilc.PredictiveILC, got {type(value).__name__}")
+        model, other = feedback.augmented.model, first_feedback.augmented.model
+        if not (model.A.shape == other.A.shape and np.array_equal(model.A, other.A)
+                and np.array_equal(model.B, other.B) and np.array_equal(model.C, other.C)):
+            raise PilcValueError("first_feedback and feedback must be designed on the same model")
+        if not isinstance(uncertainty, Uncertainty):
+            raise PilcTypeError(f"uncertainty must be a pilc.robust.Uncertainty, got {type(uncertainty).__name__}")
+        uncertainty.gain_ranges(model.n_inputs)  # raises if the set has gain ranges for other inputs
+        self.reference = as_signal(reference, "reference", model.n_outputs)
+        self.cutoff = self._cutoff(cutoff, "cutoff")
+        self.cutoff_fallback = self._cutoff(cutoff_fallback, "cutoff_fallback")
+        self.beta_fallback = as_float(beta_fallback, "beta_fallback")
+        if not 0.0 < self.beta_fallback <= 1.0:
+            raise PilcValueError(f"beta_fallback must lie in (0, 1], got {self.beta_fallback}")
+        for name, value in (("rho", rho), ("rho0", rho0), ("residual_gain", residual_gain)):
+            if as_float(value, name) <= 0:
+                raise PilcValueError(f"{name} must be positive, got {value}")
+        self.rho, self.rho0, self.residual_gain = float(rho), float(rho0), float(residual_gain)
+        self.evidence_min = as_float(evidence_min, "evidence_min")
+        self.refine_tol = as_float(refine_tol, "refine_tol")
+        if self.refine_tol < 0:
+            raise PilcValueError(f"refine_tol must be non-negative, got {self.refine_tol}")
+        if not isinstance(refine, bool):
+            raise PilcTypeError(f"refine must be True or False, got {refine!r}")
+        self.refine = refine
+        if isinstance(learning_gain, str):
+            as_choice(learning_gain, "learning_gain", ("decreasing",))
+        else:
+            gain = as_float(learning_gain, "learning_gain")
+            if not 0.0 < gain <= 1.0:
+                raise PilcValueError(f"learning_gain must be 'decreasing' or a number in (0, 1], got {learning_gain!r}")
+            learning_gain = gain
+        self.learning_gain = learning_gain
+        self.first_feedback, self.feedback, self.uncertainty = first_feedback, feedback, uncertainty
+        self.model = model
+        super().__init__(model.n_inputs, model.n_outputs)
+        n_samples, m_y = self.reference.shape
+        self.n_samples = n_samples
+        noise = 0.0 if uncertainty.noise_std is None else uncertainty.noise_std
+        self._noise_std = np.broadcast_to(np.asarray(noise, dtype=float), (m_y,)).copy()
+        self._controllers = (_reference_feedforward(first_feedback.controller),
+                             _reference_feedforward(feedback.controller))
+        nominal = closed_loop(first_feedback.controller, model).lifted("r", n_samples)
+        self.first_feedforward = model_feedforward(nominal, self.reference, self.rho0)
+        self._filters = {}
+        self._models = {}
+        self.centre = uncertainty.centre(model.n_inputs)
+        self._reset()
+
+    @staticmethod
+    def _cutoff(value, name):
+        if value is None:
+            return None
+        value = as_float(value, name)
+        if not 0.0 < value < 1.0:
+            raise PilcValueError(f"{name} must be a fraction of Nyquist in (0, 1) or None, got {value}")
+        return value
+
+    # Learning models -------------------------------------------------------
+    def filter_matrix(self, fallback=False):
+        """The lifted robustness filter ``Q`` (of ``cutoff_fallback`` for the fallback)."""
+        cutoff = self.cutoff_fallback if fallback else self.cutoff
+        if cutoff not in self._filters:
+            self._filters[cutoff] = lifted_low_pass(cutoff, self.n_samples, self.n_outputs)
+        return self._filters[cutoff]
+
+    def learning_model(self, hypothesis, fallback=False):
+        """The :class:`LearningModel` of the plant ``hypothesis = (gain_error, delay)``."""
+        gains, delay = hypothesis
+        key = (tuple(round(float(g), 12) for g in gains), int(delay), bool(fallback))
+        cached = self._models.get(key)
+        if cached is not None:
+            return cached
+        plant = self.uncertainty.plant(self.model, list(gains), int(delay))
+        loop = closed_loop(self.feedback.controller, plant)
+        T = loop.lifted("r", self.n_samples)
+        noise_map = np.eye(T.shape[0]) + loop.lifted("n", self.n_samples)
+        L = learning_matrix(T, self.rho)
+        if fallback:
+            L = self.beta_fallback * L
+        Q = self.filter_matrix(fallback)
+        band = T @ Q @ L
+        scale = np.tile(self._noise_std, self.n_samples)
+        floor = float(np.sum((band @ noise_map * scale) ** 2))
+        gram = band.T @ band
+        dof = float(np.trace(gram) ** 2 / max(np.sum(gram * gram), 1e-300))
+        model = LearningModel((tuple(float(g) for g in gains), int(delay)), bool(fallback), T, L, Q, band, floor, dof)
+        self._models[key] = model
+        return model
+
+    def base_feedforward(self, learning):
+        """``w_base``: the model feedforward on the ``K_2`` loop of ``learning`` (of the design model for the fallback)."""
+        if learning.fallback:
+            T = closed_loop(self.feedback.controller, self.model).lifted("r", self.n_samples)
+        else:
+            T = learning.T
+        return model_feedforward(T, self.reference, self.rho0)
+
+    def new_gain(self, learning):
+        """A fresh learning gain for a run whose learning model is ``learning``."""
+        if self.learning_gain == "decreasing":
+            return DecreasingGain(prior_floor=learning.floor, dof=max(learning.dof, 1.0))
+        return self.learning_gain
+
+    # LinearILCLaw -----------------------------------------------------------
+    def _reset(self):
+        self._learners = []
+        self._feedforward = self.first_feedforward
+
+    @property
+    def log(self):
+        """The learning log of a single run (the first seed of a batched one)."""
+        return self._learners[0].log if self._learners else []
+
+    @property
+    def learned_signal(self):
+        """``w`` of the next trial, ``(time, m_y)`` (``(seed, time, m_y)`` after a batched run)."""
+        return np.array(self._feedforward, copy=True)
+
+    def _plan(self, n_samples):
+        if n_samples is not None and n_samples != self.n_samples:
+            raise PilcValueError(f"the law was built for a reference of {self.n_samples} samples, the trial has {n_samples}")
+        controller = self._controllers[0 if self.trials_completed == 0 else 1]
+        return TrialPlan(controller, self._feedforward)
+
+    def _learn(self, record):
+        reference = np.asarray(record.reference)
+        if reference.shape != self.reference.shape or not np.allclose(reference, self.reference, rtol=0, atol=1e-12):
+            raise PilcValueError("the trial's reference differs from the reference the law was built for")
+        first = self.trials_completed == 0
+        outputs, inputs = np.asarray(record.outputs), np.asarray(record.inputs)
+        if outputs.ndim == 2:
+            outputs, inputs = outputs[None], inputs[None]
+            batched = False
+        else:
+            batched = True
+        if first:
+            self._learners = [_Learner(self) for _ in range(outputs.shape[0])]
+        elif len(self._learners) != outputs.shape[0]:
+            raise PilcValueError(f"the law learnt {len(self._learners)} run(s) at once, this record has {outputs.shape[0]}")
+        learned = np.stack([learner.learn(inputs[s], outputs[s], first) for s, learner in enumerate(self._learners)])
+        self._feedforward = learned if batched else learned[0]

@@ -1,0 +1,305 @@
+"""The set of plants a robust design must cope with, as data.
+
+A plant of the set is the design model ``G`` with three kinds of error::
+
+    G_true(z) = (I + Delta_m(z)) G(z) diag(k) z^-d
+
+* ``k_i`` in ``gain[i]`` - a relative gain factor per input channel (an
+  actuator or drive whose gain is known to, say, +-30%: ``(0.7, 1.3)``);
+* ``d`` in ``delay`` - an unmodelled input delay of a whole number of samples
+  (communication, computation, a sample-and-hold the model lacks);
+* ``Delta_m`` - stable, unstructured, output multiplicative, bounded in size
+  by a weight: ``sigma_max(Delta_m(e^{jw})) <= W(w)``. It covers what a
+  reduced or identified model leaves out (:meth:`Uncertainty.from_models`
+  or :func:`pilc.robust.identify`).
+
+The structured part (``k``, ``d``) is analysed exactly on a grid of its
+values (:meth:`Uncertainty.grid`), the unstructured part by the small-gain
+theorem (Zhou, Doyle and Glover 1996, Thm. 9.1) - see :mod:`pilc.robust.analysis`.
+``noise_std`` is the measurement noise the designer expects; the law uses it
+only as the prior of its noise floor (:class:`pilc.robust.DecreasingGain`).
+
+References
+----------
+K. Zhou, J. C. Doyle and K. Glover, *Robust and Optimal Control*,
+Prentice Hall, 1996, chapters 8-9 (uncertainty models, small-gain theorem).
+"""
+
+import itertools
+
+import numpy as np
+
+from .._validation import as_finite_array, as_float, as_int
+from ..errors import PilcTypeError, PilcValueError
+from ..models import as_discrete_model, frequency_response
+from ..plants import PerturbedPlant
+
+__all__ = ["Uncertainty", "DEFAULT_FREQUENCIES", "relative_error"]
+
+DEFAULT_FREQUENCIES = 200
+"""Number of frequencies (rad/sample, from 1e-3 to pi) on which a weight is stored by default."""
+
+
+def _frequencies(omega):
+    if omega is None:
+        return np.linspace(1e-3, np.pi, DEFAULT_FREQUENCIES)
+    omega = as_finite_array(omega, "omega", (None,), text="a 1-D array of frequencies in rad/sample")
+    if omega.size < 2 or np.any(np.diff(omega) <= 0) or omega[0] < 0 or omega[-1] > np.pi + 1e-12:
+        raise PilcValueError(
+            f"omega must be at least 2 increasing frequencies in [0, pi] rad/sample, got {omega.size} "
+            f"from {omega.min():.4g} to {omega.max():.4g}"
+        )
+    return omega
+
+
+def _gain_ranges(gain):
+    """``gain`` as an array of ``(low, high)`` rows (one row: common to every input)."""
+    if isinstance(gain, (str, bytes)):
+        raise PilcTypeError(f"gain must be a pair (low, high) or one pair per input, got {gain!r}")
+    try:
+        array = np.array(gain, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PilcTypeError(f"gain must be a pair (low, high) or one pair per input, got {gain!r}") from exc
+    if array.ndim == 0:
+        array = np.array([[array, array]])
+    elif array.ndim == 1:
+        if array.shape != (2,):
+            raise PilcValueError(f"gain must be a pair (low, high) or one pair per input, got {gain!r}")
+        array = array[None]
+    if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] == 0:
+        raise PilcValueError(f"gain must be a pair (low, high) or one pair per input, got {gain!r}")
+    if not np.all(np.isfinite(array)) or np.any(array[:, 0] <= 0) or np.any(array[:, 0] > array[:, 1]):
+        raise PilcValueError(
+            f"gain ranges must be relative factors with 0 < low <= high (e.g. (0.7, 1.3)), got {array.tolist()}"
+        )
+    return array
+
+
+def _delay_range(delay):
+    if isinstance(delay, (tuple, list, np.ndarray)):
+        if len(delay) != 2:
+            raise PilcValueError(f"delay must be a number of samples or a pair (min, max), got {delay!r}")
+        low, high = (as_int(v, "delay", 0) for v in delay)
+    else:
+        low = high = as_int(delay, "delay", 0)
+    if low > high:
+        raise PilcValueError(f"delay must be (min, max) with min <= max, got {delay!r}")
+    return low, high
+
+
+class Uncertainty:
+    """An uncertainty set around a design model (module docstring).
+
+    Parameters
+    ----------
+    gain : (float, float) or sequence of (float, float), default (1, 1)
+        Range of the relative gain factor ``k_i``: one pair for every input,
+        or one pair per input. ``(1, 1)``: no gain error.
+    delay : int or (int, int), default 0
+        Range of the unmodelled input delay in samples.
+    weight : None, float, array_like or callable, optional
+        Bound ``W(w)`` on ``sigma_max(Delta_m(e^{jw}))``: ``None`` (no
+        unstructured error), a constant, samples on ``omega``, or a function
+        of ``omega`` (rad/sample).
+    omega : array_like, optional
+        Frequencies (rad/sample, increasing, in ``[0, pi]``) of the weight's
+        samples; default 200 points from 1e-3 to pi.
+    noise_std : float or array_like, optional
+        Expected measurement noise standard deviation, scalar or per output.
+
+    Attributes
+    ----------
+    gain : ndarray, shape (1 or m_u, 2)
+    delay : (int, int)
+    omega, weight : ndarray
+        The weight's samples.
+    noise_std : float, ndarray or None
+
+    Examples
+    --------
+    >>> unc = Uncertainty(gain=(0.7, 1.3), delay=(0, 2), weight=0.05)
+    >>> len(unc.grid(n_inputs=2, points=2))   # 2 x 2 gain corners and the nominal, times 3 delays
+    15
+    """
+
+    def __init__(self, gain=(1.0, 1.0), delay=0, weight=None, omega=None, noise_std=None):
+        self.gain = _gain_ranges(gain)
+        self.delay = _delay_range(delay)
+        self.omega = _frequencies(omega)
+        if weight is None:
+            samples = np.zeros_like(self.omega)
+        elif callable(weight):
+            samples = as_finite_array(weight(self.omega), "weight(omega)", (self.omega.size,))
+        elif np.ndim(weight) == 0:
+            samples = np.full_like(self.omega, as_float(weight, "weight"))
+        else:
+            samples = as_finite_array(weight, "weight", (self.omega.size,),
+                                      text=f"{self.omega.size} samples, one per frequency of omega")
+        if np.any(samples < 0):
+            raise PilcValueError(f"weight must be non-negative (a bound on |Delta_m|), got minimum {samples.min():.3g}")
+        self.weight = np.asarray(samples, dtype=float)
+        if noise_std is not None:
+            noise = as_finite_array(noise_std, "noise_std")
+            if noise.ndim > 1 or np.any(noise < 0):
+                raise PilcValueError(f"noise_std must be a non-negative number or one per output, got {noise_std!r}")
+            noise_std = float(noise) if noise.ndim == 0 else noise
+        self.noise_std = noise_std
+
+    # The set --------------------------------------------------------------
+    @property
+    def delays(self):
+        """Every delay of the set, in samples."""
+        return list(range(self.delay[0], self.delay[1] + 1))
+
+    def gain_ranges(self, n_inputs):
+        """``(low, high)`` per input, shape ``(n_inputs, 2)``."""
+        n_inputs = as_int(n_inputs, "n_inputs", 1)
+        if self.gain.shape[0] == 1:
+            return np.repeat(self.gain, n_inputs, axis=0)
+        if self.gain.shape[0] != n_inputs:
+            raise PilcValueError(f"the uncertainty has gain ranges for {self.gain.shape[0]} inputs, the model {n_inputs}")
+        return self.gain.copy()
+
+    def centre(self, n_inputs):
+        """The set's centre: ``(gain errors, delay)`` with the mid gains and the (rounded) mid delay."""
+        ranges = self.gain_ranges(n_inputs)
+        return tuple(float(v) for v in ranges.mean(axis=1) - 1.0), int(round(0.5 * sum(self.delay)))
+
+    def grid(self, n_inputs, points=3, include_nominal=True):
+        """Plants of the set on a grid: ``[(gain_errors, delay), ...]``.
+
+        Parameters
+        ----------
+        n_inputs : int
+        points : int
+            Gain values per input, evenly spaced from low to high (2: the
+            corners). Every delay of the range is included.
+        include_nominal : bool
+            Add the design model's own gains (``k = 1``, when inside the
+            range) if the grid lacks them.
+
+        Returns
+        -------
+        list of (tuple of float, int)
+            Gain errors ``k - 1`` per input (as :class:`pilc.PerturbedPlant`
+            takes them) and the delay.
+        """
+        points = as_int(points, "points", 1)
+        ranges = self.gain_ranges(n_inputs)
+        axes = [np.linspace(lo, hi, points) if hi > lo else np.array([lo]) for lo, hi in ranges]
+        gains = [tuple(float(v) - 1.0 for v in combo) for combo in itertools.product(*axes)]
+        nominal = tuple(float(np.clip(0.0, lo - 1.0, hi - 1.0)) for lo, hi in ranges)
+        if include_nominal and not any(np.allclose(g, nominal) for g in gains):
+            gains = [nominal] + gains
+        return [(g, d) for g in gains for d in self.delays]
+
+    def contains(self, gain_error, delay, n_inputs):
+        """Whether the structured plant ``(gain_error, delay)`` lies in the set."""
+        ranges = self.gain_ranges(n_inputs)
+        k = 1.0 + np.broadcast_to(np.asarray(gain_error, dtype=float), (ranges.shape[0],))
+        return bool(np.all(k >= ranges[:, 0] - 1e-12) and np.all(k <= ranges[:, 1] + 1e-12)
+                    and self.delay[0] <= delay <= self.delay[1])
+
+    @staticmethod
+    def plant(model, gain_error, delay):
+        """``G diag(1 + gain_error) z^-delay`` as a :class:`~pilc.DiscreteModel` (delay as states)."""
+        return PerturbedPlant(model, gain_error=gain_error, delay=delay).as_linear()
+
+    def weight_at(self, omega):
+        """``W`` at ``omega`` (rad/sample), linear between the stored samples."""
+        return np.interp(np.asarray(omega, dtype=float), self.omega, self.weight)
+
+    # Construction from models ---------------------------------------------
+    @classmethod
+    def from_models(cls, model, reference_model, omega=None, factor=1.0, floor=0.0, monotone=False, **options):
+        """The set whose unstructured bound covers ``reference_model`` relative to ``model``.
+
+        ``W(w) = max(floor, factor * sigma_max(Delta(e^{jw})))`` with
+        ``Delta = (G_ref - G) G^+`` (:func:`relative_error`), so that
+        ``G_ref = (I + Delta) G`` exactly at the sampled frequencies. Use it
+        when a higher-fidelity model is known (a reduced model and the full
+        one it came from); ``factor`` > 1 leaves room between the samples.
+
+        Parameters
+        ----------
+        model : DiscreteModel or model
+            The design model ``G``.
+        reference_model : DiscreteModel or model
+            The model the set must contain.
+        omega : array_like, optional
+        factor : float
+            Safety factor on the measured error.
+        floor : float
+            Smallest bound.
+        monotone : bool
+            Make the bound non-decreasing in frequency (its running maximum).
+        **options
+            ``gain``, ``delay``, ``noise_std`` of the constructor.
+        """
+        factor, floor = as_float(factor, "factor"), as_float(floor, "floor")
+        if factor <= 0 or floor < 0:
+            raise PilcValueError(f"factor must be positive and floor non-negative, got {factor}, {floor}")
+        omega = _frequencies(omega)
+        error = relative_error(model, reference_model, omega)
+        if monotone:
+            error = np.maximum.accumulate(error)
+        return cls(weight=np.maximum(factor * error, floor), omega=omega, **options)
+
+    # Data -----------------------------------------------------------------
+    def to_dict(self):
+        """The set as JSON types (``from_dict`` reads it back)."""
+        noise = self.noise_std
+        return {
+            "gain": self.gain.tolist(),
+            "delay": list(self.delay),
+            "omega": self.omega.tolist(),
+            "weight": self.weight.tolist(),
+            "noise_std": noise.tolist() if isinstance(noise, np.ndarray) else noise,
+        }
+
+    @classmethod
+    def from_dict(cls, data):
+        """The set stored by :meth:`to_dict`."""
+        if not isinstance(data, dict):
+            raise PilcTypeError(f"an Uncertainty dict is needed, got {type(data).__name__}")
+        unknown = set(data) - {"gain", "delay", "omega", "weight", "noise_std"}
+        if unknown:
+            raise PilcValueError(f"unknown Uncertainty key(s) {sorted(unknown)}")
+        return cls(gain=data.get("gain", (1.0, 1.0)), delay=tuple(data.get("delay", (0, 0))),
+                   weight=data.get("weight"), omega=data.get("omega"), noise_std=data.get("noise_std"))
+
+    def describe(self):
+        """A short description (stored with results): the ranges and the weight's extremes."""
+        return {"gain": self.gain.tolist(), "delay": list(self.delay),
+                "weight_min": float(self.weight.min()), "weight_max": float(self.weight.max()),
+                "noise_std": self.to_dict()["noise_std"]}
+
+    def __repr__(self):
+        return (f"Uncertainty(gain={self.gain.tolist()}, delay={self.delay}, "
+                f"weight in [{self.weight.min():.3g}, {self.weight.max():.3g}], noise_std={self.to_dict()['noise_std']})")
+
+
+def relative_error(model, reference_model, omega):
+    """``sigma_max((G_ref - G) G^+)`` at each frequency: the output multiplicative error of ``model``.
+
+    Parameters
+    ----------
+    model, reference_model : model
+        Same numbers of inputs and outputs.
+    omega : array_like
+        Frequencies in rad/sample.
+
+    Returns
+    -------
+    ndarray, shape (len(omega),)
+    """
+    model = as_discrete_model(model, name="model")
+    reference_model = as_discrete_model(reference_model, name="reference_model")
+    if (model.n_inputs, model.n_outputs) != (reference_model.n_inputs, reference_model.n_outputs):
+        raise PilcValueError(
+            f"model has {model.n_inputs} input(s) / {model.n_outputs} output(s), reference_model "
+            f"{reference_model.n_inputs} / {reference_model.n_outputs}"
+        )
+    G = frequency_response(model, omega)
+    G_ref = frequency_response(reference_model, omega)
+    return np.array([np.linalg.norm((G_ref[i] - G[i]) @ np.linalg.pinv(G[i]), 2) for i in range(len(G))])

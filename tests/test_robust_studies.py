@@ -1,0 +1,191 @@
+"""The robust law on pilc's studies: stored designs keep what they claim, identification, scenarios, targets.
+
+The stored designs are not regenerated here (differential evolution takes
+minutes: ``python -m pilc.robust.regenerate``); what each claims is checked
+on the stored parameters instead.
+"""
+
+import control
+import numpy as np
+import pytest
+
+import pilc
+from pilc.disturbances import non_repeating, random_steps
+from pilc.robust import IdentificationTrial, analyse, identify
+from pilc.robust.analysis import learning_conditions, residual_plants
+from pilc.robust.design import CONSTRAINT_TOLERANCE, achieved
+from pilc.robust.learning import lifted_low_pass
+from pilc.studies import chemical, robot
+from pilc.studies.chemical import robust as chemical_robust
+from pilc.studies.robot import robust as robot_robust
+
+FLOOR = 442 * 1e-6  # robot: T m_y sigma^2
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return robot.build(gain_error=(0.0, 0.0), delay=0)
+
+
+def _claims_hold(design, model, reference):
+    """Every constraint the design states it met holds on the set it states, and every one it states it missed fails.
+
+    Vertices (radius, small gain), noise amplification and contraction; the search's penalties allow
+    CONSTRAINT_TOLERANCE; the worst cases recorded in the design's log are recomputed too.
+    """
+    unc, limits = design.uncertainty, design.constraints
+    vertices = unc.grid(model.n_inputs, 2)
+    n_samples, m_y = reference.shape
+    reached = achieved(design.first, design.learning, model, unc, reference)
+    bounds = {"radius": limits["radius_max"], "small_gain": limits["small_gain_max"], "h2": limits["noise_excess"] / 3}
+    met = limits["met"]
+    for role in ("first", "learning"):
+        for key, value in design.log["achieved"][role].items():
+            assert value == pytest.approx(reached[role][key], rel=1e-9), (role, key)
+            assert (reached[role][key] <= bounds[key] + CONSTRAINT_TOLERANCE) == met[f"{role}.{key}"], (role, key)
+    controller = design.learning.build(model).controller
+    refined = learning_conditions("refined", controller, model, unc, n_samples, design.rho,
+                                  lifted_low_pass(design.cutoff, n_samples, m_y), design.cutoff,
+                                  unc.grid(model.n_inputs, 3), residual_plants(design.residual_gain), spectral=False)
+    fallback = learning_conditions("fallback", controller, model, unc, n_samples, design.rho,
+                                   lifted_low_pass(design.cutoff_fallback, n_samples, m_y), design.cutoff_fallback,
+                                   [unc.centre(model.n_inputs)], lambda h: vertices, beta=design.beta_fallback,
+                                   spectral=False)
+    # A learning that missed contraction_max kept the lowest cutoff: every cutoff tried missed it, that one too.
+    for kind, conditions, tried in (("refined", refined, "cutoffs_tried"), ("fallback", fallback, "fallback_cutoffs_tried")):
+        for condition in conditions:
+            assert (condition.value <= limits["contraction_max"]) == met[f"{kind}.contraction"], str(condition)
+            if not met[f"{kind}.contraction"]:
+                assert all(value > limits["contraction_max"] for value in design.log[tried].values())
+    return met
+
+
+def test_the_stored_robot_design_keeps_its_claims(arm):
+    design = robot_robust.stored_design()
+    assert design.uncertainty.delay == robot_robust.DELAY_RANGE
+    np.testing.assert_array_equal(design.uncertainty.gain, [robot_robust.GAIN_RANGE])
+    # The set it was designed for is the one the study defines (from the reduction error).
+    np.testing.assert_allclose(design.uncertainty.weight, robot_robust.uncertainty(arm).weight, rtol=1e-9)
+    assert all(_claims_hold(design, arm.model, arm.reference).values())  # the robot's design meets every bound
+
+
+def test_the_stored_chemical_design_keeps_its_claims():
+    study = chemical.build(0)
+    design = chemical_robust.stored_design()
+    np.testing.assert_allclose(design.uncertainty.weight, chemical_robust.uncertainty().weight, rtol=1e-12)
+    _claims_hold(design, study.model, study.reference)
+    # The study's plant lies in the set: its gain ratio and time constant.
+    ratio = float(study.plant.dc_gain()[0, 0] / study.model.dc_gain()[0, 0])
+    low, high = chemical_robust.GAIN_RANGE
+    assert low <= ratio <= high
+    # The plant divided by its gain factor is (1 + Delta) G_m with |Delta| within the weight.
+    exact = pilc.robust.relative_error(study.model, pilc.zoh(control.tf([1.2], np.polymul([5.0, 1.0], [3.0, 1.0])), 0.25),
+                                       design.uncertainty.omega)
+    assert np.all(exact <= design.uncertainty.weight)
+
+
+def test_the_robust_law_meets_the_targets_on_the_hardest_robot_cell(arm):
+    """30% gain error and 2 samples of delay: E_1 <= 1.0; with noise E_10 <= 1.3 x the floor; without, <= 4.4e-4."""
+    law = robot_robust.robust_law(arm)
+    noisy = robot.build(gain_error=(0.3, -0.3), delay=2, noise_std=1e-3)
+    result = pilc.simulate_trials(noisy.plant, law, noisy.reference, 10, noise_std=1e-3, seed=0)
+    assert result.E[0] <= 1.0 and result.E[-1] <= 1.3 * FLOOR, (result.E[0], result.E[-1] / FLOOR)
+    quiet = pilc.simulate_trials(noisy.plant, law, noisy.reference, 10)
+    assert quiet.E[-1] <= 4.4e-4, quiet.E[-1]
+    assert law.log[-1]["hypothesis"][1] == 2 and not law.log[-1]["fallback"]
+
+
+def test_the_robust_law_is_in_the_robot_and_chemical_comparisons(arm):
+    assert "robust" in robot.paper_laws(arm) and "robust" in chemical.COMPARISON_LABELS
+    assert isinstance(chemical.comparison_laws(0)["robust"], pilc.RobustPredictiveILC)
+
+
+def test_experiment_files_can_name_a_stored_robust_design(arm):
+    experiment = pilc.Experiment("x", arm.model, arm.plant, arm.reference, {"r": pilc.LawSpec("robust", {"design": "robot"})})
+    law = experiment.build("r", 0)
+    assert isinstance(law, pilc.RobustPredictiveILC) and law.cutoff == robot_robust.stored_design().cutoff
+    with pytest.raises(pilc.PilcTypeError, match=r"^robust: design must be a file name"):
+        pilc.experiment.build_law("robust", experiment, design=3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Identification
+# ---------------------------------------------------------------------------------------------
+def test_the_identification_trial_applies_its_stated_input():
+    """u = r + k_i sum_{q<p} (r - y) + x with |x| = amplitude, read back from the recorded trial."""
+    model = pilc.zoh(control.tf([1.0], [1.0, 1.0]), 0.1)
+    r = np.linspace(0.0, 1.0, 80)[:, None]
+    trial = IdentificationTrial(1, 80, amplitude=0.2, hold=4, integral_gain=0.05, seed=3)
+    result = pilc.simulate_trials(model, trial, r, 1)
+    u, y = result.inputs[0], result.outputs[0]
+    integral = np.vstack([np.zeros((1, 1)), np.cumsum(r - y, axis=0)[:-1]])
+    np.testing.assert_allclose(u, r + 0.05 * integral + trial.excitation, atol=1e-12)
+    np.testing.assert_allclose(np.abs(trial.excitation), 0.2)
+    assert np.all(trial.excitation[:4] == trial.excitation[0])
+
+
+def test_identify_recovers_an_exact_low_order_system():
+    """Noise-free data from a 3-state SISO system: held-out error ~0 and the same frequency response."""
+    true = pilc.zoh(control.tf([1.0, 0.5], [1.0, 1.6, 1.4, 0.4]), 0.2)
+    u = np.random.default_rng(0).choice([-1.0, 1.0], size=(200, 1))
+    y = pilc.models.forced_response(true, u)
+    result = identify(u, y, 0.2, n_lags=80, orders=(2, 3, 4), fit_fraction=0.7, gain=(0.9, 1.1), delay=0,
+                      noise_std=1e-6)
+    assert result.order == 3 and result.held_out_error[3] < 1e-4 < result.held_out_error[2]
+    omega = np.linspace(0.01, np.pi, 50)
+    G, G_hat = (pilc.models.frequency_response(m, omega) for m in (true, result.model))
+    assert np.max(np.abs(G_hat - G) / np.abs(G)) < 1e-3
+    assert result.uncertainty.delay == (0, 0) and np.all(result.uncertainty.weight >= 0.01)
+
+
+def test_the_stored_identified_model_is_what_the_identification_gives():
+    model, design = robot_robust.stored_identified()
+    again = robot_robust.identified()
+    omega = np.linspace(0.01, np.pi, 40)
+    G, G_again = (pilc.models.frequency_response(m, omega) for m in (model, again.model))
+    assert np.max(np.abs(G - G_again)) < 1e-6 * np.max(np.abs(G))
+    np.testing.assert_allclose(design.uncertainty.weight, again.uncertainty.weight, rtol=1e-6)
+
+
+def test_the_identified_design_is_robust_on_the_true_plant_corners():
+    """Designed on the identified model only, on the harshest true plants: E_1 <= 1 (no divergence) and the issue's
+    target E_5 <= 2 x that of the design on the true reduced model (same plant, same noise seed)."""
+    model, design = robot_robust.stored_identified()
+    study = robot.build()
+    law = design.law(model, study.reference)
+    for gain, delay in ((0.3, 2), (-0.3, 0)):
+        plant = pilc.PerturbedPlant(study.realisation.full, gain_error=(gain, -gain), delay=delay)
+        result = pilc.simulate_trials(plant, law, study.reference, 5, noise_std=1e-3, seed=0)
+        reference = pilc.simulate_trials(plant, robot_robust.robust_law(study), study.reference, 5, noise_std=1e-3,
+                                         seed=0)
+        assert result.E[0] <= 1.0 and result.E[4] <= 2.0 * reference.E[4], (gain, delay, result.E, reference.E)
+
+
+# ---------------------------------------------------------------------------------------------
+# Non-repeating disturbances
+# ---------------------------------------------------------------------------------------------
+def test_random_steps_are_filtered_steps_of_random_size_and_time():
+    steps = random_steps(3, 50, 2, std=[0.1, 0.0], time_constant=4.0, seed=5)
+    rng = np.random.default_rng(5)
+    pole = np.exp(-1 / 4.0)
+    for k in range(3):
+        for j, std in enumerate((0.1, 0.0)):
+            start, size = rng.integers(0, 50), rng.normal(0.0, std)
+            expected = np.zeros(50)
+            expected[start:] = size * (1 - pole ** np.arange(1, 50 - start + 1))
+            np.testing.assert_allclose(steps[k, :, j], expected, atol=1e-14)
+    assert not np.allclose(steps[0], steps[1])
+
+
+def test_non_repeating_adds_the_repeating_part_to_every_trial():
+    repeating = np.sin(np.arange(30))[:, None]
+    d = non_repeating(repeating, 4, 0.05, 2.0, seed=1)
+    np.testing.assert_allclose(d - repeating[None], random_steps(4, 30, 1, 0.05, 2.0, seed=1))
+
+
+def test_both_scenarios_are_experiments_with_a_new_disturbance_per_trial(arm):
+    robot_experiment = robot_robust.scenario_experiment(arm, {"r": lambda ex: robot_robust.robust_law(arm)}, 3, (0,))
+    chemical_experiment = chemical_robust.scenario_experiment({"r": lambda ex: None}, 3, (0,))
+    for experiment, shape in ((robot_experiment, (3, 221, 2)), (chemical_experiment, (3, 400, 1))):
+        d, _ = experiment.disturbances(0)
+        assert d.shape == shape and not np.allclose(d[0], d[1])
