@@ -159,6 +159,23 @@ def test_engine_equals_the_step_loop_for_the_robust_law():
     assert runs[0].metadata["engine"] == "compiled" or not pilc.kernels.FAST
 
 
+def test_state_round_trip_gives_identical_later_trials():
+    """A law restored from state() after 3 trials continues exactly as the original (the replayed learning)."""
+    plant = _plant(((0.25,), 1))
+    original = _law()
+    pilc.simulate_trials(plant, original, REFERENCE, 3, noise_std=1e-3, seed=2)
+    state = original.state()
+    assert state["learned"]["_seen_inputs"].shape == (3, T, 1)
+    restored = _law()
+    restored.load_state(state)
+    assert restored.trials_completed == 3 and restored.log == original.log
+    after = [pilc.simulate_trials(plant, law, REFERENCE, 2, noise_std=1e-3, seed=5, reset=False)
+             for law in (original, restored)]
+    np.testing.assert_array_equal(after[0].inputs, after[1].inputs)
+    with pytest.raises(pilc.PilcValueError, match="state holds 2 trial"):
+        _law().load_state({**state, "learned": {k: v[:2] for k, v in state["learned"].items()}})
+
+
 def test_seeds_in_one_batch_equal_single_runs():
     plant = _plant(((-0.2,), 1))
     law = _law()

@@ -19,6 +19,8 @@ from .design import (
 )
 from .errors import (
     DivergenceError,
+    InfeasibleError,
+    PilcFileError,
     NotStabilisableError,
     PilcError,
     PilcTypeError,
@@ -26,6 +28,7 @@ from .errors import (
     PilcValueError,
     PilcWarning,
     PoleRadiusWarning,
+    LiftedMemoryWarning,
 )
 from .laws import (
     DTypeILC,
@@ -43,6 +46,7 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
+from .constraints import ClippedILC, InputConstraints, LimitedActuator
 from .experiment import Experiment, LawSpec, run_experiment
 from .experiment_file import load_experiment
 from .io import load
@@ -50,7 +54,8 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
-from . import analysis, robust, studies  # noqa: E402  (after the names they use)
+from .physical_limit import PhysicalLimit, physical_limit
+from . import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
 from .robust import RobustPredictiveILC, Uncertainty  # noqa: E402
 
 __version__ = "0.2.0"
@@ -65,6 +70,8 @@ __all__ = [
     "augment",
     "lqr_equivalent_gain",
     "DivergenceError",
+    "InfeasibleError",
+    "PilcFileError",
     "NotStabilisableError",
     "PilcError",
     "PilcTypeError",
@@ -72,6 +79,7 @@ __all__ = [
     "PilcValueError",
     "PilcWarning",
     "PoleRadiusWarning",
+    "LiftedMemoryWarning",
     "ILCLaw",
     "LinearILCLaw",
     "LTIController",
@@ -98,9 +106,15 @@ __all__ = [
     "LinearPlant",
     "PerturbedPlant",
     "Plant",
+    "InputConstraints",
+    "LimitedActuator",
+    "ClippedILC",
+    "physical_limit",
+    "PhysicalLimit",
     "simulate_trials",
     "simulate_seeds",
     "analysis",
+    "machine",
     "studies",
     "robust",
     "RobustPredictiveILC",

@@ -19,13 +19,15 @@ Format version 1: variables ``reference (time, output)``, ``outputs``,
 """
 
 import json
+import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from .errors import PilcTypeError, PilcValueError
+from .errors import PilcError, PilcFileError, PilcTypeError, PilcValueError
 
-__all__ = ["save", "load", "to_xarray", "from_xarray", "FORMAT_VERSION"]
+__all__ = ["save", "load", "load_extra", "to_xarray", "from_xarray", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
@@ -61,6 +63,8 @@ def _result(arrays, attributes):
 
 
 def _suffix(path):
+    if not isinstance(path, (str, os.PathLike)):
+        raise PilcTypeError(f"path must be a str or os.PathLike ending in .npz or .nc, got {path!r}")
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".npz", ".nc"):
@@ -68,24 +72,69 @@ def _suffix(path):
     return path, suffix
 
 
-def save(result, path):
+def save(result, path, extra=None):
     """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``).
 
     Parameters
     ----------
     result : TrialResult
     path : str or pathlib.Path
+    extra : dict, optional
+        More arrays to store beside the result, ``name -> (dimension names,
+        array)`` (the names of the netCDF dimensions; ``.npz`` keeps the
+        array under ``name``). :func:`load` ignores them; :func:`load_extra`
+        reads them.
     """
     from .results import TrialResult
 
     if not isinstance(result, TrialResult):
         raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
     path, suffix = _suffix(path)
+    folder = path.parent
+    if not folder.is_dir():
+        raise PilcFileError(f"path {str(path)!r} cannot be written: the folder {str(folder)!r} does not exist or is "
+                            "not a folder")
+    extra = {} if extra is None else dict(extra)
+    taken = set(_ARRAYS) | {"E", "E_true", "attributes"}
+    if taken & set(extra):
+        raise PilcValueError(f"extra array names must not be any of {sorted(taken)}, got {sorted(taken & set(extra))}")
+    try:
+        if suffix == ".npz":
+            np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
+                     attributes=np.array(json.dumps(_attributes(result))),
+                     **{name: np.asarray(array) for name, (_, array) in extra.items()})
+        else:
+            dataset = to_xarray(result)
+            for name, (dims, array) in extra.items():
+                dataset[name] = (tuple(dims), np.asarray(array))
+            dataset.to_netcdf(path, engine="h5netcdf")
+    except OSError as exc:
+        raise PilcFileError(f"path {str(path)!r} cannot be written: {exc.strerror or exc}") from exc
+
+
+def load_extra(path, names):
+    """The arrays ``names`` that :func:`save` stored beside a result (``extra``), as ``{name: ndarray}``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    names : iterable of str
+    """
+    path, suffix = _suffix(path)
+    if not path.is_file():
+        raise PilcFileError(f"no such file: {str(path)!r}")
+    names = list(names)
     if suffix == ".npz":
-        np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
-                 attributes=np.array(json.dumps(_attributes(result))))
+        with np.load(path, allow_pickle=False) as archive:
+            missing = [name for name in names if name not in archive.files]
+            arrays = {name: archive[name] for name in names if name in archive.files}
     else:
-        to_xarray(result).to_netcdf(path, engine="h5netcdf")
+        with _xarray().open_dataset(path, engine="h5netcdf") as dataset:
+            missing = [name for name in names if name not in dataset.variables]
+            arrays = {name: np.asarray(dataset[name].values) for name in names if name in dataset.variables}
+    if missing:
+        raise PilcValueError(f"{str(path)!r} has no array(s) {missing}")
+    return arrays
 
 
 def load(path):
@@ -100,16 +149,32 @@ def load(path):
     TrialResult
     """
     path, suffix = _suffix(path)
-    if not path.exists():
-        raise PilcValueError(f"no such file: {str(path)!r}")
+    if not path.is_file():
+        raise PilcFileError(f"no such file: {str(path)!r}" + (" (it is a folder)" if path.is_dir() else ""))
+    not_ours = f"{str(path)!r} is not a result written by pilc"
     if suffix == ".npz":
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in _ARRAYS}
-            attributes = json.loads(str(archive["attributes"]))
-        return _result(arrays, attributes)
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                arrays = {name: archive[name] for name in _ARRAYS}
+                attributes = json.loads(str(archive["attributes"]))
+        except OSError as exc:
+            raise PilcFileError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        except (ValueError, KeyError, zipfile.BadZipFile) as exc:
+            raise PilcValueError(f"{not_ours}: {exc}") from exc
+        try:
+            return _result(arrays, attributes)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            if isinstance(exc, PilcError):
+                raise
+            raise PilcValueError(f"{not_ours}: its attributes are incomplete or malformed ({exc})") from exc
     xarray = _xarray()
-    with xarray.open_dataset(path, engine="h5netcdf") as dataset:
-        return from_xarray(dataset.load())
+    try:
+        with xarray.open_dataset(path, engine="h5netcdf") as dataset:
+            return from_xarray(dataset.load())
+    except (OSError, ValueError, KeyError) as exc:
+        if isinstance(exc, PilcError):
+            raise
+        raise PilcValueError(f"{not_ours} (netCDF): {exc}") from exc
 
 
 def _xarray():

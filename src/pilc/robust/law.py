@@ -43,7 +43,7 @@ import numpy as np
 from .._validation import as_choice, as_float, as_signal
 from ..errors import PilcTypeError, PilcValueError
 from ..laws.base import LinearILCLaw
-from ..laws.description import TrialPlan
+from ..laws.description import TrialPlan, TrialRecord
 from ..laws.predictive import PredictiveILC
 from .learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
 from .loops import closed_loop
@@ -209,6 +209,10 @@ class RobustPredictiveILC(LinearILCLaw):
 
     _described = ("first_feedback", "feedback", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho",
                   "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain")
+    _learned = ("_seen_inputs", "_seen_outputs")
+    """What :meth:`state` saves: the applied inputs and measured outputs of every trial so far,
+    ``(trial, [seed,] time, channel)``. The learning (estimate, hypothesis, ``v``, gain) is a deterministic
+    function of them, so :meth:`load_state` replays it."""
 
     def __init__(self, first_feedback, feedback, reference, uncertainty, cutoff=0.35, cutoff_fallback=0.3,
                  beta_fallback=0.5, rho=1e-2, rho0=1e-8, refine=True, residual_gain=0.05,
@@ -323,6 +327,27 @@ class RobustPredictiveILC(LinearILCLaw):
     def _reset(self):
         self._learners = []
         self._feedforward = self.first_feedforward
+        self._seen_inputs = self._seen_outputs = None
+
+    def load_state(self, state):
+        """Continue from a :meth:`~pilc.laws.base.ILCLaw.state` of a law with the same parameters.
+
+        The saved trials are learnt from again, in order, which rebuilds the
+        estimate, the learning model, ``v`` and the learning gain exactly.
+        """
+        super().load_state(state)
+        inputs, outputs, n_trials = self._seen_inputs, self._seen_outputs, self.trials_completed
+        stored = 0 if inputs is None else inputs.shape[0]
+        if (inputs is None) != (outputs is None) or stored != n_trials or (
+                n_trials and inputs.shape[:-1] != outputs.shape[:-1]):
+            self.reset()
+            raise PilcValueError(f"state holds {stored} trial(s) of inputs and outputs for trials_completed={n_trials}; "
+                                 "it must come from RobustPredictiveILC.state()")
+        self._reset()
+        for k in range(n_trials):
+            self.trials_completed = k
+            self._learn(TrialRecord(outputs[k], self.reference, inputs[k], np.zeros(outputs[k].shape[:-1] + (0,))))
+        self.trials_completed = n_trials
 
     @property
     def log(self):
@@ -357,3 +382,9 @@ class RobustPredictiveILC(LinearILCLaw):
             raise PilcValueError(f"the law learnt {len(self._learners)} run(s) at once, this record has {outputs.shape[0]}")
         learned = np.stack([learner.learn(inputs[s], outputs[s], first) for s, learner in enumerate(self._learners)])
         self._feedforward = learned if batched else learned[0]
+        seen = np.asarray(record.inputs, dtype=float)[None], np.asarray(record.outputs, dtype=float)[None]
+        if first:
+            self._seen_inputs, self._seen_outputs = seen
+        else:
+            self._seen_inputs = np.concatenate([self._seen_inputs, seen[0]])
+            self._seen_outputs = np.concatenate([self._seen_outputs, seen[1]])
