@@ -39,7 +39,7 @@ Where no candidate cutoff meets ``contraction_max`` the lowest is kept; that,
 and any bound the penalised search left exceeded, the design records as
 not met (``constraints["met"]``).
 
-A design takes minutes (the robot: about 8 min on one core), so pilc stores
+A design takes long (the robot: more than 25 CPU-minutes), so pilc stores
 the designs of its studies as JSON (:meth:`RobustDesign.save`, package data)
 with the command that regenerates them (``python -m pilc.robust.regenerate``).
 
