@@ -39,10 +39,13 @@ def _claims_hold(design, model, reference):
     reached = achieved(design.first, design.learning, model, unc, reference)
     bounds = {"radius": limits["radius_max"], "small_gain": limits["small_gain_max"], "h2": limits["noise_excess"] / 3}
     met = limits["met"]
+    noisy = unc.noise_std is not None and bool(np.any(np.asarray(unc.noise_std) > 0))
+    assert ("learning.h2" in met) == noisy  # no noise-amplification bound for a set without noise
     for role in ("first", "learning"):
         for key, value in design.log["achieved"][role].items():
             assert value == pytest.approx(reached[role][key], rel=1e-9), (role, key)
-            assert (reached[role][key] <= bounds[key] + CONSTRAINT_TOLERANCE) == met[f"{role}.{key}"], (role, key)
+            if f"{role}.{key}" in met:
+                assert (reached[role][key] <= bounds[key] + CONSTRAINT_TOLERANCE) == met[f"{role}.{key}"], (role, key)
     controller = design.learning.build(model).controller
     refined = learning_conditions("refined", controller, model, unc, n_samples, design.rho,
                                   lifted_low_pass(design.cutoff, n_samples, m_y), design.cutoff,

@@ -15,7 +15,8 @@ the observer weights ``obs_input`` and ``obs_state``, the rate weight
 2. ``K_2`` (learning trials) minimises the worst-case error energy after a
    unit step disturbance on each input (the non-repeating disturbance the
    feedback is for), with its noise amplification
-   ``||T_n||_F^2 / (T m_y)`` at most a third of ``noise_excess``;
+   ``||T_n||_F^2 / (T m_y)`` at most a third of ``noise_excess`` (when
+   the set expects noise: the bound protects the noise floor);
 
    both subject to, on every vertex, closed-loop spectral radius
    ``<= radius_max`` (exact eigenvalues) and small gain
@@ -202,7 +203,8 @@ def _optimise(model, uncertainty, reference, role, base, constraints, search, lo
     need = (objective, "h2", "sg")
     omega = uncertainty.omega[:: max(1, len(uncertainty.omega) // 60)]
     noise_energy = _noise_energy(uncertainty, reference.shape[0], model.n_outputs)
-    h2_max = constraints["noise_excess"] / 3.0 if role == "learning" else None
+    # The noise-amplification bound protects the noise floor; a set that expects no noise has none to protect.
+    h2_max = constraints["noise_excess"] / 3.0 if role == "learning" and noise_energy > 0 else None
 
     def cost(x):
         try:
@@ -377,16 +379,17 @@ def achieved(first, learning, model, uncertainty, reference):
     return out
 
 
-def constraints_met(reached, constraints, refined_met, fallback_met):
+def constraints_met(reached, constraints, refined_met, fallback_met, noise=True):
     """Which of a design's constraints it met: ``{"first.radius": bool, ..., "fallback.contraction": bool}``.
 
     ``reached`` is :func:`achieved`'s result; a bound counts as met within
-    :data:`CONSTRAINT_TOLERANCE`.
+    :data:`CONSTRAINT_TOLERANCE`. Without expected noise (``noise=False``)
+    there is no noise-amplification bound (``"learning.h2"``).
     """
     bounds = {"radius": constraints["radius_max"], "small_gain": constraints["small_gain_max"],
               "h2": constraints["noise_excess"] / 3.0}
     met = {f"{role}.{key}": bool(value <= bounds[key] + CONSTRAINT_TOLERANCE)
-           for role, values in reached.items() for key, value in values.items()}
+           for role, values in reached.items() for key, value in values.items() if noise or key != "h2"}
     met.update({"refined.contraction": bool(refined_met), "fallback.contraction": bool(fallback_met)})
     return met
 
@@ -501,7 +504,8 @@ def design_robust(model, reference, uncertainty, *, base=DEFAULT_BASE, radius_ma
                achieved=achieved(first, learning, model, uncertainty, reference))
     # A design claims only what it met: the penalties may leave a bound exceeded, and where no candidate
     # cutoff reaches contraction_max the lowest is kept; pilc.robust.analyse then reports the failure.
-    constraints["met"] = constraints_met(log["achieved"], constraints, cutoff is not None, cutoff_fallback is not None)
+    constraints["met"] = constraints_met(log["achieved"], constraints, cutoff is not None, cutoff_fallback is not None,
+                                         noise=_noise_energy(uncertainty, n_samples, m_y) > 0)
     missed = sorted(name for name, met in constraints["met"].items() if not met)
     if missed:
         log["warning"] = f"not met: {', '.join(missed)}" + (
