@@ -106,7 +106,7 @@ def _robot_variants(noise):
 
 
 def _chemical_variants():
-    study = chemical.build(0)
+    study = chemical.build(0, "input")
     out = {}
     for name, c in (("|u| <= 1.3", pilc.InputConstraints.symmetric(1.3)),
                     ("|du| <= 0.2", pilc.InputConstraints(rate=0.2))):
@@ -141,7 +141,7 @@ def recovery():
         out[f"robot |u| <= 0.7, noise {noise:g}"] = {
             w: float(pilc.simulate_trials(study.plant, design.with_constraints(c, recovery_weight=w), study.reference,
                                           1, noise_std=noise, seed=0).E[0]) for w in weights}
-    study = chemical.build(0)
+    study = chemical.build(0, "input")
     for name, c in (("|u| <= 1.3", pilc.InputConstraints.symmetric(1.3)), ("|du| <= 0.2", pilc.InputConstraints(rate=0.2))):
         design = chemical.design(study, 2)
         out[f"chemical {name}"] = {

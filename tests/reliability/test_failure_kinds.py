@@ -101,8 +101,13 @@ def test_misleading_messages_now_name_the_cause(build, error, pattern):
     _raises(build, error, pattern)
 
 
+# The unscaled reference of the 'input' reading: the thresholds below were set for it
+# (the default reading scales the reference by 3.034, so E by 9.2).
+_READING = "input"
+
+
 def _chemical_with_output_scale(scale, **weights):
-    study = chemical.build()
+    study = chemical.build(disturbance=_READING)
     model = study.model
     scaled = pilc.DiscreteModel(model.A, model.B, model.C * scale, model.dt)
     law = PredictiveILC(scaled, InternalModel(integrators=2), **{**chemical.DESIGN_PARAMETERS, **weights})
@@ -112,7 +117,7 @@ def _chemical_with_output_scale(scale, **weights):
 @pytest.mark.parametrize("scale", [1e-5, 1e5])
 def test_badly_scaled_but_valid_models_design_with_normalised_weights(scale):
     """Kind 2: C scaled by 1e+-5 is no longer "not stabilisable"; with normalised weights E scales exactly."""
-    weights = dict(weights="normalised", reference=chemical.reference())
+    weights = dict(weights="normalised", reference=chemical.reference(disturbance=_READING))
     E_unscaled = _chemical_with_output_scale(1.0, **weights)
     np.testing.assert_allclose(_chemical_with_output_scale(scale, **weights), E_unscaled, rtol=1e-3)
 
@@ -130,7 +135,7 @@ def test_badly_scaled_model_with_absolute_weights_still_designs():
 def test_models_beyond_float64_range_say_so(scale, pattern):
     """Kind 2: C x 1e+-200 cannot be designed in float64; the error says to change the units, not 'not stabilisable'."""
     with pytest.raises(PilcValueError, match=pattern):
-        _chemical_with_output_scale(scale, weights="normalised", reference=chemical.reference())
+        _chemical_with_output_scale(scale, weights="normalised", reference=chemical.reference(disturbance=_READING))
 
 
 @pytest.mark.parametrize("R", [1e-13, 1e-13 * np.eye(1)])
