@@ -63,7 +63,9 @@ def test_engine_equals_the_step_loop_on_the_chemical_study(chem):
         for label, integrators in chemical.DESIGNS
         for reading in ("stored", "projected")
     }
-    makers.update({label: (lambda label=label: chemical.comparison_laws(0)[label]) for label in chemical.comparison_laws(0)})
+    # Built on chem (the robust law is built for a reference: the input reading's, which chem runs).
+    makers.update({label: (lambda label=label: chemical.comparison_laws_for(chem)[label])
+                   for label in chemical.COMPARISON_LABELS})
     for label, make in makers.items():
         compiled, steps = _both(chem.plant, make, chem.reference, 3, input_disturbance=chem.disturbance)
         _assert_same(compiled, steps, label=label)
@@ -252,7 +254,7 @@ def test_the_plant_runs_in_modal_form_and_the_controller_is_sparse(arm):
 
 def test_simulate_seeds_batched_equals_single_runs_for_every_law(chem):
     laws = {f"predictive_{r}": chemical.design(chem, 2, previous_trial=r) for r in ("stored", "projected")}
-    laws.update(chemical.comparison_laws(0))
+    laws.update(chemical.comparison_laws_for(chem))
     seeds = [0, 1, 2]
     for label, law in laws.items():
         batch = pilc.simulate_seeds(chem.plant, law, chem.reference, 3, seeds=seeds, processes=1, noise_std=1e-3,
