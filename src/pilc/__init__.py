@@ -54,6 +54,7 @@ from .models import DiscreteModel, as_discrete_model, zoh
 from .results import TrialResult
 from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
+from .sweeps import open_sweep, sweep
 from .physical_limit import PhysicalLimit, physical_limit
 from . import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
 from .robust import RobustPredictiveILC, Uncertainty  # noqa: E402
@@ -113,6 +114,8 @@ __all__ = [
     "PhysicalLimit",
     "simulate_trials",
     "simulate_seeds",
+    "sweep",
+    "open_sweep",
     "analysis",
     "machine",
     "studies",
