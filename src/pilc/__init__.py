@@ -56,7 +56,8 @@ from .plants import LinearPlant, PerturbedPlant, Plant
 from .simulate import simulate_seeds, simulate_trials
 from .sweeps import open_sweep, sweep
 from .physical_limit import PhysicalLimit, physical_limit
-from . import analysis, machine, studies  # noqa: E402  (after the names they use)
+from . import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
+from .robust import RobustPredictiveILC, Uncertainty  # noqa: E402
 
 __version__ = "0.2.0"
 
@@ -118,4 +119,7 @@ __all__ = [
     "analysis",
     "machine",
     "studies",
+    "robust",
+    "RobustPredictiveILC",
+    "Uncertainty",
 ]
