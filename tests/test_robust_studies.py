@@ -192,3 +192,16 @@ def test_both_scenarios_are_experiments_with_a_new_disturbance_per_trial(arm):
     for experiment, shape in ((robot_experiment, (3, 221, 2)), (chemical_experiment, (3, 400, 1))):
         d, _ = experiment.disturbances(0)
         assert d.shape == shape and not np.allclose(d[0], d[1])
+
+
+def test_the_mismatch_grid_runs_the_robust_law_in_the_issues_json_contract():
+    """The hardest cell (30% gain error, 2 samples of delay, noise): the robust law is in the grid and holds."""
+    from pilc.studies import robot
+
+    rows = robot.mismatch_grid(gain_errors=(0.3,), delays=(2,), noise=(robot.NOISE_STD,), n_trials=3, progress=False)
+    assert [set(row) >= {"gain_error", "delay", "noise", "runs"} for row in rows] == [True]
+    runs = {run["label"]: run for run in rows[0]["runs"]}
+    assert {"predictive", "robust"} <= set(runs)
+    assert all(set(run) == {"label", "E", "diverged"} for run in runs.values())
+    assert runs["predictive"]["E"] is None and runs["predictive"]["diverged"]
+    assert runs["robust"]["diverged"] is None and runs["robust"]["E"][0] <= 1.0

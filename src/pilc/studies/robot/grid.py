@@ -64,18 +64,27 @@ def _beyond(label):
     return lambda study: beyond_laws(study)[label]
 
 
+def _robust(study):
+    from .robust import robust_law
+
+    return robust_law(study)
+
+
 GRID_LAWS = {
     **{label: _predictive(overrides) for label, overrides in PREDICTIVE_RUNS.items()},
     **{label: _norm_optimal(weight) for label, weight in NORM_OPTIMAL_RUNS.items()},
     "phase_lead_best": BestOf({f"phase_lead_{gain:g}": _phase_lead(gain) for gain in PHASE_LEAD_GAINS}),
     "predictive_warm_start": _beyond("predictive_warm_start"),
     "predictive_serial": _beyond("predictive_serial"),
+    "robust": _robust,
 }
 """``label -> builder(study) | BestOf``: the laws of the grid, in the order the grid reports them.
 
 Table 1 and its variations (``PREDICTIVE_RUNS``), norm-optimal ILC
 (``NORM_OPTIMAL_RUNS``), the best phase-lead gain of ``PHASE_LEAD_GAINS`` per
-cell, and the two laws beyond the paper. Add an entry to run another law."""
+cell, the two laws beyond the paper, and the robust predictive ILC of
+:mod:`pilc.studies.robot.robust` (one stored design for the whole grid). Add an
+entry to run another law."""
 
 
 
