@@ -21,7 +21,7 @@ from ...errors import PoleRadiusWarning
 from ...laws.norm_optimal import NormOptimalILC
 from ...laws.phase_lead import PhaseLeadILC
 from . import (NOISE_STD, NORM_OPTIMAL_RUNS, PHASE_LEAD_GAINS, PHASE_LEAD_LEAD, PREDICTIVE_RUNS, _quiet_design,
-               beyond_laws, build, experiment)
+               _robust_law, beyond_laws, build, experiment)
 
 __all__ = ["GRID_LAWS", "GAIN_ERRORS", "DELAYS", "NOISE", "BestOf", "grid_laws", "grid_sweep", "grid_rows"]
 
@@ -64,10 +64,6 @@ def _beyond(label):
     return lambda study: beyond_laws(study)[label]
 
 
-def _robust(study):
-    from .robust import robust_law
-
-    return robust_law(study)
 
 
 GRID_LAWS = {
@@ -76,7 +72,7 @@ GRID_LAWS = {
     "phase_lead_best": BestOf({f"phase_lead_{gain:g}": _phase_lead(gain) for gain in PHASE_LEAD_GAINS}),
     "predictive_warm_start": _beyond("predictive_warm_start"),
     "predictive_serial": _beyond("predictive_serial"),
-    "robust": _robust,
+    "robust": _robust_law,
 }
 """``label -> builder(study) | BestOf``: the laws of the grid, in the order the grid reports them.
 
