@@ -284,7 +284,42 @@ class LimitedActuator(Plant):
         return f"LimitedActuator({self.plant!r}, {self.constraints!r})"
 
 
-class ClippedILC(ILCLaw):
+class StoredInputSteps:
+    """Step protocol of a law that applies a stored, feasible input on every trial and learns between trials.
+
+    Until the first update there is no stored input: the first trial applies
+    the reference made feasible sample by sample (``first_input ==
+    "reference"``) or zeros. The class using it sets ``constraints``,
+    ``_input`` (``(T, m_u)`` or ``None``) and ``_first_input`` (the law's
+    ``first_input``), and learns from :meth:`_applied_and_errors` at the end
+    of the trial.
+    """
+
+    def _start_trial(self):
+        self._outputs, self._references, self._applied = [], [], []
+        self._previous = np.zeros(self.n_inputs)
+
+    def _step(self, p, y, r):
+        if self._input is not None:
+            if p >= self._input.shape[0]:
+                raise PilcValueError(f"the trial is longer than the {self._input.shape[0]} samples of the stored input")
+            u = self._input[p].copy()
+        elif self._first_input == "reference":
+            u = self.constraints.clip(r, self._previous)
+        else:
+            u = np.zeros(self.n_inputs)
+        self._previous = u
+        self._outputs.append(y)
+        self._references.append(r)
+        self._applied.append(u)
+        return u
+
+    def _applied_and_errors(self):
+        """The inputs applied this trial and the errors ``r - y``, both ``(T, channel)``."""
+        return np.asarray(self._applied), np.asarray(self._references) - np.asarray(self._outputs)
+
+
+class ClippedILC(StoredInputSteps, ILCLaw):
     """The clipped version of a law that updates its whole input between trials.
 
     Trial ``k+1`` applies ``constraints.clip_signal(law.update(u_k, e_k))``: the
@@ -322,24 +357,9 @@ class ClippedILC(ILCLaw):
         first = self.law.first_input
         self._input = None if isinstance(first, str) else self.constraints.clip_signal(first)
 
-    def _start_trial(self):
-        self._outputs, self._references, self._applied = [], [], []
-        self._previous = np.zeros(self.n_inputs)
-
-    def _step(self, p, y, r):
-        if self._input is not None:
-            u = self._input[p].copy()
-        elif self.law.first_input == "reference":
-            u = self.constraints.clip(r, self._previous)
-        else:
-            u = np.zeros(self.n_inputs)
-        self._previous = u
-        self._outputs.append(y)
-        self._references.append(r)
-        self._applied.append(u)
-        return u
+    @property
+    def _first_input(self):
+        return self.law.first_input
 
     def _end_trial(self, n_samples):
-        applied = np.asarray(self._applied)
-        errors = np.asarray(self._references) - np.asarray(self._outputs)
-        self._input = self.constraints.clip_signal(self.law.update(applied, errors))
+        self._input = self.constraints.clip_signal(self.law.update(*self._applied_and_errors()))

@@ -33,7 +33,7 @@ import numpy as np
 
 from .._validation import as_float
 from ..box_lq import BoxLQ, rate_form
-from ..constraints import as_constraints
+from ..constraints import StoredInputSteps, as_constraints
 from ..errors import InfeasibleError, PilcUsageError, PilcValueError
 from ..models import lifted_matrix
 from ..qp import QPStats, solve_dense_qp
@@ -50,7 +50,7 @@ def _rate_rows(n_samples, n_inputs):
     return D
 
 
-class ConstrainedNormOptimalILC(NormOptimalILC):
+class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
     """Norm-optimal ILC with hard input constraints (module docstring).
 
     Parameters
@@ -112,28 +112,14 @@ class ConstrainedNormOptimalILC(NormOptimalILC):
     def _start_trial(self):
         if self._input is not None and self.trial_length is not None and self._input.shape[0] != self.trial_length:
             raise PilcValueError("the stored input does not match the trial length")  # pragma: no cover
-        self._outputs, self._references, self._applied = [], [], []
-        self._previous = np.zeros(self.n_inputs)
+        StoredInputSteps._start_trial(self)
 
-    def _step(self, p, y, r):
-        if self._input is not None:
-            if p >= self._input.shape[0]:
-                raise PilcValueError(f"the trial is longer than the {self._input.shape[0]} samples of the stored input")
-            u = self._input[p].copy()
-        elif self.first_input == "reference":
-            u = self.constraints.clip(r, self._previous)
-        else:
-            u = np.zeros(self.n_inputs)
-        self._previous = u
-        self._outputs.append(y)
-        self._references.append(r)
-        self._applied.append(u)
-        return u
+    @property
+    def _first_input(self):
+        return self.first_input
 
     def _end_trial(self, n_samples):
-        inputs = np.asarray(self._applied)
-        errors = np.asarray(self._references) - np.asarray(self._outputs)
-        self._input = self._update(inputs, errors)
+        self._input = self._update(*self._applied_and_errors())
 
     def lifted_update(self, n_samples):
         raise PilcUsageError("a constrained update is not linear: it has no lifted matrices")
