@@ -291,7 +291,7 @@ class StoredInputSteps:
     the reference made feasible sample by sample (``first_input ==
     "reference"``) or zeros. The class using it sets ``constraints``,
     ``_input`` (``(T, m_u)`` or ``None``) and ``_first_input`` (the law's
-    ``first_input``), and learns from :meth:`_applied_and_errors` at the end
+    ``first_input``), and learns from ``_applied_and_errors()`` at the end
     of the trial.
     """
 
