@@ -468,3 +468,31 @@ def test_physical_limit_rejects_bad_input(chem):
         pilc.physical_limit(chem.plant, chem.reference, c, input_disturbance=np.zeros(10))
     limited = pilc.PerturbedPlant(chem.plant, input_limits=(-0.5, 0.5))
     assert pilc.physical_limit(limited, chem.reference, c).input.max() <= 0.5
+
+
+@pytest.mark.parametrize("wrap", ["constrained", "clipped"])
+def test_a_first_trial_of_zeros_is_made_feasible_when_the_box_excludes_zero(wrap):
+    c = InputConstraints(0.2, 1.0)
+    model = ([[0.9]], [[1.0]], [[1.0]], 1.0)
+    if wrap == "constrained":
+        law = pilc.NormOptimalILC(model, method="lifted", constraints=c)
+    else:
+        law = pilc.ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
+    inputs = np.asarray(pilc.simulate_trials(model, law, np.ones(30), 2).inputs)
+    assert c.violation(inputs) == 0.0
+    np.testing.assert_array_equal(inputs[0], 0.2)  # the point of the box nearest to zero
+
+
+def test_the_warm_starts_zeros_fallback_ramps_within_the_rate_limit(chem):
+    c = InputConstraints(-1.3, 1.3, rate=0.05)
+    law = pilc.PredictiveWarmStartILC(chemical.design(chem, 2), Q=1.0, R=0.01, constraints=c, fallback="zeros",
+                                      error_limit=0.05, method="lifted")
+    result = pilc.simulate_trials(chem.plant, law, chem.reference, 2, **chem.simulation_inputs(2))
+    assert c.violation(np.asarray(result.inputs)) <= 1e-12
+
+
+def test_the_warm_start_refuses_two_different_constraint_sets(chem):
+    feedback = chemical.design(chem, 2).with_constraints(InputConstraints.symmetric(1.3))
+    with pytest.raises(PilcValueError, match="constraints=.*differ from the constraints of the feedback"):
+        pilc.PredictiveWarmStartILC(feedback, Q=1.0, R=0.01, constraints=InputConstraints.symmetric(0.5))
+    pilc.PredictiveWarmStartILC(feedback, Q=1.0, R=0.01, constraints=InputConstraints.symmetric(1.3))

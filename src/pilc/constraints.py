@@ -304,10 +304,9 @@ class StoredInputSteps:
             if p >= self._input.shape[0]:
                 raise PilcValueError(f"the trial is longer than the {self._input.shape[0]} samples of the stored input")
             u = self._input[p].copy()
-        elif self._first_input == "reference":
-            u = self.constraints.clip(r, self._previous)
-        else:
-            u = np.zeros(self.n_inputs)
+        else:  # the reference or zeros, made feasible (a box may exclude 0)
+            target = r if self._first_input == "reference" else np.zeros(self.n_inputs)
+            u = self.constraints.clip(target, self._previous)
         self._previous = u
         self._outputs.append(y)
         self._references.append(r)

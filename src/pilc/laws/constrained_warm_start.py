@@ -47,6 +47,12 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
                  fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None, *,
                  constraints=None):
         own = getattr(feedback, "constraints", None)
+        if own is not None and constraints is not None and (
+                as_constraints(constraints, feedback.n_inputs).describe() != own.describe()):
+            raise PilcValueError(
+                f"constraints={constraints} differ from the constraints of the feedback law ({own}); give them once "
+                "(on the feedback or here), so that trial 1 and the learning keep the same bounds"
+            )
         constraints = own if constraints is None else constraints
         super().__init__(feedback, Q, R, input_weight, model, error_limit, fallback, smoothing, method, weights,
                          reference)
@@ -80,9 +86,8 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
             self.feedback.start_trial()
 
     def _fallback(self, r, previous):
-        if self.fallback == "reference":
-            return self.constraints.clip(r, previous)
-        return np.zeros(self.n_inputs)
+        target = r if self.fallback == "reference" else np.zeros(self.n_inputs)
+        return self.constraints.clip(target, previous)  # reached within the rate limit
 
     def _step(self, p, y, r):
         if self._input is not None:
