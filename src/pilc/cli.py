@@ -133,7 +133,7 @@ def _parser():
     cases = reproduce.add_subparsers(dest="case", required=True, parser_class=_Parser)
 
     chemical = cases.add_parser("chemical", help="Sec. 5: the chemical-process simulation")
-    _common(chemical, "number of trials (default 6)")
+    _common(chemical, "number of trials (default 6; 10 with --input-limit or --rate-limit)")
     chemical.add_argument("--seed", type=_seed, default=0, help="disturbance noise seed (default 0)")
     chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
                           help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
@@ -141,7 +141,7 @@ def _parser():
     _disturbance_option(chemical)
 
     robot = cases.add_parser("robot", help="Sec. 6: the two-joint robot, simulated")
-    _common(robot, "number of trials (default 5)")
+    _common(robot, "number of trials (default 5; 10 with --input-limit or --rate-limit)")
     robot.add_argument("--seed", type=_seed, default=0, help="measurement noise seed (default 0)")
     robot.add_argument("--gain-error", type=_finite, nargs=2, default=None, metavar=("G1", "G2"),
                        help="relative gain error per joint (default 0.05 -0.05)")
@@ -308,7 +308,6 @@ def _reproduce_robot(args):
 
     if args.input_limit is not None or args.rate_limit is not None:
         return _reproduce_constrained(args)
-    folder = _prepare_folder(args.out)
     mismatch = {
         "gain_error": robot.GAIN_ERROR if args.gain_error is None else tuple(args.gain_error),
         "delay": robot.DELAY if args.delay is None else args.delay,
@@ -318,14 +317,17 @@ def _reproduce_robot(args):
     sweep_options = [f"--{name}" for name in ("store", "resume", "scheduler", "workers", "batch") if getattr(args, name)]
     if args.mismatch_grid:
         given = [name for name in ("gain_error", "delay", "noise_std", "quantisation") if getattr(args, name) is not None]
-        if given or args.tables or folder is not None or args.batch is not None:
+        if given or args.tables or args.out is not None:
             raise PilcError("--mismatch-grid runs its own grid; it takes only --trials, --seed, --store, --resume, "
-                            "--scheduler, --workers and --json")
+                            "--scheduler, --workers, --batch and --json")
         from .sweeps.commands import run_mismatch_grid
 
         return run_mismatch_grid(args, _print_mismatch_grid)
     if sweep_options:
         raise PilcError(f"{', '.join(sweep_options)} apply to --mismatch-grid only")
+    if args.tables and args.json:
+        raise PilcError("--tables prints text tables; it does not combine with --json")
+    folder = _prepare_folder(args.out)
     study = robot.build(**mismatch)
     runs, sweep = robot.run(n_trials=args.trials or 5, seed=args.seed, study=study)
     if args.json:
@@ -345,7 +347,7 @@ def _reproduce_robot(args):
         print(json.dumps(payload))
     else:
         _print_robot(runs, sweep, study, mismatch, args.seed)
-    if args.tables and not args.json:
+    if args.tables:
         _print_robot_tables(robot, study, args.trials or 5, args.seed)
     if folder is not None:
         from .studies.robot.figures import write_figures

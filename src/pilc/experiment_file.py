@@ -143,9 +143,11 @@ def read_experiment(path, **overrides):
     if not path.is_file():
         raise PilcValueError(f"no such experiment file: {str(path)!r}")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise PilcValueError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise PilcValueError(f"{path}: not a TOML file (not UTF-8 text: {exc.reason} at byte {exc.start})") from exc
     data.update({key: value for key, value in overrides.items() if value is not None})
     top = _Section(data, str(path))
     folder = path.parent

@@ -106,3 +106,24 @@ def test_pilc_errors_from_experiment_files_are_one_line(tmp_path, capsys, conten
 
 def test_a_missing_file_is_one_line(tmp_path, capsys):
     assert "no such experiment file" in _one_line_error(capsys, ["run", str(tmp_path / "missing.toml")])
+
+
+@pytest.mark.parametrize("argv, pattern", [
+    (["reproduce", "robot", "--tables", "--json"], "--tables prints text tables; it does not combine with --json"),
+    (["reproduce", "robot", "--mismatch-grid", "--tables"], "--mismatch-grid runs its own grid"),
+])
+def test_options_that_do_not_combine_are_rejected(capsys, no_work, argv, pattern):
+    assert pattern in _one_line_error(capsys, argv)
+
+
+def test_the_grid_refuses_out_before_creating_it(tmp_path, capsys, no_work):
+    out = tmp_path / "grid_out"
+    assert "--mismatch-grid runs its own grid" in _one_line_error(
+        capsys, ["reproduce", "robot", "--mismatch-grid", "--out", str(out)])
+    assert not out.exists()
+
+
+def test_an_experiment_file_that_is_not_text_is_one_line(tmp_path, capsys):
+    path = tmp_path / "binary.toml"
+    path.write_bytes(b"\x00\x01\xff")
+    assert "binary.toml: not a TOML file (not UTF-8 text" in _one_line_error(capsys, ["run", str(path)])

@@ -32,6 +32,7 @@ from ..laws.warm_start import PredictiveWarmStartILC
 from ..physical_limit import physical_limit
 from ..plants import PerturbedPlant
 from ..simulate import simulate_trials
+from ..tables import wrap
 
 __all__ = ["ConstrainedRun", "Case", "robot_case", "chemical_case", "run", "table", "VERSIONS"]
 
@@ -158,7 +159,7 @@ def run(case, n_trials=10, seed=0):
 def table(runs, limit, floor, header=""):
     """The runs as text, ``E`` as multiples of ``E* + floor`` (at most 100 columns)."""
     reference = limit.E + floor
-    lines = [header] if header else []
+    lines = [wrap(header)] if header else []
     lines.append(f"physical limit E* = {limit.E:.4g} (its input at a bound on {100 * limit.active_fraction:.0f}% of "
                  f"the samples), noise floor {floor:.3g}")
     lines.append("E_k/E* columns: E_k / (E* + noise floor)")

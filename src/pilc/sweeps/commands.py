@@ -143,6 +143,8 @@ def run_mismatch_grid(args, print_table):
 
     start = time.perf_counter()
     options = {} if args.workers is None or args.scheduler is not None else {"workers": args.workers}
+    if args.batch is not None:
+        options["batch"] = args.batch
     try:
         with _stoppable(), _executor(args) as executor:
             dataset = grid_sweep(n_trials=args.trials or 5, seed=args.seed, store=args.store, resume=args.resume,
