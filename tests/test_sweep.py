@@ -308,3 +308,57 @@ def test_axis_text_forms():
     assert parse_axis("law=a,b") == ("law", ["a", "b"])
     with pytest.raises(pilc.PilcValueError, match="NAME=V1,V2"):
         parse_axis("delay")
+
+
+def test_a_changed_design_file_is_a_different_sweep(tmp_path):
+    """A spec naming a file (a stored robust design) is fingerprinted by the law it builds, not by its path."""
+    import shutil
+
+    from pilc.studies import chemical
+    from pilc.studies.chemical import robust as chemical_robust
+
+    design = tmp_path / "design.json"
+    shutil.copy(chemical_robust.DESIGN_FILE, design)
+    study = chemical.build(0)
+    experiment = pilc.Experiment("robust", study.model, study.plant, study.reference,
+                                 {"robust": pilc.LawSpec("robust", {"design": str(design)})}, n_trials=2, seeds=(0,))
+    store = tmp_path / "out.nc"
+    sweep(experiment, executor="serial", store=store, progress=False)
+    stored = json.loads(design.read_text())
+    stored["beta_fallback"] = 0.5 * stored["beta_fallback"]
+    design.write_text(json.dumps(stored))
+    with pytest.raises(pilc.PilcValueError, match="holds a different sweep"):
+        sweep(experiment, executor="serial", store=store, progress=False)
+
+
+def test_a_disturbance_of_seed_and_trials_is_taken_as_the_experiment_takes_it():
+    import dataclasses
+
+    experiment = dataclasses.replace(_experiment(), seeds=(0, 1),
+                                     input_disturbance=lambda seed, n_trials: np.full((n_trials, 30, 1), 0.01 * (seed + 1)))
+    result = sweep(experiment, seeds=[0, 1], executor="serial", progress=False)
+    direct = pilc.run_experiment(experiment)
+    for label in experiment.laws:
+        for s, seed in enumerate((0, 1)):
+            np.testing.assert_allclose(result["E"].sel(law=label).values[s], direct.runs[label][s].E, rtol=1e-12)
+
+
+@pytest.mark.parametrize("options", [{"executor": "bogus"}, {"executor": "serial", "workers": 2}])
+def test_a_bad_executor_is_refused_before_the_store_is_written(tmp_path, options):
+    store = tmp_path / "out.nc"
+    with pytest.raises(pilc.PilcValueError):
+        sweep(_experiment(), store=store, progress=False, **options)
+    assert not store.exists()
+
+
+def test_a_thread_pool_sweep_leaves_the_callers_blas_threads_as_they_were():
+    from concurrent.futures import ThreadPoolExecutor
+
+    import threadpoolctl
+
+    before = [info["num_threads"] for info in threadpoolctl.threadpool_info()]
+    environment = {name: os.environ.get(name) for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    with ThreadPoolExecutor(2) as pool:
+        sweep(_experiment(), executor=pool, progress=False)
+    assert [info["num_threads"] for info in threadpoolctl.threadpool_info()] == before
+    assert {name: os.environ.get(name) for name in environment} == environment

@@ -96,11 +96,24 @@ def _terminate(pool):
             process.terminate()
 
 
+def check_executor(executor, workers):
+    """Refuse an ``executor`` / ``workers`` pair :func:`executing` cannot run, before any store is written."""
+    if workers is not None and executor is not None:
+        raise PilcValueError("workers= applies to the default pool only; size your own executor yourself")
+    if isinstance(executor, str) and executor != "serial":
+        raise PilcValueError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
+                             f"distributed.Client, got {executor!r} (a Dask scheduler: use dask_executor)")
+    client_type = _dask_client_type()
+    if not (executor is None or isinstance(executor, (str, Executor))
+            or (client_type is not None and isinstance(executor, client_type))):
+        raise PilcTypeError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
+                            f"distributed.Client, got {type(executor).__name__}")
+
+
 @contextlib.contextmanager
 def executing(executor, workers, spec, key):
     """An :class:`Execution` for ``executor`` (module docstring), closed (pool shut down) after the block."""
-    if workers is not None and executor is not None:
-        raise PilcValueError("workers= applies to the default pool only; size your own executor yourself")
+    check_executor(executor, workers)
     client_type = _dask_client_type()
     if executor is None:
         workers = (os.cpu_count() or 1) if workers is None else workers
@@ -121,9 +134,6 @@ def executing(executor, workers, spec, key):
             unregister(key)
         return
     if isinstance(executor, str):
-        if executor != "serial":
-            raise PilcValueError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
-                                 f"distributed.Client, got {executor!r} (a Dask scheduler: use dask_executor)")
         register(key, spec)
         serial = _Serial()
         try:
@@ -134,9 +144,6 @@ def executing(executor, workers, spec, key):
         return
     if client_type is not None and isinstance(executor, client_type):
         executor = executor.get_executor(pure=False)
-    if not isinstance(executor, Executor):
-        raise PilcTypeError(f"executor must be None, 'serial', a concurrent.futures.Executor or a "
-                            f"distributed.Client, got {type(executor).__name__}")
     client = getattr(executor, "_client", None)
     if client_type is not None and isinstance(client, client_type):
         blob = client.scatter(_pickled(spec), broadcast=True)
@@ -144,9 +151,13 @@ def executing(executor, workers, spec, key):
         yield Execution(executor, (key, blob), workers, f"dask ({workers} worker threads, {client.scheduler.address})")
         return
     if isinstance(executor, ThreadPoolExecutor):
+        # The threads share this process: hold it at one BLAS thread for the sweep only (as the
+        # serial executor does), instead of pinning the caller's process for good.
         register(key, spec)
         try:
-            yield Execution(executor, (key, None), getattr(executor, "_max_workers", 1), "thread pool")
+            with single_threaded_blas():
+                yield Execution(executor, (key, None), getattr(executor, "_max_workers", 1), "thread pool",
+                                pin=False)
         finally:
             unregister(key)
         return

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PilcValueError
+from ..experiment import _disturbance
 from .axes import apply_point, law_spec_at
 
 __all__ = ["SweepSpec", "describe_experiment", "Task"]
@@ -66,11 +67,12 @@ def _plant(plant):
     return entry
 
 
-def _signal(value, seed):
+def _signal(value, seed, n_trials):
     if value is None:
         return None
     if callable(value):
-        return {"callable": getattr(value, "__qualname__", type(value).__name__), f"sha256_seed{seed}": _sha(value(seed))}
+        return {"callable": getattr(value, "__qualname__", type(value).__name__),
+                f"sha256_seed{seed}": _sha(_disturbance(value, seed, n_trials))}
     return {"shape": list(np.shape(value)), "sha256": _sha(value)}
 
 
@@ -81,17 +83,16 @@ def _law(experiment, label, seed):
     from ..laws.base import ILCLaw, jsonable
 
     law = experiment.laws[label]
+    if isinstance(law, ILCLaw):
+        return {"given_as": "ILCLaw", "law": jsonable(law.describe())}
+    # A spec or a factory is described by the law it builds: a spec's parameters may name a file
+    # (a stored robust design) whose contents the parameters alone do not capture.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        built = jsonable(experiment.build(label, seed).describe())
     if isinstance(law, LawSpec):
-        entry = {"given_as": "LawSpec", "kind": law.kind, "parameters": jsonable(law.parameters)}
-    elif isinstance(law, ILCLaw):
-        entry = {"given_as": "ILCLaw", "law": jsonable(law.describe())}
-    else:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            built = experiment.build(label, seed)
-        entry = {"given_as": "factory", "factory": getattr(law, "__qualname__", type(law).__name__),
-                 "law": jsonable(built.describe())}
-    return entry
+        return {"given_as": "LawSpec", "kind": law.kind, "parameters": jsonable(law.parameters), "law": built}
+    return {"given_as": "factory", "factory": getattr(law, "__qualname__", type(law).__name__), "law": built}
 
 
 def describe_experiment(experiment, labels, seed):
@@ -110,8 +111,8 @@ def describe_experiment(experiment, labels, seed):
         "model": _model(experiment.model),
         "plant": _plant(experiment.plant),
         "reference": {"shape": list(experiment.reference.shape), "sha256": _sha(experiment.reference)},
-        "input_disturbance": _signal(experiment.input_disturbance, seed),
-        "output_disturbance": _signal(experiment.output_disturbance, seed),
+        "input_disturbance": _signal(experiment.input_disturbance, seed, experiment.n_trials),
+        "output_disturbance": _signal(experiment.output_disturbance, seed, experiment.n_trials),
         "laws": {label: _law(experiment, label, seed) for label in labels},
     }
 

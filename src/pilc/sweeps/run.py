@@ -22,7 +22,7 @@ import numpy as np
 from .._validation import as_int
 from ..errors import PilcTypeError, PilcValueError
 from .axes import make_axes
-from .executors import executing
+from .executors import check_executor, executing
 from .plan import SweepSpec, check_seeds
 from .processes import _threadpoolctl, single_threaded_blas
 from .progress import Progress
@@ -202,6 +202,7 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
             raise PilcValueError(f"batch must be at least seed_group ({seed_group}) runs, got {batch}")
     if not (isinstance(progress, bool) or callable(progress)):
         raise PilcTypeError(f"progress must be True, False or a callable, got {progress!r}")
+    check_executor(executor, workers)
     path = None if store is None else check_store_path(store, resume)
     with single_threaded_blas():
         labels, made = make_axes(experiment, axes)
