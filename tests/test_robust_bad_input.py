@@ -233,6 +233,25 @@ def test_identification_rejects(no_identification_work):
     _raises(PilcValueError, r"^orders must name at least one model order", lambda: identify(u, y, orders=()))
     _raises(PilcValueError, r"^noise_correction needs noise_std", lambda: identify(u, y, noise_correction=True))
     _raises(PilcValueError, r"^factor must be positive and floor non-negative", lambda: identify(u, y, factor=0.0))
+    _raises(PilcTypeError, r"^orders must be a sequence of model orders, got 4", lambda: identify(u, y, orders=4))
+    _raises(PilcTypeError, r"^noise_std must be a real number, got \[0\.01\]", lambda: identify(u, y, noise_std=[0.01]))
+    _raises(PilcTypeError, r"^noise_std must be a real number, got 'a'", lambda: identify(u, y, noise_std="a"))
+    _raises(PilcValueError, r"^gain ranges must be relative factors", lambda: identify(u, y, gain=(2, 1)))
+    _raises(PilcValueError, r"^omega must be at least 2 increasing frequencies", lambda: identify(u, y, omega=[2, 4]))
+
+
+def test_uncertainty_parts_take_what_the_constructor_takes_and_name_the_rest(tmp_path):
+    assert Uncertainty.from_dict({"delay": 2}).delay == (2, 2)
+    unc = Uncertainty(gain=(0.7, 1.3), noise_std=[0.1, 0.2, 0.3])
+    _raises(PilcValueError, r"^gain_error must be one number or 2 \(one per input\), got 3",
+            lambda: unc.contains((0.1, 0.2, 0.3), 0, 2))
+    _raises(PilcValueError, r"^noise_std must be one number or 1 \(one per output of the model\), got 3",
+            lambda: unc.noise_for(1))
+    with pytest.raises(pilc.PilcFileError, match=r"^design '.*nope\.json' cannot be read"):
+        RobustDesign.load(tmp_path / "nope.json")
+    (tmp_path / "text.json").write_text("not json")
+    _raises(PilcValueError, r"^design '.*text\.json' is not a stored design",
+            lambda: RobustDesign.load(tmp_path / "text.json"))
 
 
 def test_identification_pieces_reject():

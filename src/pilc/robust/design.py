@@ -62,7 +62,7 @@ import numpy as np
 import scipy.optimize
 
 from .._validation import as_float, as_int, as_signal
-from ..errors import NotStabilisableError, PilcTypeError, PilcValueError
+from ..errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError
 from ..models import as_discrete_model
 from .analysis import learning_conditions, residual_plants
 from .feedback import FeedbackParameters
@@ -190,8 +190,7 @@ def feedback_metrics(feedback, model, uncertainty, reference, vertices, rho0=1e-
 
 def _noise_energy(uncertainty, n_samples, n_outputs):
     """``sum_i sigma_i^2 T``: the noise floor of the set's noise."""
-    noise = 0.0 if uncertainty.noise_std is None else uncertainty.noise_std
-    return float(np.sum(np.broadcast_to(np.asarray(noise, dtype=float) ** 2, (n_outputs,))) * n_samples)
+    return float(np.sum(uncertainty.noise_for(n_outputs) ** 2) * n_samples)
 
 
 def _optimise(model, uncertainty, reference, role, base, constraints, search, log):
@@ -332,7 +331,16 @@ class RobustDesign:
     @classmethod
     def load(cls, path):
         """Read a design written by :meth:`save` (extra entries are ignored)."""
-        data = json.loads(Path(path).read_text())
+        if not isinstance(path, (str, Path)):
+            raise PilcTypeError(f"design must be a path to a stored design (.json), got {type(path).__name__}")
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise PilcFileError(f"design {str(path)!r} cannot be read: {exc.strerror or exc}") from exc
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise PilcValueError(f"design {str(path)!r} is not a stored design (not JSON: {exc})") from exc
+        if not isinstance(data, dict):
+            raise PilcValueError(f"design {str(path)!r} is not a stored design (a JSON object is needed)")
         known = {"first", "learning", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho", "rho0",
                  "residual_gain", "constraints", "log"}
         return cls.from_dict({k: v for k, v in data.items() if k in known})

@@ -53,7 +53,7 @@ import scipy.linalg
 import scipy.ndimage
 
 from .._validation import as_choice, as_finite_array, as_float, as_int, as_per_item
-from ..errors import PilcValueError
+from ..errors import PilcTypeError, PilcValueError
 from ..laws.base import LinearILCLaw
 from ..laws.description import LTIController, TrialPlan
 from ..models import DiscreteModel, forced_response, spectral_radius
@@ -312,6 +312,8 @@ def identify(inputs, outputs, dt=True, *, fit_fraction=0.724, n_lags=60, orders=
     if not 0.0 < fit_fraction < 1.0:
         raise PilcValueError(f"fit_fraction must lie in (0, 1), got {fit_fraction}")
     n_lags = as_int(n_lags, "n_lags", 2)
+    if isinstance(orders, (str, bytes)) or np.ndim(orders) != 1:
+        raise PilcTypeError(f"orders must be a sequence of model orders, got {orders!r}")
     orders = [as_int(order, "orders", 1) for order in orders]
     if not orders:
         raise PilcValueError("orders must name at least one model order")
@@ -319,6 +321,9 @@ def identify(inputs, outputs, dt=True, *, fit_fraction=0.724, n_lags=60, orders=
     if factor <= 0 or floor < 0:
         raise PilcValueError(f"factor must be positive and floor non-negative, got {factor}, {floor}")
     smoothing = as_int(smoothing, "smoothing", 1)
+    if noise_std is not None:
+        noise_std = as_float(noise_std, "noise_std", minimum=0.0)
+    Uncertainty(gain=gain, delay=delay, noise_std=noise_std, omega=omega)  # checked now; the weight comes last
     if noise_correction and noise_std is None:
         raise PilcValueError("noise_correction needs noise_std")
     n_samples = inputs.shape[0]

@@ -257,8 +257,7 @@ class RobustPredictiveILC(LinearILCLaw):
         super().__init__(model.n_inputs, model.n_outputs)
         n_samples, m_y = self.reference.shape
         self.n_samples = n_samples
-        noise = 0.0 if uncertainty.noise_std is None else uncertainty.noise_std
-        self._noise_std = np.broadcast_to(np.asarray(noise, dtype=float), (m_y,)).copy()
+        self._noise_std = uncertainty.noise_for(m_y)
         self._controllers = (_reference_feedforward(first_feedback.controller),
                              _reference_feedforward(feedback.controller))
         nominal = closed_loop(first_feedback.controller, model).lifted("r", n_samples)

@@ -29,7 +29,7 @@ import itertools
 
 import numpy as np
 
-from .._validation import as_finite_array, as_float, as_int
+from .._validation import as_finite_array, as_float, as_int, as_real_array
 from ..errors import PilcTypeError, PilcValueError
 from ..models import as_discrete_model, frequency_response
 from ..plants import PerturbedPlant
@@ -193,10 +193,22 @@ class Uncertainty:
             gains = [nominal] + gains
         return [(g, d) for g in gains for d in self.delays]
 
+    def noise_for(self, n_outputs):
+        """The expected noise standard deviation per output, shape ``(n_outputs,)`` (zeros without noise)."""
+        noise = np.asarray(0.0 if self.noise_std is None else self.noise_std, dtype=float).ravel()
+        if noise.size not in (1, n_outputs):
+            raise PilcValueError(f"noise_std must be one number or {n_outputs} (one per output of the model), "
+                                 f"got {noise.size}")
+        return np.broadcast_to(noise, (n_outputs,)).copy()
+
     def contains(self, gain_error, delay, n_inputs):
         """Whether the structured plant ``(gain_error, delay)`` lies in the set."""
         ranges = self.gain_ranges(n_inputs)
-        k = 1.0 + np.broadcast_to(np.asarray(gain_error, dtype=float), (ranges.shape[0],))
+        gain_error = as_real_array(gain_error, "gain_error", "a number or one per input")
+        if gain_error.size not in (1, ranges.shape[0]):
+            raise PilcValueError(f"gain_error must be one number or {ranges.shape[0]} (one per input), "
+                                 f"got {gain_error.size}")
+        k = 1.0 + np.broadcast_to(gain_error.ravel(), (ranges.shape[0],))
         return bool(np.all(k >= ranges[:, 0] - 1e-12) and np.all(k <= ranges[:, 1] + 1e-12)
                     and self.delay[0] <= delay <= self.delay[1])
 
@@ -265,7 +277,7 @@ class Uncertainty:
         unknown = set(data) - {"gain", "delay", "omega", "weight", "noise_std"}
         if unknown:
             raise PilcValueError(f"unknown Uncertainty key(s) {sorted(unknown)}")
-        return cls(gain=data.get("gain", (1.0, 1.0)), delay=tuple(data.get("delay", (0, 0))),
+        return cls(gain=data.get("gain", (1.0, 1.0)), delay=data.get("delay", (0, 0)),
                    weight=data.get("weight"), omega=data.get("omega"), noise_std=data.get("noise_std"))
 
     def describe(self):
