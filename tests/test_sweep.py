@@ -362,3 +362,13 @@ def test_a_thread_pool_sweep_leaves_the_callers_blas_threads_as_they_were():
         sweep(_experiment(), executor=pool, progress=False)
     assert [info["num_threads"] for info in threadpoolctl.threadpool_info()] == before
     assert {name: os.environ.get(name) for name in environment} == environment
+
+
+def test_a_bad_law_parameter_is_refused_before_any_run(tmp_path):
+    import dataclasses
+
+    experiment = dataclasses.replace(_experiment(), laws={"bad": pilc.LawSpec("phase_lead", {"gain": -0.5})})
+    store = tmp_path / "out.nc"
+    with pytest.raises(pilc.PilcValueError, match="gain"):
+        sweep(experiment, executor="serial", store=store, progress=False)
+    assert not store.exists()

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import PilcValueError
+from ..errors import NotStabilisableError, PilcValueError
 from ..experiment import _disturbance
 from .axes import apply_point, law_spec_at
 
@@ -86,10 +86,15 @@ def _law(experiment, label, seed):
     if isinstance(law, ILCLaw):
         return {"given_as": "ILCLaw", "law": jsonable(law.describe())}
     # A spec or a factory is described by the law it builds: a spec's parameters may name a file
-    # (a stored robust design) whose contents the parameters alone do not capture.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        built = jsonable(experiment.build(label, seed).describe())
+    # (a stored robust design) whose contents the parameters alone do not capture. Building it
+    # here also refuses a bad parameter before any run; only a design without a stabilising
+    # solution is left to the cells (a parameter axis may move it to one that has).
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            built = jsonable(experiment.build(label, seed).describe())
+    except NotStabilisableError as exc:
+        built = {"not_stabilisable": str(exc)}
     if isinstance(law, LawSpec):
         return {"given_as": "LawSpec", "kind": law.kind, "parameters": jsonable(law.parameters), "law": built}
     return {"given_as": "factory", "factory": getattr(law, "__qualname__", type(law).__name__), "law": built}

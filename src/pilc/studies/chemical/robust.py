@@ -84,6 +84,6 @@ def scenario_experiment(laws, n_trials=10, seeds=(0, 1, 2)):
 
     study = build(0)
     return Experiment("chemical_non_repeating", study.model, study.plant, study.reference, laws, n_trials=n_trials,
-                      seeds=tuple(seeds), input_disturbance=lambda seed: scenario_disturbance(n_trials, seed),
+                      seeds=tuple(seeds), input_disturbance=lambda seed, trials: scenario_disturbance(trials, seed),
                       description="Sec. 5 chemical process with a disturbance that changes every trial",
                       settings={"study": "chemical", "scenario": "non-repeating input disturbance", **SCENARIO})

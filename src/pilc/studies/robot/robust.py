@@ -160,5 +160,5 @@ def scenario_experiment(study, laws, n_trials=10, seeds=(0, 1, 2)):
                 "delay": plant.delay, "noise_std": study.noise_std, **{k: v for k, v in SCENARIO.items()}}
     return Experiment("robot_non_repeating", study.model, plant, study.reference, laws, n_trials=n_trials,
                       seeds=tuple(seeds), noise_std=study.noise_std,
-                      input_disturbance=lambda seed: scenario_disturbance(n_trials, seed, n_samples),
+                      input_disturbance=lambda seed, trials: scenario_disturbance(trials, seed, n_samples),
                       description="Sec. 6 robot with a disturbance that changes every trial", settings=settings)
