@@ -127,3 +127,12 @@ def test_an_experiment_file_that_is_not_text_is_one_line(tmp_path, capsys):
     path = tmp_path / "binary.toml"
     path.write_bytes(b"\x00\x01\xff")
     assert "binary.toml: not a TOML file (not UTF-8 text" in _one_line_error(capsys, ["run", str(path)])
+
+
+@pytest.mark.parametrize("options, pattern", [
+    (["--on-watchdog", "abort"], "--on-watchdog acts when the tracking error passes --error-limit"),
+    (["--fallback", "reference"], "--fallback is the input of a 'fallback' action, and no action here is one"),
+])
+def test_machine_fault_options_that_cannot_act_are_refused_before_the_plant_is_contacted(capsys, options, pattern):
+    argv = ["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1", *options]
+    assert pattern in _one_line_error(capsys, argv)

@@ -71,10 +71,10 @@ def add_commands(commands):
                      help="NaN, out-of-range or late measurement (default hold)")
     run.add_argument("--on-deadline", choices=("ignore",) + _ACTIONS, default="ignore",
                      help="missed deadline (default ignore: counted only)")
-    run.add_argument("--on-watchdog", choices=_ACTIONS, default="fallback",
-                     help="tracking error beyond --error-limit (default fallback)")
-    run.add_argument("--fallback", choices=("zeros", "reference"), default="zeros",
-                     help="the fallback input (default zeros)")
+    run.add_argument("--on-watchdog", choices=_ACTIONS, default=None,
+                     help="tracking error beyond --error-limit (default fallback; needs --error-limit)")
+    run.add_argument("--fallback", choices=("zeros", "reference"), default=None,
+                     help="the fallback input of every 'fallback' action (default zeros)")
     run.add_argument("--output-range", type=_finite, nargs=2, default=None, metavar=("LOWER", "UPPER"),
                      help="declared range of every measurement")
     run.add_argument("--late-ms", type=positive, default=None, help="a measurement later than this is a fault, ms")
@@ -134,17 +134,24 @@ def _machine_run(args):
     from .runner import run_trials
     from .udp import UDPPlantIO, parse_udp_url
 
+    from ..errors import PilcValueError
+
     host, port = parse_udp_url(args.plant, "--plant")
+    if args.on_watchdog is not None and args.error_limit is None:
+        raise PilcValueError("--on-watchdog acts when the tracking error passes --error-limit; give --error-limit E")
+    on_watchdog = args.on_watchdog or "fallback"
+    actions = [args.on_measurement, args.on_deadline] + ([on_watchdog] if args.error_limit is not None else [])
+    if args.fallback is not None and "fallback" not in actions:
+        raise PilcValueError("--fallback is the input of a 'fallback' action, and no action here is one "
+                             "(set --on-measurement, --on-deadline or, with --error-limit, --on-watchdog to fallback)")
     policy = FaultPolicy(
-        on_measurement=args.on_measurement, on_deadline=args.on_deadline, on_watchdog=args.on_watchdog,
-        fallback=None if args.fallback == "zeros" else "reference",
+        on_measurement=args.on_measurement, on_deadline=args.on_deadline, on_watchdog=on_watchdog,
+        fallback="reference" if args.fallback == "reference" else None,
         output_range=None if args.output_range is None else tuple(args.output_range),
         late_limit=None if args.late_ms is None else args.late_ms / 1e3, error_limit=args.error_limit,
         learn_from_faulty=args.learn_faulty,
     )
     if args.resume and args.log is None:
-        from ..errors import PilcValueError
-
         raise PilcValueError("--resume needs --log DIR (the campaign to resume)")
     case = load_case(args.case, args.seed)
     law = case.law(args.law)
