@@ -372,3 +372,10 @@ def test_a_bad_law_parameter_is_refused_before_any_run(tmp_path):
     with pytest.raises(pilc.PilcValueError, match="gain"):
         sweep(experiment, executor="serial", store=store, progress=False)
     assert not store.exists()
+
+
+def test_a_file_that_is_not_a_store_is_named(tmp_path):
+    path = tmp_path / "text.nc"
+    path.write_text("hello")
+    with pytest.raises(pilc.PilcValueError, match="text.nc' is not a sweep store pilc can read"):
+        open_sweep(path)

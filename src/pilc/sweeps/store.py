@@ -320,8 +320,11 @@ def open_sweep(path):
             continue
     if not path.exists():
         raise PilcValueError(f"no sweep store at {str(path)!r}")
-    with xarray.open_dataset(path, engine="h5netcdf") as dataset:
-        dataset = dataset.load()
+    try:
+        with xarray.open_dataset(path, engine="h5netcdf") as dataset:
+            dataset = dataset.load()
+    except OSError as exc:  # h5py's "file signature not found" and unreadable files alike
+        raise PilcValueError(f"{str(path)!r} is not a sweep store pilc can read (not netCDF/HDF5: {exc})") from exc
     if dataset.attrs.get("format") != "pilc-sweep":
         raise PilcValueError(f"{str(path)!r} is not a pilc sweep store")
     parts = [arrays for arrays in parts if str(arrays["fingerprint"]) == dataset.attrs["fingerprint"]]
