@@ -323,3 +323,20 @@ def test_a_short_design_meets_the_constraints_it_claims():
     assert design.cutoff in (0.5, 0.3, 0.2) and design.log["cutoffs_tried"][str(design.cutoff)] <= 0.9
     law = design.law(MODEL, reference)
     assert analyse(law, points=2).robust
+
+
+def test_the_identification_bound_puts_each_dft_bin_at_its_frequency_for_an_odd_window():
+    """A residual sinusoid at bin k of a 61-sample window raises the bound from 2 pi k / 61, not pi k / 30."""
+    from pilc.robust.identification import _error_bound
+
+    n_fit, n_held = 100, 61
+    inputs = np.zeros((n_fit + n_held, 1))
+    inputs[n_fit + 29] = 1.0  # the prediction y(p) = u(p - 1) is an impulse mid-window: a flat spectrum
+    delay = pilc.DiscreteModel([[0.0]], [[1.0]], [[1.0]], 1.0)
+    predicted = np.vstack([[0.0], inputs[:-1]])
+    k = 20
+    outputs = predicted + 0.5 * np.cos(2 * np.pi * k * np.arange(n_fit + n_held) / n_held)[:, None]
+    omega = np.linspace(0.0, np.pi, 2001)
+    bound = _error_bound(delay, inputs, outputs, slice(n_fit, None), omega, 1.0, 0.0, 1, None)
+    just_above = np.searchsorted(omega, 2 * np.pi * k / n_held + 0.01)
+    assert bound[just_above] >= 0.999 * bound[-1]  # the peak is reached by its own frequency (read as pi k / 30: not)

@@ -231,7 +231,7 @@ def _error_bound(model, inputs, outputs, held_out, omega, factor, floor, smoothi
     # The ratio per bin, then its maximum over neighbouring bins: a ratio of sums over several bins lets
     # the output's large low-frequency bins hide the error next to them.
     relative = scipy.ndimage.maximum_filter1d(np.sqrt(numerator / np.maximum(denominator, 1e-300)), smoothing)
-    bins = np.linspace(0.0, np.pi, relative.size)
+    bins = 2.0 * np.pi * np.fft.rfftfreq(n)  # rad/sample; the last bin is below pi when n is odd
     bound = factor * np.maximum.accumulate(np.interp(omega, bins, relative))
     return np.maximum(bound, floor)
 
