@@ -208,14 +208,11 @@ def riccati_with_fixed(lower, diagonal, upper, B, Qz, N, W, steady, q, s, free, 
                     gains[t, a, j] = total
             # p <- q + A^T p - G^T k   (H k - h = 0)
             for i in range(n):
-                total = q[t, i] + diagonal[i] * p[i]
-                if i > 0:
-                    total += upper[i - 1] * p[i - 1]
-                if i + 1 < n:
-                    total += lower[i] * p[i + 1]
+                total = q[t, i]
                 for a in range(m):
                     total -= G_inf[a, i] * k[a]
                 p_next[i] = total
+            _tridiagonal_times(p_next, lower, diagonal, upper, p, True)
             p[:] = p_next
             continue
         # P A: (P A)[i, j] = P[i, j] A[j, j] + P[i, j-1] A[j-1, j] + P[i, j+1] A[j+1, j]
@@ -277,14 +274,11 @@ def riccati_with_fixed(lower, diagonal, upper, B, Qz, N, W, steady, q, s, free, 
                 total += H[a, b] * k[b]
             residual[a] = total
         for i in range(n):
-            total = q[t, i] + diagonal[i] * p[i]
-            if i > 0:
-                total += upper[i - 1] * p[i - 1]
-            if i + 1 < n:
-                total += lower[i] * p[i + 1]
+            total = q[t, i]
             for a in range(m):
                 total += -G[a, i] * k[a] + K[a, i] * residual[a]
             p_next[i] = total
+        _tridiagonal_times(p_next, lower, diagonal, upper, p, True)
         p[:] = p_next
         # P <- Qz + A^T (P A) - G^T K - K^T G + K^T H K = Qz + A^T P A - G^T K: the rows of K of fixed
         # components are zero and H_FF K_F = G_F on the free ones.
