@@ -338,20 +338,35 @@ def test_trials_match_independent_reimplementation(internal_model):
     scale = np.abs(same_gains_u).max()
     np.testing.assert_allclose(res.inputs[:, :, 0], same_gains_u, rtol=0, atol=1e-12 * scale)
 
-    # With the independently computed gains. Omega is ill-conditioned, so K_mpc itself is only
-    # defined to ~1e-10 relative (different but equally valid solves differ by that much);
-    # the tolerance below is that precision carried through the trajectory.
+    # With the independently computed gains. Omega is ill-conditioned, so the gains solved
+    # from it are only defined to about cond(Omega) * eps relative: equally valid solves (LU
+    # here, QR in pilc, on any CPU's BLAS) differ by that much. The tolerance carries that
+    # precision through the trajectory: the trajectory's sensitivity to a relative gain
+    # perturbation is measured by perturbing the gains along a few random sign patterns, and
+    # the bound is 10x (precision x sensitivity), as for K_mpc above.
     K_eta = np.linalg.solve(Omega, Psi)
     learn = np.linalg.solve(Omega, R_L)
     expected_u, expected_us = _reference_trials(GP, Am, Bm, Cm, d, K_ob, K_eta, learn, L0, R_RAMP, n_trials)
-    tol = dict(rtol=0, atol=1e-8 * scale)
+    gain_precision = np.linalg.cond(Omega) * np.finfo(float).eps
+    rng = np.random.default_rng(0)
+    step = 1e-7  # well above rounding, well inside the linear range
+    sensitivity = 1.0
+    for _ in range(3):
+        perturbed_u, _ = _reference_trials(
+            GP, Am, Bm, Cm, d, K_ob,
+            K_eta * (1 + step * rng.choice([-1.0, 1.0], K_eta.shape)),
+            learn * (1 + step * rng.choice([-1.0, 1.0], learn.shape)),
+            L0, R_RAMP, n_trials,
+        )
+        sensitivity = max(sensitivity, np.abs(perturbed_u - expected_u).max() / (step * scale))
+    tol = dict(rtol=0, atol=10 * gain_precision * sensitivity * scale)
+    assert tol["atol"] < 1e-3 * np.abs(expected_u[1] - expected_u[0]).max()  # still far below the learning term
     np.testing.assert_allclose(res.inputs[0, :, 0], expected_u[0], **tol)
     # u^s = D(q^-1) u is the filtered input of the first trial, eq. (28)
     np.testing.assert_allclose(internal_model.filter(res.inputs[0, :, 0]), expected_us[0], **tol)
     # later trials, stored reading: eq. (32) on trial 2, (20)-(22) in general
     for k in range(1, n_trials):
         np.testing.assert_allclose(res.inputs[k, :, 0], expected_u[k], **tol)
-    assert np.abs(expected_u[1] - expected_u[0]).max() > 1e-4  # the learning term is not negligible
 
 
 def test_second_trial_is_eq_32():
