@@ -38,8 +38,8 @@ import quadprog
 import scipy.optimize
 
 import pilc
-from pilc.models import forced_response
-from pilc.qp import ProjectionQP
+from pilc.lti.models import forced_response
+from pilc.constrained.qp import ProjectionQP
 from pilc.studies import robot
 
 
@@ -159,7 +159,7 @@ def _updates(make, r, plant, c, n_updates, repeats):
 
 def _quadprog_update(model, Q, u, e, c):
     T, m = u.shape
-    G = pilc.models.lifted_matrix(model, T)
+    G = pilc.lti.models.lifted_matrix(model, T)
     H = Q * G.T @ G + np.eye(T * m)
     f = Q * G.T @ e.ravel()
     C = np.hstack([np.eye(T * m), -np.eye(T * m)])

@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 
 import pilc
-from pilc.laws.constrained_predictive import window_matrices
+from pilc.constrained.predictive import window_matrices
 from pilc.studies import chemical, robot
 
 warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
@@ -156,7 +156,7 @@ def rate():
     out = {}
     for label, gain_error in (("plant +-5% gain error", None), ("plant without gain error", (0.0, 0.0))):
         study = robot.build(noise_std=0.0) if gain_error is None else robot.build(noise_std=0.0, gain_error=gain_error)
-        E_star = pilc.physical_limit(study.plant, study.reference, c).E
+        E_star = pilc.constrained.physical_limit(study.plant, study.reference, c).E
         rows = {}
         for Q in (100.0, 1000.0):
             law = pilc.NormOptimalILC(study.model, Q=Q, R=1.0, first_input="reference", constraints=c)

@@ -39,7 +39,7 @@ import numpy as np
 import pilc
 from pilc import machine
 
-PILC = [sys.executable, "-m", "pilc.cli"]
+PILC = [sys.executable, "-m", "pilc.cli.main"]
 
 
 def shown(command):

@@ -58,7 +58,7 @@ import numpy as np
 import scipy.signal
 
 import pilc
-from pilc import kernels, simulate
+from pilc.engine import kernels, simulate
 from pilc.studies import robot
 
 
@@ -441,7 +441,7 @@ def main(argv=None):
 
 def text_report(rows, meta):
     """The text output: aligned columns of at most 100 characters, four significant digits, one table."""
-    from pilc.tables import format_number, text_table, wrap
+    from pilc.viz.tables import format_number, text_table, wrap
 
     lines = [f"pilc {pilc.__version__}, compiled: {meta['compiled']}, {meta['cores']} cores, "
              f"load average {meta['load_average'][0]:.2f}",

@@ -105,7 +105,7 @@ def main():
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result = {
-        "fast_kernels": pilc.kernels.FAST,
+        "fast_kernels": pilc.engine.kernels.FAST,
         "trial_vs_length": trial_vs_length(),
         "trial_vs_plant_order": trial_vs_plant_order(),
         "design_vs_terms": design_vs_terms(),

@@ -398,7 +398,7 @@ def _old_grid(n_trials=5, seed=0):
 
 
 def _grid_command(trials):
-    command = [sys.executable, "-m", "pilc.cli", "reproduce", "robot", "--mismatch-grid", "--json"]
+    command = [sys.executable, "-m", "pilc.cli.main", "reproduce", "robot", "--mismatch-grid", "--json"]
     if trials:
         command += ["--trials", str(trials)]
     start = time.perf_counter()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.signals import per_trial_from_rest
+from pilc.signals.generators import per_trial_from_rest
 from pilc.studies import chemical
 from pilc.studies.chemical import reconstruction
 from pilc.studies.chemical.reconstruction import PAPER_E, PAPER_RATIO

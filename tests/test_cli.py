@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from pilc.cli import main
+from pilc.cli.main import main
 
 
 def test_reproduce_chemical_json_prints_exactly_one_object(capsys):

@@ -2,7 +2,7 @@
 
 import json
 
-from pilc.cli import main
+from pilc.cli.main import main
 
 
 def test_robot_under_an_input_limit_prints_one_json_object_with_every_version(capsys):

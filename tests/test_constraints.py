@@ -22,12 +22,12 @@ import scipy.optimize
 
 import pilc
 from pilc import InputConstraints, PilcTypeError, PilcValueError
-from pilc.box_lq import BoxLQ, rate_form
-from pilc.constraints import LimitedActuator
+from pilc.constrained.box_lq import BoxLQ, rate_form
+from pilc.constrained.bounds import LimitedActuator
 from pilc.errors import InfeasibleError, PilcUsageError
-from pilc.laws.constrained_predictive import ConstrainedPredictiveILC, preview_gain
-from pilc.models import lifted_matrix
-from pilc.qp import ProjectionQP
+from pilc.constrained.predictive import ConstrainedPredictiveILC, preview_gain
+from pilc.lti.models import lifted_matrix
+from pilc.constrained.qp import ProjectionQP
 from pilc.studies import chemical, robot
 
 VIOLATION = 1e-9
@@ -229,7 +229,7 @@ def test_qp_statistics_and_the_engine(study, design):
 
 
 def test_an_infeasible_qp_raises_or_is_clipped_and_counted(study, design, monkeypatch):
-    from pilc.qp import QPSolution
+    from pilc.constrained.qp import QPSolution
 
     monkeypatch.setattr(ProjectionQP, "solve", lambda self, t, lo, hi: QPSolution(t, False, 3, 0, "primal infeasible"))
     c = InputConstraints.symmetric(0.7)

@@ -25,7 +25,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 PAGES = {
     "good": "# Good\n\nSee {func}`pilc.zoh` (a re-export) and [the other page](other.md).\n\n"
-            "```{eval-rst}\n.. autofunction:: pilc.models.zoh\n```\n\n"
+            "```{eval-rst}\n.. autofunction:: pilc.lti.models.zoh\n```\n\n"
             "```python\nimport pilc\nprint(pilc.InternalModel.ramp().coefficients.tolist())\n```\n\n"
             "```python\n>>> pilc.InternalModel(integrators=1).coefficients.tolist()\n[1.0, -1.0]\n```\n",
     "broken reference": "# Bad\n\nSee {func}`pilc.no_such_function`.\n",

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc import kernels
+from pilc.engine import kernels
 from pilc.laws.description import LTIController, TrialPlan
-from pilc.packing import pack, structure
+from pilc.engine.packing import pack, structure
 from pilc.studies import chemical, robot
 
 needs_numba = pytest.mark.skipif(not kernels.FAST, reason="numba is disabled (PILC_DISABLE_NUMBA)")
@@ -245,7 +245,7 @@ def test_structured_storage_is_exact_and_the_kernel_product_equals_the_dense_one
 
 def test_the_plant_runs_in_modal_form_and_the_controller_is_sparse(arm):
     law = _quiet(lambda: robot.design(arm))
-    from pilc import simulate
+    from pilc.engine import simulate
 
     assert simulate._plant_structure(arm.plant).modal
     dense = 2 * (arm.plant.model.n_states * (arm.plant.model.n_states + 4) + law.controller.step_matrix.size)
@@ -359,7 +359,7 @@ def test_projected_reading_matches_the_normal_equations_where_they_are_accurate(
 
 
 def test_a_model_given_as_the_plant_is_prepared_once_and_a_changed_model_is_prepared_again():
-    from pilc import simulate
+    from pilc.engine import simulate
 
     model = _random_stable(6, 1, seed=7)
     law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.cli import main
-from pilc.experiment_file import load_experiment
+from pilc.cli.main import main
+from pilc.harness.files import load_experiment
 from pilc.studies import chemical, robot
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

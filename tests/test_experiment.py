@@ -16,8 +16,8 @@ import scipy.signal
 
 import pilc
 from pilc import Experiment, LawSpec, NormOptimalILC, PhaseLeadILC, QFilterILC, run_experiment, simulate_trials
-from pilc.cli import main
-from pilc.experiment import ExperimentResult
+from pilc.cli.main import main
+from pilc.harness.experiment import ExperimentResult
 from pilc.studies import chemical
 
 PLANT = (np.array([[0.5]]), np.array([[1.0]]), np.array([[1.0]]), 1.0)

@@ -500,7 +500,7 @@ def test_plant_io_server_and_case_reject_bad_input(tmp_path):
 def test_io_extra_arrays_reject_reserved_names(tmp_path):
     result = pilc.simulate_trials(PLANT, pilc.PhaseLeadILC(0.5), REFERENCE, 1)
     with pytest.raises(PilcValueError, match="extra array names must not be any of"):
-        pilc.io.save(result, tmp_path / "r.npz", extra={"outputs": (("trial",), np.ones(1))})
-    pilc.io.save(result, tmp_path / "r.npz", extra={"latency": (("trial",), np.ones(1))})
+        pilc.results.io.save(result, tmp_path / "r.npz", extra={"outputs": (("trial",), np.ones(1))})
+    pilc.results.io.save(result, tmp_path / "r.npz", extra={"latency": (("trial",), np.ones(1))})
     with pytest.raises(PilcValueError, match=r"has no array\(s\) \['slack'\]"):
-        pilc.io.load_extra(tmp_path / "r.npz", ["latency", "slack"])
+        pilc.results.io.load_extra(tmp_path / "r.npz", ["latency", "slack"])

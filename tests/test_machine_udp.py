@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from pilc import machine
-from pilc.cli import main
+from pilc.cli.main import main
 from pilc.errors import PlantNotAnsweringError
 from pilc.machine import UDPPlantIO, run_trials
 
@@ -33,7 +33,7 @@ class Server:
     """A ``pilc serve-plant`` process; ``url`` once it listens, ``counts`` once it has stopped."""
 
     def __init__(self, *options):
-        command = [sys.executable, "-m", "pilc.cli", "serve-plant", "chemical", "--port", "0", "--seed", str(SEED),
+        command = [sys.executable, "-m", "pilc.cli.main", "serve-plant", "chemical", "--port", "0", "--seed", str(SEED),
                    *options]
         self.process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
         self.url = None

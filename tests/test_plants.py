@@ -6,7 +6,7 @@ import scipy.signal
 
 import pilc
 from pilc.design.internal_model import harmonic_energy_fraction, harmonics_for_energy
-from pilc.plants import PerturbedPlant
+from pilc.lti.plants import PerturbedPlant
 
 A = np.array([[0.9, 0.1], [0.0, 0.8]])
 B = np.array([[1.0, 0.0], [0.5, 1.0]])

@@ -1,4 +1,4 @@
-"""Tests of pilc.realisation: realising, reducing and discretising eq. (39).
+"""Tests of pilc.lti.realisation: realising, reducing and discretising eq. (39).
 
 Every check compares with a computation that does not go through the code
 under test: transfer functions evaluated with ``np.polyval``, DC gains
@@ -13,7 +13,7 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 import pilc
-from pilc.realisation import Realisation, from_transfer_matrix, step_responses
+from pilc.lti.realisation import Realisation, from_transfer_matrix, step_responses
 from pilc.studies.robot.data import robot_transfer_matrix
 
 DT = 0.05

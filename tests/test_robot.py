@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.cli import main
+from pilc.cli.main import main
 from pilc.studies import robot
 
 LABELS = [
@@ -55,7 +55,7 @@ def test_model_dc_gain_poles_and_reduction_error(study):
     np.testing.assert_allclose(full.dc_gain(), np.eye(2), atol=1e-9)
     np.testing.assert_allclose(reduced.dc_gain(), np.eye(2), atol=1e-9)
     assert np.max(np.abs(np.linalg.eigvals(full.A))) < 1 and np.max(np.abs(np.linalg.eigvals(reduced.A))) < 1
-    steps = [pilc.realisation.step_responses(model, 400) for model in (full, reduced)]
+    steps = [pilc.lti.realisation.step_responses(model, 400) for model in (full, reduced)]
     assert np.max(np.abs(steps[0] - steps[1])) < 1e-3
 
 

@@ -12,7 +12,7 @@ import pytest
 import scipy.signal
 
 import pilc
-from pilc.filters import ZeroPhaseLowPass
+from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.robust import (
     DecreasingGain, FeedbackParameters, RobustPredictiveILC, StructuredEstimator, Uncertainty, analyse, closed_loop,
     lifted_low_pass, model_feedforward, relative_error,
@@ -102,7 +102,7 @@ def test_closed_loop_channels_reproduce_a_simulated_trial(gentle):
 def test_frequency_response_matrix_is_the_models():
     omega = np.linspace(0.0, np.pi, 9)
     np.testing.assert_allclose(frequency_response_matrix(MODEL.A, MODEL.B, MODEL.C, omega),
-                               pilc.models.frequency_response(MODEL, omega), atol=1e-12)
+                               pilc.lti.models.frequency_response(MODEL, omega), atol=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -156,7 +156,7 @@ def test_engine_equals_the_step_loop_for_the_robust_law():
     for name in ("inputs", "outputs", "true_outputs"):
         a, b = getattr(runs[0], name), getattr(runs[1], name)
         assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
-    assert runs[0].metadata["engine"] == "compiled" or not pilc.kernels.FAST
+    assert runs[0].metadata["engine"] == "compiled" or not pilc.engine.kernels.FAST
 
 
 def test_state_round_trip_gives_identical_later_trials():
@@ -192,7 +192,7 @@ def test_the_estimate_finds_the_gain_and_the_delay_and_bounds_its_spread(colour)
     upper bound of the actual spread, by less than 2.5x (module docstring of pilc.robust.refinement)."""
     rng = np.random.default_rng(1)
     u = rng.standard_normal((T, 1))
-    clean = pilc.models.forced_response(SET.plant(MODEL, [0.2], 2), u)
+    clean = pilc.lti.models.forced_response(SET.plant(MODEL, [0.2], 2), u)
     estimates = []
     for _ in range(100):
         noise = scipy.signal.lfilter([1.0], [1.0, -colour], 3e-3 * rng.standard_normal((T, 1)), axis=0)

@@ -1,4 +1,4 @@
-"""Bad input to pilc.robust and pilc.disturbances: a PilcError naming the parameter, before any work."""
+"""Bad input to pilc.robust and pilc.signals.disturbances: a PilcError naming the parameter, before any work."""
 
 import control
 import numpy as np
@@ -9,7 +9,7 @@ import pilc.robust.design as design_module
 import pilc.robust.identification as identification_module
 import pilc.robust.law as law_module
 from pilc import PilcError, PilcTypeError, PilcValueError
-from pilc.disturbances import non_repeating, random_steps
+from pilc.signals.disturbances import non_repeating, random_steps
 from pilc.robust import (
     DecreasingGain, FeedbackParameters, IdentificationTrial, RobustDesign, RobustPredictiveILC, StructuredEstimator,
     Uncertainty, analyse, closed_loop, design_robust, era_model, identify, learning_matrix, lifted_low_pass,

@@ -1,7 +1,7 @@
 """The robust law on pilc's studies: stored designs keep what they claim, identification, scenarios, targets.
 
 The stored designs are not regenerated here (differential evolution takes
-minutes: ``python -m pilc.robust.regenerate``); what each claims is checked
+minutes: ``python -m pilc.studies.regenerate``); what each claims is checked
 on the stored parameters instead.
 """
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.disturbances import non_repeating, random_steps
+from pilc.signals.disturbances import non_repeating, random_steps
 from pilc.robust import IdentificationTrial, analyse, identify
 from pilc.robust.analysis import learning_conditions, residual_plants
 from pilc.robust.design import CONSTRAINT_TOLERANCE, achieved
@@ -108,7 +108,7 @@ def test_experiment_files_can_name_a_stored_robust_design(arm):
     law = experiment.build("r", 0)
     assert isinstance(law, pilc.RobustPredictiveILC) and law.cutoff == robot_robust.stored_design().cutoff
     with pytest.raises(pilc.PilcTypeError, match=r"^robust: design must be a file name"):
-        pilc.experiment.build_law("robust", experiment, design=3)
+        pilc.harness.experiment.build_law("robust", experiment, design=3)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -131,12 +131,12 @@ def test_identify_recovers_an_exact_low_order_system():
     """Noise-free data from a 3-state SISO system: held-out error ~0 and the same frequency response."""
     true = pilc.zoh(control.tf([1.0, 0.5], [1.0, 1.6, 1.4, 0.4]), 0.2)
     u = np.random.default_rng(0).choice([-1.0, 1.0], size=(200, 1))
-    y = pilc.models.forced_response(true, u)
+    y = pilc.lti.models.forced_response(true, u)
     result = identify(u, y, 0.2, n_lags=80, orders=(2, 3, 4), fit_fraction=0.7, gain=(0.9, 1.1), delay=0,
                       noise_std=1e-6)
     assert result.order == 3 and result.held_out_error[3] < 1e-4 < result.held_out_error[2]
     omega = np.linspace(0.01, np.pi, 50)
-    G, G_hat = (pilc.models.frequency_response(m, omega) for m in (true, result.model))
+    G, G_hat = (pilc.lti.models.frequency_response(m, omega) for m in (true, result.model))
     assert np.max(np.abs(G_hat - G) / np.abs(G)) < 1e-3
     assert result.uncertainty.delay == (0, 0) and np.all(result.uncertainty.weight >= 0.01)
 
@@ -145,7 +145,7 @@ def test_the_stored_identified_model_is_what_the_identification_gives():
     model, design = robot_robust.stored_identified()
     again = robot_robust.identified()
     omega = np.linspace(0.01, np.pi, 40)
-    G, G_again = (pilc.models.frequency_response(m, omega) for m in (model, again.model))
+    G, G_again = (pilc.lti.models.frequency_response(m, omega) for m in (model, again.model))
     assert np.max(np.abs(G - G_again)) < 1e-6 * np.max(np.abs(G))
     np.testing.assert_allclose(design.uncertainty.weight, again.uncertainty.weight, rtol=1e-6)
 

@@ -33,7 +33,7 @@ def _law(**changes):
 
 
 def _run_by_hand(law, plant, r, n_trials, d_in=None, d_out=None):
-    """Drive a law sample by sample, exactly as documented in pilc.simulate."""
+    """Drive a law sample by sample, exactly as documented in pilc.engine.simulate."""
     A, B, C = plant.A, plant.B, plant.C
     n_samples = r.shape[0]
     d_in = np.zeros((n_samples, B.shape[1])) if d_in is None else d_in

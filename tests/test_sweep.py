@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.cli import main
+from pilc.cli.main import main
 from pilc.sweeps import open_sweep, parse_axis, sweep
 from pilc.sweeps.plan import SweepSpec
 

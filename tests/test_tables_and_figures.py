@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc.plots import plot_error_norms, plot_experiment, plot_inputs, plot_trials
-from pilc.style import Units, save_figure, series_style, trial_style
-from pilc.tables import WIDTH, experiment_table, format_column, format_number, text_table, trend
+from pilc.viz.plots import plot_error_norms, plot_experiment, plot_inputs, plot_trials
+from pilc.viz.style import Units, save_figure, series_style, trial_style
+from pilc.viz.tables import WIDTH, experiment_table, format_column, format_number, text_table, trend
 
 
 def test_numbers_keep_four_significant_digits_and_columns_one_notation():

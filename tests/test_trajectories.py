@@ -1,7 +1,7 @@
 """Pick-and-place reference of Sec. 6 (NOTES item 19): kinematics, profiles, paths.
 
 The paper's Figure 8 reference is not available, so :mod:`pilc.studies.robot.arm`
-(on the generic paths of :mod:`pilc.trajectories`) builds it from the description: straight end-effector lines pick -> via1 ->
+(on the generic paths of :mod:`pilc.signals.trajectories`) builds it from the description: straight end-effector lines pick -> via1 ->
 via2 -> place with minimum-acceleration rest-to-rest profiles, stops at the
 via points (direction changes there), the reverse path back, and joint
 references from the inverse kinematics of a planar two-link arm.
@@ -12,7 +12,7 @@ import pytest
 
 from pilc import PilcTypeError, PilcValueError
 from pilc.studies.robot.arm import PickAndPlace, TwoLinkArm, paper_pick_and_place, pick_and_place
-from pilc.trajectories import PROFILES, rest_to_rest, straight_line_path
+from pilc.signals.trajectories import PROFILES, rest_to_rest, straight_line_path
 
 RNG_SEED = 20240611
 PAPER_STOPS = dict(pick=(0.45, -0.10), via1=(0.45, 0.10), via2=(0.30, 0.10), place=(0.25, 0.25))

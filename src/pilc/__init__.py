@@ -7,7 +7,7 @@ receding-horizon ILC law with a prescribed closed-loop pole radius, a
 reduced-order observer, and the paper's case studies.
 """
 
-from .design import (
+from pilc.design import (
     AugmentedModel,
     InternalModel,
     KalmanObserver,
@@ -17,7 +17,7 @@ from .design import (
     augment,
     lqr_equivalent_gain,
 )
-from .errors import (
+from pilc.errors import (
     DivergenceError,
     InfeasibleError,
     PilcFileError,
@@ -30,7 +30,7 @@ from .errors import (
     PoleRadiusWarning,
     LiftedMemoryWarning,
 )
-from .laws import (
+from pilc.laws import (
     DTypeILC,
     ILCLaw,
     LinearILCLaw,
@@ -46,18 +46,18 @@ from .laws import (
     SerialPredictiveILC,
     TrialInputILC,
 )
-from .constraints import ClippedILC, InputConstraints, LimitedActuator
-from .experiment import Experiment, LawSpec, run_experiment
-from .experiment_file import load_experiment
-from .io import load
-from .models import DiscreteModel, as_discrete_model, zoh
-from .results import TrialResult
-from .plants import LinearPlant, PerturbedPlant, Plant
-from .simulate import simulate_seeds, simulate_trials
-from .sweeps import open_sweep, sweep
-from .physical_limit import PhysicalLimit, physical_limit
-from . import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
-from .robust import RobustPredictiveILC, Uncertainty  # noqa: E402
+from pilc.constrained.bounds import ClippedILC, InputConstraints, LimitedActuator
+from pilc.harness.experiment import Experiment, LawSpec, run_experiment
+from pilc.harness.files import load_experiment
+from pilc.results.io import load
+from pilc.lti.models import DiscreteModel, as_discrete_model, zoh
+from pilc.results.trial_result import TrialResult
+from pilc.lti.plants import LinearPlant, PerturbedPlant, Plant
+from pilc.engine.simulate import simulate_seeds, simulate_trials
+from pilc.sweeps import open_sweep, sweep
+from pilc.constrained.physical_limit import PhysicalLimit, physical_limit
+from pilc import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
+from pilc.robust import RobustPredictiveILC, Uncertainty  # noqa: E402
 
 __version__ = "0.2.0"
 

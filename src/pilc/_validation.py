@@ -13,7 +13,7 @@ import numbers
 
 import numpy as np
 
-from .errors import PilcTypeError, PilcValueError
+from pilc.errors import PilcTypeError, PilcValueError
 
 RELATIVE_TOLERANCE = 1e-12
 """Relative size below which a definite matrix's smallest eigenvalue counts as zero."""
@@ -87,7 +87,7 @@ def require_memory(n_bytes, what, alternative, growth=None):
     if growth is not None and n_bytes > MEMORY_WARNING:
         import warnings
 
-        from .errors import LiftedMemoryWarning
+        from pilc.errors import LiftedMemoryWarning
 
         warnings.warn(f"{needed}; {alternative}", LiftedMemoryWarning, stacklevel=3)
 

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_int, as_square_matrix
-from .errors import PilcTypeError, PilcValueError
-from .models import as_discrete_model, lifted_matrix, markov_parameters, relative_degree, spectral_radius
+from pilc._validation import as_int, as_square_matrix
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model, lifted_matrix, markov_parameters, relative_degree, spectral_radius
 
 __all__ = [
     "markov_parameters",
@@ -65,8 +65,8 @@ def trial_operator(law, plant, n_samples):
     n_samples : int
         Trial length ``T``.
     """
-    from .laws.serial import SerialPredictiveILC
-    from .laws.warm_start import PredictiveWarmStartILC
+    from pilc.laws.serial import SerialPredictiveILC
+    from pilc.laws.warm_start import PredictiveWarmStartILC
 
     n_samples = as_int(n_samples, "n_samples", 1)
     if isinstance(law, SerialPredictiveILC):

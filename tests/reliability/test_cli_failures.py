@@ -5,8 +5,8 @@ import textwrap
 
 import pytest
 
-import pilc.experiment
-from pilc.cli import main
+import pilc.harness.experiment
+from pilc.cli.main import main
 
 WARNING_EXPERIMENT = textwrap.dedent(
     """
@@ -48,8 +48,8 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("work started before the arguments were checked")
 
-    monkeypatch.setattr(pilc.experiment, "run_experiment", forbidden)
-    monkeypatch.setattr("pilc.cli.run_experiment", forbidden, raising=False)
+    monkeypatch.setattr(pilc.harness.experiment, "run_experiment", forbidden)
+    monkeypatch.setattr("pilc.cli.main.run_experiment", forbidden, raising=False)
     monkeypatch.setattr("pilc.studies.chemical.run", forbidden)
 
 

@@ -24,7 +24,7 @@ from pilc import (
 )
 from pilc.design.gains import lqr_equivalent_gain
 from pilc.laws.norm_optimal import riccati_norm_optimal_step
-from pilc.models import zoh
+from pilc.lti.models import zoh
 from pilc.studies import chemical
 
 DT = 0.25
@@ -70,7 +70,7 @@ RAW_ERRORS_BEFORE = [
     (lambda: lqr_equivalent_gain(np.eye(1) * 0.9, np.ones((1, 1)), np.nan, 1.0), PilcValueError,
      r"^Q must be finite"),
     (lambda: pilc.load(3), PilcTypeError, r"^path must be a str or os\.PathLike"),
-    (lambda: pilc.signals.piecewise_linear(0.1, 1.0, None), PilcTypeError, r"^knots must be \(time, value\) pairs"),
+    (lambda: pilc.signals.generators.piecewise_linear(0.1, 1.0, None), PilcTypeError, r"^knots must be \(time, value\) pairs"),
     (lambda: pilc.KalmanObserver(process_noise="abc"), PilcTypeError, r"^process_noise must be a number"),
     (lambda: pilc.Watchdog("x"), PilcTypeError, r"^error_limit must be a real number"),
 ]
@@ -200,7 +200,7 @@ def test_no_limit_is_documented_none():
 ])
 def test_lifted_memory_is_refused_before_the_first_trial(n_samples, pattern, monkeypatch):
     """Kind 5: T^2 memory above the budget is an error before any trial runs (the kernel is never called)."""
-    from pilc import kernels
+    from pilc.engine import kernels
 
     monkeypatch.setattr(kernels, "closed_loop_trial", lambda *a: pytest.fail("a trial ran"))
     law = NormOptimalILC(GM, method="lifted")
@@ -216,7 +216,7 @@ def test_lifted_memory_warns_below_the_budget():
 
 
 @pytest.mark.parametrize("build, pattern", [
-    (lambda: pilc.models.lifted_matrix(GM, 2**40), r"^the lifted matrix at n_samples=1099511627776 needs about"),
+    (lambda: pilc.lti.models.lifted_matrix(GM, 2**40), r"^the lifted matrix at n_samples=1099511627776 needs about"),
     (lambda: pilc.LaguerreBasis(0.5, 4).matrix(2**50), r"^the Laguerre functions over n_samples=\d+ needs about"),
 ])
 def test_other_large_arrays_are_refused_before_allocation(build, pattern):
@@ -257,7 +257,7 @@ def test_warnings_do_not_count_as_failures_of_valid_designs():
 
 def test_cached_seed_streams_equal_default_rng():
     """The engine's cached generator states give exactly numpy.random.default_rng(seed)'s stream."""
-    from pilc.simulate import _generator
+    from pilc.engine.simulate import _generator
 
     for seed in (0, 7, 0, 7, 2**40):
         expected = np.random.default_rng(seed).standard_normal(50)

@@ -1,9 +1,9 @@
 """Design mathematics of predictive ILC: D(z), augmentation, Laguerre, gains, observer."""
 
-from .gains import PredictiveGains, lqr_equivalent_gain, predictive_gains
-from .internal_model import AugmentedModel, InternalModel, augment
-from .laguerre import LaguerreBasis, StackedLaguerre
-from .observer import (
+from pilc.design.gains import PredictiveGains, lqr_equivalent_gain, predictive_gains
+from pilc.design.internal_model import AugmentedModel, InternalModel, augment
+from pilc.design.laguerre import LaguerreBasis, StackedLaguerre
+from pilc.design.observer import (
     DEFAULT_OBSERVER,
     KalmanObserver,
     ObserverDesign,

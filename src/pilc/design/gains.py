@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .._validation import as_float, as_real_matrix, as_weight
-from ..errors import NotStabilisableError, PilcValueError
-from ..models import spectral_radius
-from .laguerre import StackedLaguerre
+from pilc._validation import as_float, as_real_matrix, as_weight
+from pilc.errors import NotStabilisableError, PilcValueError
+from pilc.lti.models import spectral_radius
+from pilc.design.laguerre import StackedLaguerre
 
 __all__ = ["lqr_equivalent_gain", "predictive_gains", "PredictiveGains", "check_scaling"]
 

@@ -14,9 +14,9 @@ import numpy as np
 import scipy.optimize
 from scipy.signal import lfilter
 
-from .._validation import as_float, as_int, as_positive, as_signal
-from ..errors import PilcTypeError, PilcValueError
-from ..models import DiscreteModel, as_discrete_model
+from pilc._validation import as_float, as_int, as_positive, as_signal
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import DiscreteModel, as_discrete_model
 
 __all__ = [
     "InternalModel",

@@ -8,8 +8,8 @@ are unit pulses and the design reduces to standard MPC (NOTES item 10).
 import numpy as np
 from scipy.linalg import block_diag
 
-from .._validation import as_float, as_int, require_memory
-from ..errors import PilcTypeError, PilcValueError
+from pilc._validation import as_float, as_int, require_memory
+from pilc.errors import PilcTypeError, PilcValueError
 
 __all__ = ["LaguerreBasis", "StackedLaguerre", "as_bases"]
 

@@ -29,9 +29,9 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from .._validation import as_float, as_real_array, as_weight, require_finite
-from ..errors import NotStabilisableError, PilcTypeError, PilcValueError
-from ..models import spectral_radius
+from pilc._validation import as_float, as_real_array, as_weight, require_finite
+from pilc.errors import NotStabilisableError, PilcTypeError, PilcValueError
+from pilc.lti.models import spectral_radius
 
 __all__ = [
     "ObserverDesign",

@@ -34,12 +34,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import as_positive, as_weight
-from ..errors import NotStabilisableError, PilcValueError
-from ..models import as_discrete_model, spectral_radius
-from .gains import predictive_gains
-from .internal_model import InternalModel, augment
-from .laguerre import StackedLaguerre, as_bases
+from pilc._validation import as_positive, as_weight
+from pilc.errors import NotStabilisableError, PilcValueError
+from pilc.lti.models import as_discrete_model, spectral_radius
+from pilc.design.gains import predictive_gains
+from pilc.design.internal_model import InternalModel, augment
+from pilc.design.laguerre import StackedLaguerre, as_bases
 
 __all__ = ["DesignSuggestion", "suggest_design", "dominant_time_constant"]
 

@@ -1,14 +1,14 @@
 """ILC laws behind one step protocol (:class:`~pilc.laws.base.ILCLaw`)."""
 
-from .base import ILCLaw, LinearILCLaw
-from .description import LTIController, TrialPlan, TrialRecord, Watchdog
-from .feedforward import TrialInputILC
-from .norm_optimal import NormOptimalILC
-from .phase_lead import DTypeILC, PhaseLeadILC
-from .predictive import PredictiveILC
-from .qfilter import QFilterILC
-from .serial import SerialPredictiveILC
-from .warm_start import PredictiveWarmStartILC
+from pilc.laws.base import ILCLaw, LinearILCLaw
+from pilc.laws.description import LTIController, TrialPlan, TrialRecord, Watchdog
+from pilc.laws.feedforward import TrialInputILC
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.phase_lead import DTypeILC, PhaseLeadILC
+from pilc.laws.predictive import PredictiveILC
+from pilc.laws.qfilter import QFilterILC
+from pilc.laws.serial import SerialPredictiveILC
+from pilc.laws.warm_start import PredictiveWarmStartILC
 
 __all__ = [
     "ILCLaw",

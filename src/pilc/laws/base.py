@@ -36,9 +36,9 @@ import math
 
 import numpy as np
 
-from .._validation import as_int, as_sample
-from ..errors import PilcTypeError, PilcUsageError, PilcValueError
-from .description import TrialRecord
+from pilc._validation import as_int, as_sample
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError
+from pilc.laws.description import TrialRecord
 
 __all__ = ["ILCLaw", "LinearILCLaw"]
 

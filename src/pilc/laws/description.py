@@ -22,7 +22,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .._validation import (
+from pilc._validation import (
     as_choice,
     as_finite_array,
     as_int,
@@ -31,8 +31,8 @@ from .._validation import (
     as_real_matrix,
     as_signal,
 )
-from ..errors import PilcTypeError, PilcValueError
-from ..models import DiscreteModel
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import DiscreteModel
 
 __all__ = ["LTIController", "TrialPlan", "TrialRecord", "Watchdog", "INJECTIONS"]
 
@@ -106,7 +106,7 @@ class LTIController:
 
     def __deepcopy__(self, memo):
         # Immutable, so a copied law may share it: the engine caches its packed form by identity
-        # (pilc.simulate), and a copy that shared nothing would repack it on every batch.
+        # (pilc.engine.simulate), and a copy that shared nothing would repack it on every batch.
         return self
 
     @property

@@ -16,10 +16,10 @@ without state, ``u = f`` with the stored input as the feedforward ``f``
 
 import numpy as np
 
-from .._validation import as_real_array, as_signal, require_finite
-from ..errors import PilcTypeError, PilcValueError
-from .base import LinearILCLaw
-from .description import LTIController, TrialPlan
+from pilc._validation import as_real_array, as_signal, require_finite
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import LTIController, TrialPlan
 
 __all__ = ["TrialInputILC", "FIRST_INPUTS", "feedforward_controllers"]
 

@@ -22,12 +22,12 @@ Time ``O(T n^2)`` per trial after an ``O(n_conv n^3)`` set-up.
 import numpy as np
 import scipy.linalg
 
-from .. import kernels
-from .._validation import as_weight, require_memory
-from ..errors import PilcTypeError, PilcValueError
-from ..models import as_discrete_model, lifted_matrix
-from .feedforward import TrialInputILC
-from .weights import normalisation
+from pilc.engine import kernels
+from pilc._validation import as_weight, require_memory
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model, lifted_matrix
+from pilc.laws.feedforward import TrialInputILC
+from pilc.laws.weights import normalisation
 
 __all__ = ["NormOptimalILC", "riccati_norm_optimal_step"]
 
@@ -55,7 +55,7 @@ class NormOptimalILC(TrialInputILC):
         Input of the first trial (NOTES item 24).
     constraints : InputConstraints, optional
         Hard bounds on the input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.laws.constrained_norm_optimal.ConstrainedNormOptimalILC`,
+        constructor returns a :class:`~pilc.constrained.norm_optimal.ConstrainedNormOptimalILC`,
         which solves a QP per trial (option ``tolerance``; docs/constraints.md).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
@@ -70,7 +70,7 @@ class NormOptimalILC(TrialInputILC):
 
     def __new__(cls, *args, constraints=None, **kwargs):
         if constraints is not None and cls is NormOptimalILC:
-            from .constrained_norm_optimal import ConstrainedNormOptimalILC
+            from pilc.constrained.norm_optimal import ConstrainedNormOptimalILC
 
             cls = ConstrainedNormOptimalILC
         return super().__new__(cls)

@@ -13,12 +13,12 @@ taken as zero.
 
 import numpy as np
 
-from .._validation import as_int, as_real_array, as_real_matrix
-from ..constraints import reject_constraints
-from ..errors import PilcTypeError, PilcValueError
-from ..models import as_discrete_model
-from .feedforward import TrialInputILC
-from .weights import normalisation
+from pilc._validation import as_int, as_real_array, as_real_matrix
+from pilc.constrained.bounds import reject_constraints
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model
+from pilc.laws.feedforward import TrialInputILC
+from pilc.laws.weights import normalisation
 
 __all__ = ["PhaseLeadILC", "DTypeILC", "as_gain_matrix"]
 

@@ -16,17 +16,17 @@ import warnings
 
 import numpy as np
 
-from .._validation import as_float, as_int, as_weight
-from ..design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, weight_scale_hint
-from ..design.internal_model import InternalModel, augment
-from ..design.laguerre import StackedLaguerre, as_bases
-from ..design.observer import as_observer, observer_gain
-from ..design.suggest import suggest_design
-from .weights import normalisation
-from ..errors import PilcTypeError, PilcValueError, PoleRadiusWarning
-from ..models import as_discrete_model, modal_form, spectral_radius
-from .base import LinearILCLaw
-from .description import LTIController, TrialPlan
+from pilc._validation import as_float, as_int, as_weight
+from pilc.design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, weight_scale_hint
+from pilc.design.internal_model import InternalModel, augment
+from pilc.design.laguerre import StackedLaguerre, as_bases
+from pilc.design.observer import as_observer, observer_gain
+from pilc.design.suggest import suggest_design
+from pilc.laws.weights import normalisation
+from pilc.errors import PilcTypeError, PilcValueError, PoleRadiusWarning
+from pilc.lti.models import as_discrete_model, modal_form, spectral_radius
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import LTIController, TrialPlan
 
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
 
@@ -46,7 +46,7 @@ PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 
 CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
                            enforce="qp", on_infeasible="raise")
-"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.laws.constrained_predictive`)."""
+"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.constrained.predictive`)."""
 CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
 
 
@@ -83,7 +83,7 @@ class PredictiveILC(LinearILCLaw):
         semidefinite, instead of ``C^T Q C`` (give ``Q`` or this, not both).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
-        reference's frequencies (:func:`pilc.models.reference_gain`): the
+        reference's frequencies (:func:`pilc.lti.models.reference_gain`): the
         design uses ``Q / g^2``, so that ``Q = R`` weighs error and input
         alike whatever the plant's units. Needs ``reference``.
     reference : array_like, optional
@@ -110,7 +110,7 @@ class PredictiveILC(LinearILCLaw):
         sentence before (16).
     constraints : InputConstraints, optional
         Hard bounds on the plant input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`
+        constructor returns a :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`
         of this design, which solves a QP at every sample and takes the
         further keyword arguments ``constraint_horizon``, ``anti_windup``,
         ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
@@ -245,13 +245,13 @@ class PredictiveILC(LinearILCLaw):
 
     def __new__(cls, *args, constraints=None, **kwargs):
         if constraints is not None and cls is PredictiveILC:
-            from .constrained_predictive import ConstrainedPredictiveILC
+            from pilc.constrained.predictive import ConstrainedPredictiveILC
 
             cls = ConstrainedPredictiveILC
         return super().__new__(cls)
 
     def with_constraints(self, constraints, reference=None, **options):
-        """This design under input constraints: a new :class:`~pilc.laws.constrained_predictive.ConstrainedPredictiveILC`.
+        """This design under input constraints: a new :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`.
 
         The design (gains, observer) is shared, not recomputed; the new law
         starts from a first trial.
@@ -265,7 +265,7 @@ class PredictiveILC(LinearILCLaw):
             ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
             ``preview``, ``enforce``, ``on_infeasible``.
         """
-        from .constrained_predictive import ConstrainedPredictiveILC
+        from pilc.constrained.predictive import ConstrainedPredictiveILC
 
         unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
         if unknown:
@@ -357,7 +357,7 @@ class PredictiveILC(LinearILCLaw):
         ``z = [xi; s_1..s_gamma; t_1..t_(gamma-1); e_1..e_(gamma-1); q_1..q_gamma]``:
 
         * ``xi``: ``x^s`` in modal coordinates of ``F = A_m - K_ob C_m - B_m K_x``
-          (``x^s = V xi``, :func:`pilc.models.modal_form`; ``V = I`` when that
+          (``x^s = V xi``, :func:`pilc.lti.models.modal_form`; ``V = I`` when that
           is not well conditioned), so ``F`` becomes block-diagonal;
         * ``s``: the filter ``D(q^-1) y = y + s_1`` in transposed direct form,
           ``s_j(p+1) = d_j y(p) + s_(j+1)(p)``;

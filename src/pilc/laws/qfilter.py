@@ -6,7 +6,7 @@ as in Bristow, Tharayil and Alleyne (2006), "A survey of iterative learning
 control", IEEE Control Systems Magazine 26(3), eq. (5) with a P-type/phase-lead
 learning function ``L(q) = Gamma q^lead``. ``Q`` is a zero-phase low-pass
 filter ``Q = H^T H``: a Butterworth filter ``H`` of the given order and cutoff
-applied forwards, then backwards in time (:class:`pilc.filters.ZeroPhaseLowPass`,
+applied forwards, then backwards in time (:class:`pilc.lti.filters.ZeroPhaseLowPass`,
 which explains why not ``scipy.signal.filtfilt``).
 Filtering trades the final error (no longer zero) for robustness: the law
 converges where ``|Q (1 - L G)| < 1``, which a low-pass Q makes easy to meet at
@@ -19,9 +19,9 @@ quadratic-criterion ILC ("Q-ILC"), which is the norm-optimal family of
 
 import numpy as np
 
-from ..constraints import reject_constraints
-from ..filters import ZeroPhaseLowPass
-from .phase_lead import PhaseLeadILC
+from pilc.constrained.bounds import reject_constraints
+from pilc.lti.filters import ZeroPhaseLowPass
+from pilc.laws.phase_lead import PhaseLeadILC
 
 __all__ = ["QFilterILC"]
 

@@ -35,12 +35,12 @@ Trial 1 (``w_1 = 0``) is the paper's predictive ILC trial 1, sample for sample.
 
 import numpy as np
 
-from ..constraints import reject_constraints
-from ..errors import PilcTypeError, PilcValueError
-from .base import LinearILCLaw
-from .description import INJECTIONS, TrialPlan
-from .norm_optimal import NormOptimalILC
-from .predictive import PredictiveILC
+from pilc.constrained.bounds import reject_constraints
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import INJECTIONS, TrialPlan
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.predictive import PredictiveILC
 
 __all__ = ["SerialPredictiveILC", "INJECTIONS"]
 

@@ -33,15 +33,15 @@ of disturbances that do not repeat.
 
 import numpy as np
 
-from .._validation import as_float
-from ..filters import ZeroPhaseLowPass
-from ..errors import PilcTypeError, PilcValueError
-from ..models import forced_response
-from .base import LinearILCLaw
-from .description import TrialPlan, Watchdog
-from .feedforward import feedforward_controllers
-from .norm_optimal import NormOptimalILC
-from .predictive import PredictiveILC
+from pilc._validation import as_float
+from pilc.lti.filters import ZeroPhaseLowPass
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import forced_response
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import TrialPlan, Watchdog
+from pilc.laws.feedforward import feedforward_controllers
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.predictive import PredictiveILC
 
 __all__ = ["PredictiveWarmStartILC", "FALLBACKS"]
 
@@ -74,7 +74,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
         the trial-1 input before learning starts (``None``: none).
     constraints : InputConstraints, optional
         Hard input bounds (beyond the paper): the constructor then returns a
-        :class:`~pilc.laws.constrained_warm_start.ConstrainedWarmStartILC`
+        :class:`~pilc.constrained.warm_start.ConstrainedWarmStartILC`
         (trial 1 by the constrained predictive law, then constrained
         norm-optimal learning). Also when ``feedback`` is constrained.
     method : {"riccati", "lifted"}
@@ -98,7 +98,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
     def __new__(cls, feedback=None, *args, constraints=None, **kwargs):
         if cls is PredictiveWarmStartILC and (constraints is not None or getattr(feedback, "constraints", None)
                                               is not None):
-            from .constrained_warm_start import ConstrainedWarmStartILC
+            from pilc.constrained.warm_start import ConstrainedWarmStartILC
 
             cls = ConstrainedWarmStartILC
         return super().__new__(cls)

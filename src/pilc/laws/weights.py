@@ -5,15 +5,15 @@ of the plant's gain: norm-optimal ILC removes ``q g^2 / (r + q g^2)`` of the
 error per trial at a frequency where the model's gain is ``g``. With
 ``weights="normalised"`` pilc divides the error weight ``Q`` by ``g^2`` (and
 a phase-lead gain by ``g``), with ``g`` the model's gain at the reference's
-frequencies (:func:`pilc.models.reference_gain`), so that ``Q = R = 1``
+frequencies (:func:`pilc.lti.models.reference_gain`), so that ``Q = R = 1``
 removes about half of the error per trial at the reference's frequencies on
 every plant, whatever its units and its sampling interval (on a motor
 sampled at 10 ms, absolute weights need ``Q`` about ``1e8`` for the same).
 """
 
-from .._validation import as_choice
-from ..errors import PilcValueError
-from ..models import reference_gain
+from pilc._validation import as_choice
+from pilc.errors import PilcValueError
+from pilc.lti.models import reference_gain
 
 __all__ = ["WEIGHTS", "normalisation"]
 

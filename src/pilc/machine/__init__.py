@@ -17,14 +17,14 @@
 figures.
 """
 
-from .cases import CASES, MAIN_LAWS, Case, load_case
-from .faults import ACTIONS, FAULT_BITS, FAULT_KINDS, Fault, FaultPolicy
-from .plant_io import PlantInfo, PlantIO, Reply, SimulatedPlantIO
-from .result import MachineResult, MachineTrial
-from .runner import run_trials
-from .server import Injection, PlantServer, parse_injection
-from .trial_log import LOG_FORMATS, LoggedRun, TrialLog, read_log
-from .udp import UDPPlantIO, parse_udp_url
+from pilc.machine.cases import CASES, MAIN_LAWS, Case, load_case
+from pilc.machine.faults import ACTIONS, FAULT_BITS, FAULT_KINDS, Fault, FaultPolicy
+from pilc.machine.plant_io import PlantInfo, PlantIO, Reply, SimulatedPlantIO
+from pilc.machine.result import MachineResult, MachineTrial
+from pilc.machine.runner import run_trials
+from pilc.machine.server import Injection, PlantServer, parse_injection
+from pilc.machine.trial_log import LOG_FORMATS, LoggedRun, TrialLog, read_log
+from pilc.machine.udp import UDPPlantIO, parse_udp_url
 
 __all__ = [
     "run_trials",

@@ -1,7 +1,7 @@
 """The plants and laws ``pilc serve-plant`` and ``pilc machine run`` take by name.
 
 A case is either study (``"chemical"``, ``"robot"``) or an experiment file
-(``.toml``, :mod:`pilc.experiment_file`). Both sides build it the same way,
+(``.toml``, :mod:`pilc.harness.files`). Both sides build it the same way,
 from the study's own experiment builder (:func:`pilc.studies.chemical.experiment`,
 :func:`pilc.studies.robot.experiment`) or the file, so the served plant has the
 study's disturbance and noise for the seed, and the controller the study's law:
@@ -16,8 +16,8 @@ study's disturbance and noise for the seed, and the controller the study's law:
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._validation import as_int
-from ..errors import PilcTypeError, PilcValueError
+from pilc._validation import as_int
+from pilc.errors import PilcTypeError, PilcValueError
 
 __all__ = ["CASES", "MAIN_LAWS", "Case", "load_case"]
 
@@ -55,7 +55,7 @@ class Case:
 
     def plant(self):
         """The case's plant with its disturbances and noise for the seed (a SimulatedPlantIO)."""
-        from .plant_io import SimulatedPlantIO
+        from pilc.machine.plant_io import SimulatedPlantIO
 
         return SimulatedPlantIO.from_experiment(self.experiment, self.seed)
 
@@ -84,17 +84,17 @@ def load_case(case, seed=0):
     if not isinstance(case, (str, Path)):
         raise PilcTypeError(f"case must be {list(CASES)} or an experiment file path, got {type(case).__name__}")
     if str(case) == "chemical":
-        from ..studies import chemical
+        from pilc.studies import chemical
 
         return Case("chemical", chemical.experiment("paper", seeds=(seed,)), MAIN_LAWS["chemical"], seed)
     if str(case) == "robot":
-        from ..studies import robot
+        from pilc.studies import robot
 
         return Case("robot", robot.experiment(seeds=(seed,)), MAIN_LAWS["robot"], seed)
     path = Path(case)
     if path.suffix != ".toml" or not path.is_file():
         raise PilcValueError(f"case must be one of {list(CASES)} or an existing .toml experiment file, got {str(case)!r}")
-    from ..experiment_file import load_experiment
+    from pilc.harness.files import load_experiment
 
     experiment = load_experiment(path, seeds=[seed])
     return Case(experiment.name, experiment, next(iter(experiment.laws)), seed)

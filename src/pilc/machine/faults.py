@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_finite_array, as_float, as_signal
-from ..errors import PilcTypeError, PilcValueError
+from pilc._validation import as_finite_array, as_float, as_signal
+from pilc.errors import PilcTypeError, PilcValueError
 
 __all__ = ["FAULT_KINDS", "FAULT_BITS", "ACTIONS", "Fault", "FaultPolicy"]
 

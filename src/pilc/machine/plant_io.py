@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_float, as_int, as_signal
-from ..errors import PilcTypeError, PilcUsageError, PilcValueError
-from ..plants import as_plant
-from ..simulate import _noise_std
+from pilc._validation import as_float, as_int, as_signal
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError
+from pilc.lti.plants import as_plant
+from pilc.engine.simulate import _noise_std
 
 __all__ = ["PlantIO", "PlantInfo", "Reply", "SimulatedPlantIO"]
 
@@ -162,7 +162,7 @@ class SimulatedPlantIO(PlantIO):
         seed : int, optional
             Default: the experiment's first seed.
         """
-        from ..experiment import Experiment
+        from pilc.harness.experiment import Experiment
 
         if not isinstance(experiment, Experiment):
             raise PilcTypeError(f"experiment must be a pilc.Experiment, got {type(experiment).__name__}")

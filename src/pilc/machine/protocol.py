@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PlantProtocolError
+from pilc.errors import PlantProtocolError
 
 __all__ = [
     "MAGIC", "VERSION", "HEADER", "HELLO", "RESET", "STEP", "ERROR", "REPLY", "ERRORS", "Message",

@@ -4,8 +4,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..results import TrialResult
-from .faults import Fault
+from pilc.results.trial_result import TrialResult
+from pilc.machine.faults import Fault
 
 __all__ = ["MachineResult", "MachineTrial"]
 

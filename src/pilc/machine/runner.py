@@ -26,13 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validation import as_float, as_int, as_signal
-from ..errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
-from ..laws.base import ILCLaw
-from .faults import FAULT_BITS, Fault, FaultPolicy
-from .plant_io import PlantIO
-from .result import MachineResult, MachineTrial
-from .trial_log import TrialLog, _file_format, read_log
+from pilc._validation import as_float, as_int, as_signal
+from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
+from pilc.laws.base import ILCLaw
+from pilc.machine.faults import FAULT_BITS, Fault, FaultPolicy
+from pilc.machine.plant_io import PlantIO
+from pilc.machine.result import MachineResult, MachineTrial
+from pilc.machine.trial_log import TrialLog, _file_format, read_log
 
 __all__ = ["run_trials"]
 

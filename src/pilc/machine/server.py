@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_float, as_int
-from ..errors import PilcError, PilcTypeError, PilcValueError, PlantProtocolError
-from . import protocol
-from .plant_io import PlantIO
+from pilc._validation import as_float, as_int
+from pilc.errors import PilcError, PilcTypeError, PilcValueError, PlantProtocolError
+from pilc.machine import protocol
+from pilc.machine.plant_io import PlantIO
 
 __all__ = ["PlantServer", "Injection", "parse_injection"]
 

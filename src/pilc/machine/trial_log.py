@@ -37,11 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PilcTypeError, PilcValueError
-from ..io import load, load_extra, save
-from ..laws.base import _same_description
-from ..results import TrialResult
-from .result import MachineResult, MachineTrial, faults_from_dicts
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.results.io import load, load_extra, save
+from pilc.laws.base import _same_description
+from pilc.results.trial_result import TrialResult
+from pilc.machine.result import MachineResult, MachineTrial, faults_from_dicts
 
 __all__ = ["TrialLog", "LoggedRun", "read_log", "LOG_FORMATS", "LOG_FORMAT_VERSION"]
 
@@ -210,7 +210,7 @@ class TrialLog:
         cls.check(folder)
         folder.mkdir(parents=True, exist_ok=True)
         cls._remove_partial(folder)
-        from .. import __version__
+        from pilc import __version__
 
         campaign = {"format": "pilc trial log", "format_version": LOG_FORMAT_VERSION, "file_format": file_format,
                     "pilc_version": __version__, **campaign}

@@ -18,10 +18,10 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from .._validation import as_int, as_positive
-from ..errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
-from . import protocol
-from .plant_io import PlantInfo, PlantIO, Reply
+from pilc._validation import as_int, as_positive
+from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
+from pilc.machine import protocol
+from pilc.machine.plant_io import PlantInfo, PlantIO, Reply
 
 __all__ = ["UDPPlantIO", "parse_udp_url"]
 

@@ -20,15 +20,15 @@
   trial to a model and an :class:`Uncertainty`.
 """
 
-from .analysis import Condition, RobustnessReport, analyse
-from .design import RobustDesign, design_robust
-from .feedback import FeedbackParameters
-from .identification import Identification, IdentificationTrial, era_model, identify, markov_estimate
-from .law import RobustPredictiveILC
-from .learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
-from .loops import ClosedLoop, closed_loop
-from .refinement import StructuredEstimator
-from .uncertainty import Uncertainty, relative_error
+from pilc.robust.analysis import Condition, RobustnessReport, analyse
+from pilc.robust.design import RobustDesign, design_robust
+from pilc.robust.feedback import FeedbackParameters
+from pilc.robust.identification import Identification, IdentificationTrial, era_model, identify, markov_estimate
+from pilc.robust.law import RobustPredictiveILC
+from pilc.robust.learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
+from pilc.robust.loops import ClosedLoop, closed_loop
+from pilc.robust.refinement import StructuredEstimator
+from pilc.robust.uncertainty import Uncertainty, relative_error
 
 __all__ = [
     "Uncertainty",

@@ -50,15 +50,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import as_float, as_int
-from ..errors import PilcTypeError, PilcValueError
-from ..filters import ZeroPhaseLowPass
-from ..laws.predictive import PredictiveILC
-from ..laws.serial import SerialPredictiveILC
-from .law import RobustPredictiveILC
-from .learning import learning_matrix
-from .loops import closed_loop, frequency_response_matrix
-from .uncertainty import Uncertainty
+from pilc._validation import as_float, as_int
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.filters import ZeroPhaseLowPass
+from pilc.laws.predictive import PredictiveILC
+from pilc.laws.serial import SerialPredictiveILC
+from pilc.robust.law import RobustPredictiveILC
+from pilc.robust.learning import learning_matrix
+from pilc.robust.loops import closed_loop, frequency_response_matrix
+from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["Condition", "RobustnessReport", "analyse", "loop_conditions", "learning_conditions", "residual_plants"]
 
@@ -441,7 +441,7 @@ def _serial_learning(law, model, uncertainty, points, contraction_bound, n_sampl
     """The serial law's norm-optimal step (built on the design model's closed loop) on every grid plant."""
     if law.injection != "reference":
         return []
-    from ..analysis import trial_operator
+    from pilc.analysis import trial_operator
 
     radii, norms = {}, {}
     for plant in uncertainty.grid(model.n_inputs, points):

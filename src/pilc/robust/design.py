@@ -42,7 +42,7 @@ not met (``constraints["met"]``).
 
 A design takes long (the robot: more than 25 CPU-minutes), so pilc stores
 the designs of its studies as JSON (:meth:`RobustDesign.save`, package data)
-with the command that regenerates them (``python -m pilc.robust.regenerate``).
+with the command that regenerates them (``python -m pilc.studies.regenerate``).
 
 References
 ----------
@@ -61,15 +61,15 @@ from pathlib import Path
 import numpy as np
 import scipy.optimize
 
-from .._validation import as_float, as_int, as_signal
-from ..errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError
-from ..models import as_discrete_model
-from .analysis import learning_conditions, residual_plants
-from .feedback import FeedbackParameters
-from .law import RobustPredictiveILC
-from .learning import lifted_low_pass, model_feedforward
-from .loops import closed_loop
-from .uncertainty import Uncertainty
+from pilc._validation import as_float, as_int, as_signal
+from pilc.errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model
+from pilc.robust.analysis import learning_conditions, residual_plants
+from pilc.robust.feedback import FeedbackParameters
+from pilc.robust.law import RobustPredictiveILC
+from pilc.robust.learning import lifted_low_pass, model_feedforward
+from pilc.robust.loops import closed_loop
+from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["RobustDesign", "design_robust", "feedback_metrics", "achieved", "constraints_met", "PARAMETER_BOUNDS",
            "DEFAULT_BASE", "CONSTRAINT_TOLERANCE"]

@@ -25,12 +25,12 @@ import warnings
 
 import numpy as np
 
-from .._validation import as_float, as_int
-from ..design.internal_model import InternalModel
-from ..design.observer import KalmanObserver
-from ..errors import PilcTypeError, PilcValueError, PoleRadiusWarning
-from ..laws.predictive import PredictiveILC
-from ..models import as_discrete_model
+from pilc._validation import as_float, as_int
+from pilc.design.internal_model import InternalModel
+from pilc.design.observer import KalmanObserver
+from pilc.errors import PilcTypeError, PilcValueError, PoleRadiusWarning
+from pilc.laws.predictive import PredictiveILC
+from pilc.lti.models import as_discrete_model
 
 __all__ = ["FeedbackParameters"]
 

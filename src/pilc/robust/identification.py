@@ -52,12 +52,12 @@ import numpy as np
 import scipy.linalg
 import scipy.ndimage
 
-from .._validation import as_choice, as_finite_array, as_float, as_int, as_per_item
-from ..errors import PilcTypeError, PilcValueError
-from ..laws.base import LinearILCLaw
-from ..laws.description import LTIController, TrialPlan
-from ..models import DiscreteModel, forced_response, spectral_radius
-from .uncertainty import Uncertainty
+from pilc._validation import as_choice, as_finite_array, as_float, as_int, as_per_item
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import LTIController, TrialPlan
+from pilc.lti.models import DiscreteModel, forced_response, spectral_radius
+from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["IdentificationTrial", "Identification", "identify", "markov_estimate", "era_model", "IDENTIFICATION_METHODS"]
 

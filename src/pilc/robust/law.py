@@ -40,15 +40,15 @@ import math
 
 import numpy as np
 
-from .._validation import as_choice, as_float, as_signal
-from ..errors import PilcTypeError, PilcValueError
-from ..laws.base import LinearILCLaw
-from ..laws.description import TrialPlan, TrialRecord
-from ..laws.predictive import PredictiveILC
-from .learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
-from .loops import closed_loop
-from .refinement import StructuredEstimator
-from .uncertainty import Uncertainty
+from pilc._validation import as_choice, as_float, as_signal
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.base import LinearILCLaw
+from pilc.laws.description import TrialPlan, TrialRecord
+from pilc.laws.predictive import PredictiveILC
+from pilc.robust.learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
+from pilc.robust.loops import closed_loop
+from pilc.robust.refinement import StructuredEstimator
+from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["RobustPredictiveILC", "LearningModel", "EVIDENCE_MIN"]
 

@@ -61,15 +61,15 @@ import math
 
 import numpy as np
 
-from .._validation import as_float, as_int
-from ..errors import PilcValueError
-from ..filters import ZeroPhaseLowPass
+from pilc._validation import as_float, as_int
+from pilc.errors import PilcValueError
+from pilc.lti.filters import ZeroPhaseLowPass
 
 __all__ = ["lifted_low_pass", "learning_matrix", "model_feedforward", "DecreasingGain"]
 
 
 def lifted_low_pass(cutoff, n_samples, n_channels, order=2):
-    """The lifted zero-phase Butterworth ``Q = H^T H`` (:class:`pilc.filters.ZeroPhaseLowPass`), time-major.
+    """The lifted zero-phase Butterworth ``Q = H^T H`` (:class:`pilc.lti.filters.ZeroPhaseLowPass`), time-major.
 
     Parameters
     ----------

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PilcTypeError, PilcValueError
-from ..laws.description import LTIController
-from ..models import DiscreteModel, as_discrete_model, lifted_matrix, spectral_radius
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.description import LTIController
+from pilc.lti.models import DiscreteModel, as_discrete_model, lifted_matrix, spectral_radius
 
 __all__ = ["ClosedLoop", "closed_loop", "frequency_response_matrix", "CHANNELS"]
 

@@ -37,10 +37,10 @@ structure selection by likelihood ratios).
 
 import numpy as np
 
-from .._validation import as_float
-from ..errors import PilcTypeError, PilcValueError
-from ..models import as_discrete_model, forced_response
-from .uncertainty import Uncertainty
+from pilc._validation import as_float
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model, forced_response
+from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["StructuredEstimator", "StructuredEstimate"]
 

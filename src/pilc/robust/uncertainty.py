@@ -29,10 +29,10 @@ import itertools
 
 import numpy as np
 
-from .._validation import as_finite_array, as_float, as_int, as_real_array
-from ..errors import PilcTypeError, PilcValueError
-from ..models import as_discrete_model, frequency_response
-from ..plants import PerturbedPlant
+from pilc._validation import as_finite_array, as_float, as_int, as_real_array
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.models import as_discrete_model, frequency_response
+from pilc.lti.plants import PerturbedPlant
 
 __all__ = ["Uncertainty", "DEFAULT_FREQUENCIES", "relative_error"]
 

@@ -4,6 +4,6 @@
 * :mod:`pilc.studies.robot` - the two-input two-output robot study of Sec. 6.
 """
 
-from . import chemical, robot
+from pilc.studies import chemical, robot
 
 __all__ = ["chemical", "robot"]

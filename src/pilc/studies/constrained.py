@@ -22,17 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constraints import ClippedILC, LimitedActuator
-from ..errors import DivergenceError, PoleRadiusWarning
-from ..laws.norm_optimal import NormOptimalILC
-from ..laws.phase_lead import PhaseLeadILC
-from ..laws.qfilter import QFilterILC
-from ..laws.serial import SerialPredictiveILC
-from ..laws.warm_start import PredictiveWarmStartILC
-from ..physical_limit import physical_limit
-from ..plants import PerturbedPlant
-from ..simulate import simulate_trials
-from ..tables import wrap
+from pilc.constrained.bounds import ClippedILC, LimitedActuator
+from pilc.errors import DivergenceError, PoleRadiusWarning
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.phase_lead import PhaseLeadILC
+from pilc.laws.qfilter import QFilterILC
+from pilc.laws.serial import SerialPredictiveILC
+from pilc.laws.warm_start import PredictiveWarmStartILC
+from pilc.constrained.physical_limit import physical_limit
+from pilc.lti.plants import PerturbedPlant
+from pilc.engine.simulate import simulate_trials
+from pilc.viz.tables import wrap
 
 __all__ = ["ConstrainedRun", "Case", "robot_case", "chemical_case", "run", "table", "VERSIONS"]
 
@@ -199,7 +199,7 @@ def _trial_versions(make, constraints, model_based=True):
 
 def robot_case(study, constraints, harmonics=None):
     """The robot study (Sec. 6) under ``constraints``: Table 1, norm-optimal, phase-lead and the laws beyond."""
-    from . import robot
+    from pilc.studies import robot
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PoleRadiusWarning)
@@ -227,7 +227,7 @@ def robot_case(study, constraints, harmonics=None):
 
 def chemical_case(study, constraints):
     """The chemical study (Sec. 5) under ``constraints`` (bounds on the law's input; the disturbance adds after)."""
-    from . import chemical
+    from pilc.studies import chemical
 
     c = constraints.for_inputs(1)
     method = "lifted" if (c.has_rate and c.has_amplitude) else "riccati"
@@ -245,6 +245,6 @@ def chemical_case(study, constraints):
         "constrained": lambda: PredictiveWarmStartILC(design, **chemical.BEYOND_TUNING, method=method, constraints=c),
     }
     laws["predictive_serial"] = {"saturated": lambda: SerialPredictiveILC(design, **chemical.BEYOND_TUNING)}
-    from ..plants import LinearPlant
+    from pilc.lti.plants import LinearPlant
 
     return Case("chemical", LinearPlant(study.plant), study.reference, c, laws, 0.0, study.disturbance)

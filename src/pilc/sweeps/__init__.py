@@ -25,9 +25,9 @@ tqdm, threadpoolctl); Dask needs the ``dask`` extra. ``docs/sweeps.md`` has
 the measurements.
 """
 
-from .axes import EXPERIMENT_FIELDS, LAW_AXIS, PLANT_FIELDS, parse_axis
-from .executors import dask_executor
-from .run import sweep
-from .store import open_sweep
+from pilc.sweeps.axes import EXPERIMENT_FIELDS, LAW_AXIS, PLANT_FIELDS, parse_axis
+from pilc.sweeps.executors import dask_executor
+from pilc.sweeps.run import sweep
+from pilc.sweeps.store import open_sweep
 
 __all__ = ["sweep", "open_sweep", "dask_executor", "parse_axis", "PLANT_FIELDS", "EXPERIMENT_FIELDS", "LAW_AXIS"]

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import NotStabilisableError, PilcError, PilcTypeError, PilcValueError
+from pilc.errors import NotStabilisableError, PilcError, PilcTypeError, PilcValueError
 
 __all__ = ["Axis", "PLANT_FIELDS", "EXPERIMENT_FIELDS", "LAW_AXIS", "make_axes", "parse_axis", "allowed_axes"]
 
@@ -78,14 +78,14 @@ class Axis:
 
 
 def _jsonable(value):
-    from ..laws.base import jsonable
+    from pilc.laws.base import jsonable
 
     return jsonable(value)
 
 
 def allowed_axes(experiment):
     """A sentence listing the axis names ``experiment`` accepts (for error messages)."""
-    from ..experiment import LawSpec
+    from pilc.harness.experiment import LawSpec
 
     specs = [label for label, law in experiment.laws.items() if isinstance(law, LawSpec)]
     law_part = (f"'LABEL.PARAMETER' for a law given as a LawSpec (here {', '.join(repr(s + '.*') for s in specs)})"
@@ -138,7 +138,7 @@ def _value_list(name, values):
 
 def _perturbed(plant, settings):
     """``plant`` as a PerturbedPlant with ``settings`` (plant fields) replacing its own."""
-    from ..plants import LinearPlant, PerturbedPlant
+    from pilc.lti.plants import LinearPlant, PerturbedPlant
 
     if isinstance(plant, PerturbedPlant):
         options = {"gain_error": plant.gain_error, "delay": plant.delay, "quantisation": plant.quantisation,
@@ -166,7 +166,7 @@ def apply_point(experiment, settings):
 
 def law_spec_at(spec, assignments):
     """A LawSpec with ``assignments`` ``[(path, value), ...]`` set in (a copy of) its parameters."""
-    from ..experiment import LawSpec
+    from pilc.harness.experiment import LawSpec
 
     parameters = copy.deepcopy(spec.parameters)
     for path, value in assignments:
@@ -183,7 +183,7 @@ def _check_values(axis, experiment):
     """Apply every value alone to the experiment; a value the field refuses is an error naming the axis."""
     import warnings
 
-    from ..simulate import _noise_std
+    from pilc.engine.simulate import _noise_std
 
     for value in axis.values:
         try:
@@ -218,7 +218,7 @@ def make_axes(experiment, axes):
     axes : list of Axis
         The other axes, in the order given.
     """
-    from ..experiment import LawSpec
+    from pilc.harness.experiment import LawSpec
 
     axes = {} if axes is None else axes
     if not isinstance(axes, dict):

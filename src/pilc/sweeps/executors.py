@@ -24,9 +24,9 @@ import pickle
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
 
-from ..errors import PilcTypeError, PilcValueError
-from .processes import init_pool_worker, single_threaded_blas
-from .worker import register, run_chunk, unregister
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.sweeps.processes import init_pool_worker, single_threaded_blas
+from pilc.sweeps.worker import register, run_chunk, unregister
 
 __all__ = ["dask_executor", "executing", "Execution"]
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PilcValueError
+from pilc.errors import PilcValueError
 
 __all__ = ["heat_maps", "convergence_bands", "write_maps", "sweep_axes"]
 

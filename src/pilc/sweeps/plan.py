@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import NotStabilisableError, PilcValueError
-from ..experiment import _disturbance
-from .axes import apply_point, law_spec_at
+from pilc.errors import NotStabilisableError, PilcValueError
+from pilc.harness.experiment import _disturbance
+from pilc.sweeps.axes import apply_point, law_spec_at
 
 __all__ = ["SweepSpec", "describe_experiment", "Task"]
 
@@ -54,7 +54,7 @@ def _model(model):
 
 
 def _plant(plant):
-    from ..plants import PerturbedPlant
+    from pilc.lti.plants import PerturbedPlant
 
     entry = {"type": type(plant).__name__, "repr": repr(plant)}
     model = getattr(plant, "model", None)
@@ -79,8 +79,8 @@ def _signal(value, seed, n_trials):
 def _law(experiment, label, seed):
     import warnings
 
-    from ..experiment import LawSpec
-    from ..laws.base import ILCLaw, jsonable
+    from pilc.harness.experiment import LawSpec
+    from pilc.laws.base import ILCLaw, jsonable
 
     law = experiment.laws[label]
     if isinstance(law, ILCLaw):
@@ -105,7 +105,7 @@ def describe_experiment(experiment, labels, seed):
 
     A law given as a factory is built once (for ``seed``) to describe it.
     """
-    from ..laws.base import jsonable
+    from pilc.laws.base import jsonable
 
     return {
         "name": experiment.name,
@@ -243,8 +243,8 @@ class SweepSpec:
 
     def law_maker(self, task, variant):
         """``(law, None)`` for a law shared by the task's seeds, or ``(None, seed -> law)``."""
-        from ..experiment import LawSpec
-        from ..laws.base import ILCLaw
+        from pilc.harness.experiment import LawSpec
+        from pilc.laws.base import ILCLaw
 
         law = self.experiment.laws[task.label]
         if isinstance(law, LawSpec):
@@ -269,7 +269,7 @@ class SweepSpec:
 
     def fingerprint(self, description=None):
         """SHA-256 of :meth:`describe` and the pilc version: a store resumes only the same sweep."""
-        from .. import __version__
+        from pilc import __version__
 
         description = self.describe() if description is None else description
         text = json.dumps({"sweep": description, "pilc_version": __version__}, sort_keys=True, default=repr)
@@ -284,7 +284,7 @@ def _takes_seed(factory):
 
 def check_seeds(seeds):
     """Seeds as a tuple of distinct non-negative integers."""
-    from .._validation import as_int
+    from pilc._validation import as_int
 
     if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
         seeds = [seeds]

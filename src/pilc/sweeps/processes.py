@@ -32,7 +32,7 @@ def _threadpoolctl():
     try:
         import threadpoolctl
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        from ..errors import PilcValueError
+        from pilc.errors import PilcValueError
 
         raise PilcValueError('sweeps need the sweep extra: pip install "pilc[sweep]" (threadpoolctl missing)') from exc
     return threadpoolctl

@@ -19,14 +19,14 @@ from concurrent.futures import FIRST_COMPLETED, wait
 
 import numpy as np
 
-from .._validation import as_int
-from ..errors import PilcTypeError, PilcValueError
-from .axes import make_axes
-from .executors import check_executor, executing
-from .plan import SweepSpec, check_seeds
-from .processes import _threadpoolctl, single_threaded_blas
-from .progress import Progress
-from .store import SweepStore, _xarray, check_store_path, sweep_attrs
+from pilc._validation import as_int
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.sweeps.axes import make_axes
+from pilc.sweeps.executors import check_executor, executing
+from pilc.sweeps.plan import SweepSpec, check_seeds
+from pilc.sweeps.processes import _threadpoolctl, single_threaded_blas
+from pilc.sweeps.progress import Progress
+from pilc.sweeps.store import SweepStore, _xarray, check_store_path, sweep_attrs
 
 __all__ = ["sweep"]
 
@@ -184,7 +184,7 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
         ``seconds``; attribute ``sweep`` holds the experiment's description
         (JSON). The layout of :mod:`pilc.sweeps.store`.
     """
-    from ..experiment import Experiment
+    from pilc.harness.experiment import Experiment
 
     if not isinstance(experiment, Experiment):
         raise PilcTypeError(f"experiment must be a pilc.Experiment, got {type(experiment).__name__}")

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PilcValueError
+from pilc.errors import PilcValueError
 
 __all__ = ["SweepState", "SweepStore", "open_sweep", "FORMAT_VERSION", "check_store_path"]
 
@@ -346,7 +346,7 @@ def open_sweep(path):
 
 def sweep_attrs(spec, description, fingerprint):
     """The store's attributes."""
-    from .. import __version__
+    from pilc import __version__
 
     return {
         "format": "pilc-sweep",

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PilcError
-from .processes import pin_blas
+from pilc.errors import PilcError
+from pilc.sweeps.processes import pin_blas
 
 __all__ = ["run_chunk", "register", "TaskResult"]
 
@@ -91,7 +91,7 @@ def _caches(key):
 
 
 def _simulate(spec, variant, task, law, make_law):
-    from ..simulate import simulate_seeds, simulate_trials
+    from pilc.engine.simulate import simulate_seeds, simulate_trials
 
     experiment, seeds = variant, list(task.seeds)
     common = dict(noise_std=experiment.noise_std, label=task.label, on_divergence="flag")
@@ -120,8 +120,8 @@ def _warning_text(caught):
 
 def run_task(key, spec, index):
     """Run task ``index`` of ``spec``; a run that diverges or a law that cannot be built is a result."""
-    from ..experiment import LawSpec
-    from ..laws.base import ILCLaw
+    from pilc.harness.experiment import LawSpec
+    from pilc.laws.base import ILCLaw
 
     variants, laws = _caches(key)
     task = spec.task(index)

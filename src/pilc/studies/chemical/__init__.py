@@ -30,17 +30,17 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from ...design.internal_model import InternalModel
-from ...errors import PilcValueError
-from ...experiment import Experiment, run_experiment
-from ...laws.norm_optimal import NormOptimalILC
-from ...laws.phase_lead import PhaseLeadILC
-from ...laws.predictive import PredictiveILC
-from ...laws.qfilter import QFilterILC
-from ...laws.serial import SerialPredictiveILC
-from ...laws.warm_start import PredictiveWarmStartILC
-from ...models import DiscreteModel, zoh
-from .figure1 import (
+from pilc.design.internal_model import InternalModel
+from pilc.errors import PilcValueError
+from pilc.harness.experiment import Experiment, run_experiment
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.phase_lead import PhaseLeadILC
+from pilc.laws.predictive import PredictiveILC
+from pilc.laws.qfilter import QFilterILC
+from pilc.laws.serial import SerialPredictiveILC
+from pilc.laws.warm_start import PredictiveWarmStartILC
+from pilc.lti.models import DiscreteModel, zoh
+from pilc.studies.chemical.figure1 import (
     DEFAULT_READING,
     DT,
     DURATION,
@@ -286,7 +286,7 @@ def comparison_laws_for(study):
     laws["phase_lead"] = PhaseLeadILC(**CLASSIC_TUNING["phase_lead"])
     laws["q_filter"] = QFilterILC(**CLASSIC_TUNING["q_filter"])
     laws.update(beyond_laws(study))
-    from .robust import robust_law
+    from pilc.studies.chemical.robust import robust_law
 
     laws["robust"] = robust_law(study)
     return laws

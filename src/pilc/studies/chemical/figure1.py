@@ -16,13 +16,13 @@ The reading decides
 * the side: the disturbance is added to the plant input or to its output;
 * the noise: white noise added after the filter, ``d = F(s) + w``, or
   passed through it with the square wave, ``d = F(s + w)``
-  (:func:`pilc.signals.filtered_square`);
+  (:func:`pilc.signals.generators.filtered_square`);
 * the start of the disturbance's filter: at zero, or already at the
   square wave's level (the disturbance has been acting before ``t = 0``);
 * what happens between trials: every trial sees the same disturbance from
   the zero state (``"reset"``), or the disturbance keeps acting and every
   trial after the first starts at rest under it (``"rest"``,
-  :func:`pilc.signals.per_trial_from_rest`);
+  :func:`pilc.signals.generators.per_trial_from_rest`);
 * whether the noise repeats (one realisation per seed, as the paper's E_k
   that settle to four digits imply) or is drawn anew on every trial;
 * the wave's amplitude, period and filter time constant, and a scale of the
@@ -36,9 +36,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..._validation import as_choice, as_positive
-from ...errors import PilcValueError
-from ...signals import NOISE_PLACES, filtered_square, per_trial_from_rest, piecewise_linear
+from pilc._validation import as_choice, as_positive
+from pilc.errors import PilcValueError
+from pilc.signals.generators import NOISE_PLACES, filtered_square, per_trial_from_rest, piecewise_linear
 
 __all__ = [
     "DT",

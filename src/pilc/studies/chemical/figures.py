@@ -8,7 +8,7 @@ Figure 6 marks the paper's published E values beside pilc's.
 
 import numpy as np
 
-from ...style import Units, axis_label, integer_trials, legend_outside, log_axis, series_style, trial_style
+from pilc.viz.style import Units, axis_label, integer_trials, legend_outside, log_axis, series_style, trial_style
 
 __all__ = ["UNITS", "CASE", "D_LABELS", "write_figures"]
 
@@ -46,7 +46,7 @@ def _figure1(study, n_trials):
 
 
 def _figure6(results, labels):
-    from .reconstruction import PAPER_E
+    from pilc.studies.chemical.reconstruction import PAPER_E
 
     import matplotlib.pyplot as plt
 
@@ -90,7 +90,7 @@ def write_figures(results, study, out_dir):
 
     matplotlib.use("Agg")
 
-    from ...plots import plot_inputs, plot_trials, save_numbered_figures
+    from pilc.viz.plots import plot_inputs, plot_trials, save_numbered_figures
 
     double, single = results["double_integrator"], results["single_integrator"]
     last = double.n_trials

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...design.observer import KalmanObserver, PoleRadiusObserver
-from ...simulate import simulate_trials
-from . import build, design
-from .figure1 import READINGS, DisturbanceReading, as_reading
+from pilc.design.observer import KalmanObserver, PoleRadiusObserver
+from pilc.engine.simulate import simulate_trials
+from pilc.studies.chemical import build, design
+from pilc.studies.chemical.figure1 import READINGS, DisturbanceReading, as_reading
 
 __all__ = [
     "PAPER_E",

@@ -5,12 +5,12 @@ data allow (``docs/reproduction.md``, robot section):
 
 * **Model.** The 2x2 transfer-function matrix (39) realised entry by entry,
   stacked (44 states), balanced and zero-order-hold sampled at
-  ``dt = 0.05`` s (:func:`pilc.realisation.from_transfer_matrix`). The design
+  ``dt = 0.05`` s (:func:`pilc.lti.realisation.from_transfer_matrix`). The design
   model is its balanced truncation to :data:`MODEL_ORDER` = 18 states with the
   DC gain kept: the smallest order whose rigorous error bound is below 1%
   (step-response error 8e-4 against the full model).
 * **Plant.** The full 44-state model with what a real arm adds
-  (:class:`pilc.plants.PerturbedPlant`): per-joint gain errors
+  (:class:`pilc.lti.plants.PerturbedPlant`): per-joint gain errors
   :data:`GAIN_ERROR` (+5%, -5%), an extra input delay :data:`DELAY` (0
   samples), output quantisation :data:`QUANTISATION` (none), and white
   joint-angle measurement noise of standard deviation :data:`NOISE_STD`
@@ -40,20 +40,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...analysis import convergence_report, trial_operator
-from ...design.internal_model import InternalModel
-from ...design.observer import KalmanObserver
-from ...errors import PoleRadiusWarning
-from ...experiment import Experiment, run_experiment
-from ...laws.norm_optimal import NormOptimalILC
-from ...laws.phase_lead import PhaseLeadILC
-from ...laws.predictive import PredictiveILC
-from ...laws.serial import SerialPredictiveILC
-from ...laws.warm_start import PredictiveWarmStartILC
-from ...plants import PerturbedPlant
-from ...realisation import from_transfer_matrix
-from .arm import paper_pick_and_place
-from .data import robot_transfer_matrix
+from pilc.analysis import convergence_report, trial_operator
+from pilc.design.internal_model import InternalModel
+from pilc.design.observer import KalmanObserver
+from pilc.errors import PoleRadiusWarning
+from pilc.harness.experiment import Experiment, run_experiment
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.phase_lead import PhaseLeadILC
+from pilc.laws.predictive import PredictiveILC
+from pilc.laws.serial import SerialPredictiveILC
+from pilc.laws.warm_start import PredictiveWarmStartILC
+from pilc.lti.plants import PerturbedPlant
+from pilc.lti.realisation import from_transfer_matrix
+from pilc.studies.robot.arm import paper_pick_and_place
+from pilc.studies.robot.data import robot_transfer_matrix
 
 __all__ = [
     "DT",
@@ -142,7 +142,7 @@ class RobotStudy:
 
     Attributes
     ----------
-    realisation : pilc.realisation.Realisation
+    realisation : pilc.lti.realisation.Realisation
         The realised and reduced model (39); ``.model`` is the design model,
         ``.full`` the 44-state model.
     plant : PerturbedPlant
@@ -279,7 +279,7 @@ def paper_laws(study, harmonics=HARMONICS, phase_lead_gain=0.5):
 
 
 def _robust_law(study):
-    from .robust import robust_law
+    from pilc.studies.robot.robust import robust_law
 
     return robust_law(study)
 
@@ -400,8 +400,8 @@ def harmonics_table(study=None, harmonics=(0, 1, 2, 3, 4), n_trials=5, seed=0):
     Rows for an l whose Riccati equation (36) has no stabilising solution
     carry the error message instead.
     """
-    from ...design.internal_model import harmonic_energy_fraction
-    from ...errors import NotStabilisableError
+    from pilc.design.internal_model import harmonic_energy_fraction
+    from pilc.errors import NotStabilisableError
 
     study = build() if study is None else study
     rows = []
@@ -446,6 +446,6 @@ def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NO
         ``gain_error``, ``delay``, ``noise`` (bool), ``noise_std`` and
         ``runs``: ``[{"label", "E": [...] or None, "diverged": None or str}]``.
     """
-    from .grid import grid_rows, grid_sweep
+    from pilc.studies.robot.grid import grid_rows, grid_sweep
 
     return grid_rows(grid_sweep(gain_errors, delays, noise, n_trials, seed, **sweep_options))

@@ -11,7 +11,7 @@ available, so this module builds such a reference from its description:
 * :class:`TwoLinkArm` -- forward and closed-form inverse kinematics.
 * :func:`pick_and_place` -- the pick -> via1 -> via2 -> place (-> back) task,
   returning a :class:`PickAndPlace` with Cartesian and joint references (built
-  on :func:`pilc.trajectories.straight_line_path`).
+  on :func:`pilc.signals.trajectories.straight_line_path`).
 * :func:`paper_pick_and_place` -- the documented defaults below.
 
 Paper-like defaults (:func:`paper_pick_and_place`)
@@ -61,9 +61,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..._validation import as_choice, as_finite_array, as_float, as_per_item, as_positive
-from ...errors import PilcTypeError, PilcValueError
-from ...trajectories import PROFILES, _path, sample_durations
+from pilc._validation import as_choice, as_finite_array, as_float, as_per_item, as_positive
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.signals.trajectories import PROFILES, _path, sample_durations
 
 __all__ = ["TwoLinkArm", "PickAndPlace", "pick_and_place", "paper_pick_and_place"]
 

@@ -5,7 +5,7 @@ the joints' position demands to their inner position loops (DC gain I), also
 in rad. Each title names the case, the law, its parameters and D(z).
 """
 
-from ...style import Units, axis_label, integer_trials, legend_outside, log_axis, series_style
+from pilc.viz.style import Units, axis_label, integer_trials, legend_outside, log_axis, series_style
 
 __all__ = ["UNITS", "CASE", "D_LABEL", "write_figures"]
 
@@ -57,7 +57,7 @@ def write_figures(runs, sweep, out_dir):
 
     matplotlib.use("Agg")
 
-    from ...plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
+    from pilc.viz.plots import plot_error_norms, plot_inputs, plot_trials, save_numbered_figures
 
     by_label = {run.label: run.result for run in runs if run.result is not None}
     if not by_label:

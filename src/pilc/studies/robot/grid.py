@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import PoleRadiusWarning
-from ...laws.norm_optimal import NormOptimalILC
-from ...laws.phase_lead import PhaseLeadILC
-from . import (NOISE_STD, NORM_OPTIMAL_RUNS, PHASE_LEAD_GAINS, PHASE_LEAD_LEAD, PREDICTIVE_RUNS, _quiet_design,
+from pilc.errors import PoleRadiusWarning
+from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.laws.phase_lead import PhaseLeadILC
+from pilc.studies.robot import (NOISE_STD, NORM_OPTIMAL_RUNS, PHASE_LEAD_GAINS, PHASE_LEAD_LEAD, PREDICTIVE_RUNS, _quiet_design,
                _robust_law, beyond_laws, build, experiment)
 
 __all__ = ["GRID_LAWS", "GAIN_ERRORS", "DELAYS", "NOISE", "BestOf", "grid_laws", "grid_sweep", "grid_rows"]
@@ -86,7 +86,7 @@ entry to run another law."""
 
 def grid_laws(study, laws=None):
     """Every law the grid runs, designed for ``study``: ``{run label: ILCLaw}`` (families expanded)."""
-    from ...sweeps.processes import single_threaded_blas
+    from pilc.sweeps.processes import single_threaded_blas
 
     laws = GRID_LAWS if laws is None else laws
     built = {}
@@ -116,7 +116,7 @@ def grid_sweep(gain_errors=GAIN_ERRORS, delays=DELAYS, noise=NOISE, n_trials=5, 
     laws : dict, optional
         Default :data:`GRID_LAWS`.
     """
-    from ...sweeps import sweep
+    from pilc.sweeps import sweep
 
     study = build()
     runs = grid_laws(study, laws)

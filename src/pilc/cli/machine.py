@@ -1,0 +1,179 @@
+"""The machine commands of ``pilc``: ``pilc serve-plant`` and ``pilc machine run``.
+
+* ``pilc serve-plant CASE --port P [--host H] [--seed S] [--drop F] [--delay-ms D] [--jitter-ms J]
+  [--inject VALUE@TRIAL:SAMPLE ...] [--fault-seed N] [--duration S]``
+* ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--dt S] [--log DIR] [--resume] [--json]
+  [--law LABEL] [--seed S] [--timeout-ms T] [--resends N] [--on-measurement A] [--on-deadline A]
+  [--on-watchdog A] [--fallback zeros|reference] [--output-range LO HI] [--late-ms L]
+  [--error-limit E] [--learn-faulty] [--log-format auto|nc|npz]``
+
+``CASE`` is ``chemical``, ``robot`` or an experiment file (:mod:`pilc.machine.cases`).
+"""
+
+import json
+import signal
+import sys
+
+from pilc.machine.faults import FaultPolicy
+
+__all__ = ["add_commands"]
+
+_ACTIONS = ("hold", "fallback", "abort")
+
+
+def add_commands(commands):
+    """Add ``serve-plant`` and ``machine`` to the ``pilc`` sub-command parsers ``commands``."""
+    from pilc.cli.main import _Parser, _finite, _integer, _non_negative
+
+    port, count, seed = _integer(0), _integer(1), _integer(0)
+
+    def positive(text):
+        value = _finite(text)
+        if value <= 0:
+            import argparse
+
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    serve = commands.add_parser("serve-plant", help="serve a simulated plant over UDP (docs/machine.md)")
+    serve.add_argument("case", help="chemical, robot or an experiment file (.toml)")
+    serve.add_argument("--port", type=port, required=True, help="UDP port (0: any free port, printed)")
+    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--seed", type=seed, default=0, help="seed of the case's disturbance and noise (default 0)")
+    serve.add_argument("--drop", type=_non_negative, default=0.0,
+                       help="probability of dropping each request and each reply (default 0)")
+    serve.add_argument("--delay-ms", type=_non_negative, default=0.0, help="delay of every reply, ms (default 0)")
+    serve.add_argument("--jitter-ms", type=_non_negative, default=0.0,
+                       help="extra uniform random delay of every reply, 0..J ms (default 0)")
+    serve.add_argument("--inject", action="append", default=[], metavar="VALUE@TRIAL:SAMPLE",
+                       help="replace measurement y(SAMPLE) of trial TRIAL (1-based) by VALUE (nan or a number); "
+                            "repeatable")
+    serve.add_argument("--fault-seed", type=seed, default=0, help="seed of the drops and the jitter (default 0)")
+    serve.add_argument("--duration", type=positive, default=None, help="stop after this many seconds")
+    serve.set_defaults(handler=_serve_plant)
+
+    machine = commands.add_parser("machine", help="run a law against a plant in real time")
+    actions = machine.add_subparsers(dest="machine_command", required=True, parser_class=_Parser)
+    run = actions.add_parser("run", help="run trials against a plant over UDP, logging every trial")
+    run.add_argument("case", help="chemical, robot or an experiment file (.toml)")
+    run.add_argument("--plant", required=True, help="the plant: udp://HOST:PORT")
+    run.add_argument("--trials", type=count, required=True, help="trials of the campaign (with --resume: in all)")
+    run.add_argument("--dt", type=_non_negative, default=None,
+                     help="sample period the loop is paced to, s (default: the case's; 0 runs free)")
+    run.add_argument("--log", default=None, help="folder of the crash-safe trial log")
+    run.add_argument("--resume", action="store_true", help="continue the campaign in --log")
+    run.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    run.add_argument("--law", default=None, help="the case's law to run (default: its main law)")
+    run.add_argument("--seed", type=seed, default=0, help="seed the case's law is built for (default 0)")
+    run.add_argument("--timeout-ms", type=positive, default=20.0, help="reply timeout per attempt, ms (default 20)")
+    run.add_argument("--resends", type=seed, default=5, help="resends before the plant counts as dead (default 5)")
+    run.add_argument("--on-measurement", choices=_ACTIONS, default="hold",
+                     help="NaN, out-of-range or late measurement (default hold)")
+    run.add_argument("--on-deadline", choices=("ignore",) + _ACTIONS, default="ignore",
+                     help="missed deadline (default ignore: counted only)")
+    run.add_argument("--on-watchdog", choices=_ACTIONS, default=None,
+                     help="tracking error beyond --error-limit (default fallback; needs --error-limit)")
+    run.add_argument("--fallback", choices=("zeros", "reference"), default=None,
+                     help="the fallback input of every 'fallback' action (default zeros)")
+    run.add_argument("--output-range", type=_finite, nargs=2, default=None, metavar=("LOWER", "UPPER"),
+                     help="declared range of every measurement")
+    run.add_argument("--late-ms", type=positive, default=None, help="a measurement later than this is a fault, ms")
+    run.add_argument("--error-limit", type=positive, default=None, help="watchdog on max |r - y|")
+    run.add_argument("--learn-faulty", action="store_true", help="learn from completed trials that had faults")
+    run.add_argument("--log-format", choices=("auto", "nc", "npz"), default="auto",
+                     help="trial files of a new log (default auto: netCDF when installed, else npz)")
+    run.set_defaults(handler=_machine_run)
+
+
+def _serve_plant(args):
+    from pilc.errors import PilcValueError
+    from pilc.machine.cases import load_case
+    from pilc.machine.server import PlantServer, describe_injections, parse_injection
+
+    if args.drop >= 1:
+        raise PilcValueError(f"--drop must be a probability in [0, 1), got {args.drop}")
+    injections = [parse_injection(text) for text in args.inject]
+    case = load_case(args.case, args.seed)
+    server = PlantServer(case.plant(), host=args.host, port=args.port, drop=args.drop, delay=args.delay_ms / 1e3,
+                         jitter=args.jitter_ms / 1e3, injections=injections, fault_seed=args.fault_seed)
+    info = server.info
+    faults = [f"drop {args.drop:g}" if args.drop else "", f"delay {args.delay_ms:g} ms" if args.delay_ms else "",
+              f"jitter {args.jitter_ms:g} ms" if args.jitter_ms else "",
+              f"inject {describe_injections(injections)}" if injections else ""]
+    faults = ", ".join(item for item in faults if item) or "none"
+    print(f"pilc serve-plant: {case.name} (seed {case.seed}), {info.n_inputs} input(s) / {info.n_outputs} output(s), "
+          f"{info.n_samples} samples per trial, faults: {faults}; listening on {server.url} (protocol v1)",
+          file=sys.stderr, flush=True)
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        server.serve(duration=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+        counts = ", ".join(f"{key.replace('_', ' ')} {value}" for key, value in server.counts.items())
+        print(f"pilc serve-plant: stopped; {counts}", file=sys.stderr, flush=True)
+
+
+def _trial_line(record, result, n_trials):
+    E = record.E(result.reference)
+    faults = ", ".join(f"{fault.kind}@{fault.sample} ({fault.action})" for fault in record.faults) or "none"
+    latency = record.latency[record.latency == record.latency]
+    worst = f"{latency.max() * 1e3:.3g} ms" if latency.size else "-"
+    learned = "learned" if record.learned else "not learned"
+    return (f"trial {record.index + 1}/{n_trials}  E = {E:.6g}  faults: {faults}  resends {record.total_resends}  "
+            f"worst latency {worst}  deadline misses {record.deadline_misses}  {learned}")
+
+
+def _machine_run(args):
+    from pilc.machine.cases import load_case
+    from pilc.machine.runner import run_trials
+    from pilc.machine.udp import UDPPlantIO, parse_udp_url
+
+    from pilc.errors import PilcValueError
+
+    host, port = parse_udp_url(args.plant, "--plant")
+    if args.on_watchdog is not None and args.error_limit is None:
+        raise PilcValueError("--on-watchdog acts when the tracking error passes --error-limit; give --error-limit E")
+    on_watchdog = args.on_watchdog or "fallback"
+    actions = [args.on_measurement, args.on_deadline] + ([on_watchdog] if args.error_limit is not None else [])
+    if args.fallback is not None and "fallback" not in actions:
+        raise PilcValueError("--fallback is the input of a 'fallback' action, and no action here is one "
+                             "(set --on-measurement, --on-deadline or, with --error-limit, --on-watchdog to fallback)")
+    policy = FaultPolicy(
+        on_measurement=args.on_measurement, on_deadline=args.on_deadline, on_watchdog=on_watchdog,
+        fallback="reference" if args.fallback == "reference" else None,
+        output_range=None if args.output_range is None else tuple(args.output_range),
+        late_limit=None if args.late_ms is None else args.late_ms / 1e3, error_limit=args.error_limit,
+        learn_from_faulty=args.learn_faulty,
+    )
+    if args.resume and args.log is None:
+        raise PilcValueError("--resume needs --log DIR (the campaign to resume)")
+    case = load_case(args.case, args.seed)
+    law = case.law(args.law)
+    dt = case.dt if args.dt is None else args.dt
+    plant = UDPPlantIO(host, port, timeout=args.timeout_ms / 1e3, resends=args.resends)
+    label = args.law or case.main_law
+
+    def progress(record, result):
+        print(_trial_line(record, result, args.trials), file=sys.stderr, flush=True)
+
+    with plant:
+        result = run_trials(law, plant, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
+                            resume=args.resume, label=label, log_format=args.log_format, progress=progress)
+    summary = result.to_dict()
+    if args.json:
+        print(json.dumps({"case": case.name, "law": label, **summary}))
+    else:
+        print(f"{case.name}, law {label}, {result.n_trials} trial(s) at dt = {dt or 0:g} s against {plant.url}")
+        for k, E in enumerate(summary["E"]):
+            print(f"  E_{k + 1} = {'-' if E is None else f'{E:.10g}'}")
+        latency = summary["latency_ms"]
+        if latency["count"]:
+            print(f"round trip: median {latency['median']:.3g} ms, p99 {latency['p99']:.3g} ms, "
+                  f"max {latency['max']:.3g} ms; resends {summary['resends']}, deadline misses "
+                  f"{summary['deadline_misses']}, faults {len(summary['faults'])}")

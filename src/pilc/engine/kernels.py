@@ -1,0 +1,352 @@
+"""Compiled loops: the closed-loop trial of the engine and the Riccati sweep.
+
+Each loop is written once, in numpy-style Python that numba compiles
+(``numba.njit(cache=True)``: compiled on first use and cached on disk, so
+later processes start fast). Setting the environment variable
+``PILC_DISABLE_NUMBA=1`` before importing pilc turns compilation off: the same
+functions then run as plain Python (correct, slow; the engine itself then
+prefers the step protocol, see :func:`pilc.simulate_trials`). ``FAST`` tells
+which is in use, and every kernel keeps its uncompiled form as
+``kernel.py_func`` so tests can compare the two.
+
+The kernels know no law by name. :func:`closed_loop_trial` runs a linear
+plant and a linear controller described by matrices (packed by
+:func:`pilc.engine.packing.pack`), for ``S`` seeds at once: every state is stored
+seed-minor (entry ``(j, s)`` at ``j * S + s``), so with several seeds each
+matrix-vector product becomes a matrix-matrix product whose inner loop runs
+over contiguous seeds.
+"""
+
+import os
+
+import numpy as np
+
+from pilc.engine.packing import HEADER
+
+__all__ = ["FAST", "closed_loop_trial", "riccati_sweep", "STOP_OUTPUT", "STOP_INPUT"]
+
+PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE = 0, 1, 2, 3
+"""The four packed products of one sample (:func:`pilc.engine.packing.pack`): ``C_p`` on ``x``;
+``[A_p, B_p]`` on ``[x; drive]``; ``[C_s, D_s; C, D]`` on ``[z; v]``; ``[A, B, B_u]`` on ``[z; v; u_c]``."""
+
+STOP_OUTPUT = 1
+"""Status reason: an output left the divergence limit or stopped being finite."""
+STOP_INPUT = 2
+"""Status reason: the controller produced a non-finite input."""
+
+
+def _plain(function):
+    function.py_func = function
+    return function
+
+
+try:  # pragma: no cover - depends on the environment
+    if os.environ.get("PILC_DISABLE_NUMBA"):
+        raise ImportError("disabled by PILC_DISABLE_NUMBA")
+    import numba
+
+    # Reassociation lets the reductions vectorise; NaN and inf keep their meaning so the
+    # divergence checks still see them.
+    _compile = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+    # Inlined where it is called: a call between compiled functions costs about as much as a
+    # small product (the array arguments are reference counted).
+    _compile_inline = numba.njit(cache=True, nogil=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
+    FAST = True
+except ImportError:
+    _compile = _compile_inline = _plain
+    FAST = False
+
+
+# Indices are cast to unsigned integers in the inner loops: numba then needs no negative-index
+# handling, which would stop the loops from vectorising.
+_U = np.uint64
+
+
+@_compile_inline
+def _mv_one(out, ints, floats, which, x, x0):
+    """``out += M x[x0:]`` for packed matrix ``which`` and one seed."""
+    h = HEADER * which
+    rows, cols = ints[h], ints[h + 1]
+    for d in range(ints[h + 2]):
+        offset, start = ints[ints[h + 3] + 2 * d], ints[ints[h + 3] + 2 * d + 1]
+        first, last = max(0, -offset), min(rows, cols - offset)
+        values, source = _U(start + first), _U(x0 + offset + first)
+        for i in range(last - first):
+            out[_U(first + i)] += floats[values + _U(i)] * x[source + _U(i)]
+    meta = ints[h + 5]
+    for block in range(ints[h + 4]):
+        m = meta + 6 * block
+        row, col, n_rows, n_cols = _U(ints[m]), _U(x0 + ints[m + 1]), ints[m + 2], ints[m + 3]
+        start = _U(ints[m + 4])
+        if ints[m + 5] == 1:
+            for j in range(n_cols):
+                value = x[col + _U(j)]
+                column = start + _U(j * n_rows)
+                for i in range(n_rows):
+                    out[row + _U(i)] += floats[column + _U(i)] * value
+        else:
+            for i in range(n_rows):
+                line = start + _U(i * n_cols)
+                total = 0.0
+                for j in range(n_cols):
+                    total += floats[line + _U(j)] * x[col + _U(j)]
+                out[row + _U(i)] += total
+    entries = ints[h + 7]
+    n_entries = ints[h + 6]
+    values = _U(ints[entries + 2 * n_entries])
+    for e in range(n_entries):
+        target, origin = _U(ints[entries + 2 * e]), _U(x0 + ints[entries + 2 * e + 1])
+        out[target] += floats[values + _U(e)] * x[origin]
+
+
+@_compile
+def _mv_batch(out, ints, floats, which, x, x0, S):
+    """``out += M x[x0:]`` for ``S`` seeds stored seed-minor: a matrix-matrix product, seeds innermost."""
+    h = HEADER * which
+    rows, cols = ints[h], ints[h + 1]
+    for d in range(ints[h + 2]):
+        offset, start = ints[ints[h + 3] + 2 * d], ints[ints[h + 3] + 2 * d + 1]
+        for i in range(max(0, -offset), min(rows, cols - offset)):
+            value = floats[start + i]
+            target, origin = _U(i * S), _U((x0 + i + offset) * S)
+            for s in range(S):
+                out[target + _U(s)] += value * x[origin + _U(s)]
+    meta = ints[h + 5]
+    for block in range(ints[h + 4]):
+        m = meta + 6 * block
+        row, col, n_rows, n_cols, start, by_column = ints[m], ints[m + 1], ints[m + 2], ints[m + 3], ints[m + 4], ints[m + 5]
+        for i in range(n_rows):
+            target = _U((row + i) * S)
+            for j in range(n_cols):
+                value = floats[start + j * n_rows + i] if by_column == 1 else floats[start + i * n_cols + j]
+                origin = _U((x0 + col + j) * S)
+                for s in range(S):
+                    out[target + _U(s)] += value * x[origin + _U(s)]
+    entries = ints[h + 7]
+    n_entries = ints[h + 6]
+    values = ints[entries + 2 * n_entries]
+    for e in range(n_entries):
+        value = floats[values + e]
+        target, origin = _U(ints[entries + 2 * e] * S), _U((x0 + ints[entries + 2 * e + 1]) * S)
+        for s in range(S):
+            out[target + _U(s)] += value * x[origin + _U(s)]
+
+
+@_compile_inline
+def _mv(out, ints, floats, which, x, x0, S):
+    """``out += M x[x0:]`` (seed-minor, ``S`` seeds)."""
+    if S == 1:
+        _mv_one(out, ints, floats, which, x, x0)
+    else:
+        _mv_batch(out, ints, floats, which, x, x0, S)
+
+
+@_compile
+def closed_loop_trial(
+    ints, floats, delay, lower, upper, quantum, limit, reference, feedforward, d_in, d_out, noise,
+    error_limit, fallback, trial, inputs, true_outputs, measured, signals, status,
+):
+    """One trial of a linear plant in closed loop with a linear controller, for ``S`` seeds.
+
+    At sample ``p`` of seed ``s``, from zero plant state ``x`` and controller state ``z``::
+
+        y    = Q(C_p x) + d_out(p)                       (true output; Q rounds to quantum)
+        ym   = y + noise(p)                              (measured)
+        v    = [ym; r(p); f(p)]
+        u_c  = C z + D v                                 (controller output)
+        u    = u_c, or fallback(p) once |r - ym| > error_limit (watchdog)
+        sig  = C_s z + D_s v                             (signals the law learns from)
+        z   <- A z + B v + B_u u_c
+        x   <- A_p x + B_p sat(u + d_in)(p - delay)     (saturated to [lower, upper], delayed)
+
+    One work vector per seed holds ``[x; drive; z; v; u_c]``, so a sample is
+    four structured products (:data:`PLANT_OUTPUT` ... :data:`CONTROLLER_STATE`).
+
+    Parameters
+    ----------
+    ints, floats : ndarray
+        :func:`pilc.engine.packing.pack` of ``C_p``, ``[A_p, B_p]``, ``[C_s, D_s; C, D]``, ``[A, B, B_u]``.
+    delay : int
+        Input delay of the plant in samples.
+    lower, upper : ndarray, shape (m_u,)
+        Saturation of what the plant receives (``-inf``/``inf`` for none).
+    quantum : float
+        Output quantisation step (0 for none).
+    limit : float
+        Divergence limit on ``|y|``.
+    reference : ndarray, shape (T, m_y)
+    feedforward, d_in, d_out, fallback : ndarray, shape (S or 1, T, .)
+        A first axis of length 1 is shared by every seed.
+    noise : ndarray, shape (S, T, m_y)
+    error_limit : float
+        Watchdog threshold (``inf``: no watchdog).
+    trial : int
+        Index of the trial in ``inputs`` and the output arrays.
+    inputs, true_outputs, measured : ndarray, shape (S, K, T, .)
+        Written at ``[:, trial]`` up to each seed's stop.
+    signals : ndarray, shape (S, T, n_s)
+    status : ndarray of int64, shape (S, 3)
+        Written: ``(stop sample or -1, reason, watchdog sample or -1)``; reasons
+        :data:`STOP_OUTPUT` and :data:`STOP_INPUT`.
+    """
+    S = noise.shape[0]
+    T, m_y = reference.shape
+    n_p = ints[HEADER * PLANT_STATE]
+    m_u = lower.shape[0]
+    n_c = ints[HEADER * CONTROLLER_STATE]
+    n_s = ints[HEADER * CONTROLLER_OUTPUT] - m_u
+    m_f = feedforward.shape[2]
+    n_v = 2 * m_y + m_f
+    o_drive, o_z = n_p, n_p + m_u
+    o_v, o_u = o_z + n_c, o_z + n_c + n_v
+    work = np.zeros((o_u + m_u) * S)
+    y = np.zeros(m_y * S)
+    outputs = np.zeros((m_u + n_s) * S)
+    z_next = np.zeros(n_c * S)
+    x_next = np.zeros(n_p * S)
+    active = np.ones(S, dtype=np.bool_)
+    for s in range(S):
+        status[s, 0] = -1
+        status[s, 1] = 0
+        status[s, 2] = -1
+    watching = error_limit < np.inf
+    for p in range(T):
+        y[:] = 0.0
+        _mv(y, ints, floats, PLANT_OUTPUT, work, 0, S)
+        for s in range(S):
+            if not active[s]:
+                continue
+            f_s, o_s = min(s, feedforward.shape[0] - 1), min(s, d_out.shape[0] - 1)
+            for i in range(m_y):
+                value = y[i * S + s]
+                if quantum > 0.0:
+                    value = quantum * np.rint(value / quantum)
+                value += d_out[o_s, p, i]
+                if not abs(value) <= limit:
+                    active[s] = False
+                    status[s, 0] = p
+                    status[s, 1] = STOP_OUTPUT
+                true_outputs[s, trial, p, i] = value
+                seen = value + noise[s, p, i]
+                measured[s, trial, p, i] = seen
+                work[(o_v + i) * S + s] = seen
+                work[(o_v + m_y + i) * S + s] = reference[p, i]
+            for i in range(m_f):
+                work[(o_v + 2 * m_y + i) * S + s] = feedforward[f_s, p, i]
+        outputs[:] = 0.0
+        _mv(outputs, ints, floats, CONTROLLER_OUTPUT, work, o_z, S)
+        for s in range(S):
+            if not active[s]:
+                continue
+            for i in range(m_u):
+                value = outputs[(n_s + i) * S + s]
+                work[(o_u + i) * S + s] = value
+                if not np.isfinite(value):
+                    active[s] = False
+                    status[s, 0] = p
+                    status[s, 1] = STOP_INPUT
+            if not active[s]:
+                continue
+            if watching and status[s, 2] < 0:
+                for i in range(m_y):
+                    if abs(reference[p, i] - work[(o_v + i) * S + s]) > error_limit:
+                        status[s, 2] = p
+            b_s = min(s, fallback.shape[0] - 1)
+            for i in range(m_u):
+                inputs[s, trial, p, i] = fallback[b_s, p, i] if status[s, 2] >= 0 else outputs[(n_s + i) * S + s]
+            for i in range(n_s):
+                signals[s, p, i] = outputs[i * S + s]
+        z_next[:] = 0.0
+        _mv(z_next, ints, floats, CONTROLLER_STATE, work, o_z, S)
+        work[o_z * S : (o_z + n_c) * S] = z_next
+        source = p - delay
+        for s in range(S):
+            i_s = min(s, d_in.shape[0] - 1)
+            for i in range(m_u):
+                value = 0.0
+                if active[s] and source >= 0:
+                    value = min(max(inputs[s, trial, source, i] + d_in[i_s, source, i], lower[i]), upper[i])
+                work[(o_drive + i) * S + s] = value
+        x_next[:] = 0.0
+        _mv(x_next, ints, floats, PLANT_STATE, work, 0, S)
+        work[: n_p * S] = x_next
+        all_stopped = True
+        for s in range(S):
+            if active[s]:
+                all_stopped = False
+            else:
+                for j in range(o_u + m_u):
+                    work[j * S + s] = 0.0
+        if all_stopped:
+            break
+
+
+@_compile
+def _dense_mv(out, matrix, x, S):
+    """``out += matrix x`` with ``x``, ``out`` seed-minor (``S`` columns)."""
+    rows, cols = matrix.shape
+    if S == 1:
+        for i in range(rows):
+            total = 0.0
+            for j in range(cols):
+                total += matrix[i, j] * x[j]
+            out[i] += total
+    else:
+        for i in range(rows):
+            for j in range(cols):
+                value = matrix[i, j]
+                for s in range(S):
+                    out[i * S + s] += value * x[j * S + s]
+
+
+@_compile
+def riccati_sweep(A, B, K, M_inv, closed_T, K_T, drive, s):
+    """Backward adjoint and forward passes of the Riccati norm-optimal update, ``S`` seeds at once.
+
+    ``K[j]``, ``M_inv[j]``, ``closed_T[j]`` (``(A - B K_j)^T``) and ``K_T[j]``
+    (``K_j^T``) belong to sample ``T - 1 - j``; the last entry stands for every
+    earlier sample. ``drive = e C^T Q`` and ``s = u_k S``, shapes
+    ``(S, T, n)`` and ``(S, T, m_u)``. Returns the input change ``(S, T, m_u)``.
+    """
+    S, T, n = drive.shape
+    m_u = B.shape[1]
+    last = K.shape[0] - 1
+    Bt = np.ascontiguousarray(B.T)
+    xi = np.zeros(n * S)
+    xi_next = np.zeros(n * S)
+    work = np.zeros(m_u * S)
+    step = np.zeros(m_u * S)
+    feedforward = np.zeros((T, m_u * S))
+    for t in range(T - 1, -1, -1):
+        j = min(T - 1 - t, last)
+        for i in range(m_u):
+            for k in range(S):
+                work[i * S + k] = -s[k, t, i]
+        _dense_mv(work, Bt, xi, S)
+        _dense_mv(feedforward[t], M_inv[j], work, S)
+        for i in range(n):
+            for k in range(S):
+                xi_next[i * S + k] = drive[k, t, i]
+        _dense_mv(xi_next, closed_T[j], xi, S)
+        for i in range(m_u):
+            for k in range(S):
+                step[i * S + k] = s[k, t, i]
+        _dense_mv(xi_next, K_T[j], step, S)
+        xi, xi_next = xi_next, xi
+    change = np.zeros((S, T, m_u))
+    z = np.zeros(n * S)
+    z_next = np.zeros(n * S)
+    for t in range(T):
+        j = min(T - 1 - t, last)
+        step[:] = 0.0
+        _dense_mv(step, K[j], z, S)
+        for i in range(m_u):
+            for k in range(S):
+                value = feedforward[t, i * S + k] - step[i * S + k]
+                change[k, t, i] = value
+                work[i * S + k] = value
+        z_next[:] = 0.0
+        _dense_mv(z_next, A, z, S)
+        _dense_mv(z_next, B, work, S)
+        z, z_next = z_next, z
+    return change

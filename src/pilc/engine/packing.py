@@ -1,0 +1,261 @@
+"""Structured storage of the matrices the compiled kernel multiplies.
+
+The engine's kernel (:mod:`pilc.engine.kernels`) multiplies a few small matrices
+once per sample, so its time follows what it stores and how often it starts
+a loop. :func:`structure` stores a matrix as
+
+* **diagonals**: whole diagonals at chosen offsets, each multiplied in one
+  vectorised loop (a modal realisation, :func:`pilc.lti.models.modal_form`, lives
+  on the central three; a delay line of ``m`` channels on the one at
+  offset ``-m``);
+* **dense blocks**: rectangles covering runs of the remaining nonzeros, found
+  by splitting every row into runs of nonzero columns (bridging a few zeros)
+  and merging consecutive rows with the same run;
+* **single entries**: nonzeros too isolated for either, stored as
+  ``(row, column, value)``.
+
+Candidates, with and without the central three diagonals: row-run blocks
+and single entries; one block over everything else; and row-run blocks with
+the well-filled diagonals through the isolated entries stored whole. They are
+compared by a cost estimate in stored-entry equivalents (in the kernel a
+block costs as much as a few dozen stored entries to start, a single entry a
+few).
+
+Layout of :func:`pack`, per matrix ``i``: ``ints[8 i : 8 i + 8] = (rows, cols,
+n_diagonals, diagonal_start, n_blocks, block_start, n_entries,
+entry_start)``. Diagonal ``d`` is ``ints[diagonal_start + 2 d : ... + 2] =
+(offset, data_start)`` with ``floats[data_start + i] = M[i, i + offset]`` for
+every row ``i`` (zero where the column does not exist). Block ``b`` is
+``ints[block_start + 6 b : ... + 6] = (row, col, n_rows, n_cols, data_start,
+by_column)``, its values ``floats[data_start : ...]`` row by row, or column by
+column when ``by_column`` (taller than wide: the kernel then adds scaled
+columns instead of short dot products). Entry ``e`` is
+``ints[entry_start + 2 e : ... + 2] = (row, col)`` with value
+``floats[values_start + e]``, ``values_start = ints[entry_start + 2 n_entries]``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["StructuredMatrix", "structure", "pack", "HEADER"]
+
+HEADER = 8
+"""Integers per matrix in the header of :func:`pack`."""
+
+_BLOCK_COST = 40
+"""Cost of starting one block, in stored-entry equivalents."""
+
+_LINE_COST = 3
+"""Cost of one inner loop of a block (a row of a row-major block, a column of a column-major one)."""
+
+_ENTRY_COST = 4
+"""Cost of one single entry (an indexed multiply-add)."""
+
+_DIAGONAL_COST = 12
+"""Cost of starting one stored diagonal."""
+
+_MIN_BLOCK = 6
+"""Blocks with fewer entries are stored as single entries."""
+
+_GAP = 4
+"""Zeros inside a row run that are stored rather than splitting the run."""
+
+
+@dataclass(frozen=True)
+class StructuredMatrix:
+    """A matrix as diagonals, dense blocks and single entries (see the module docstring).
+
+    Attributes
+    ----------
+    shape : tuple of int
+    diagonals : tuple of (int, ndarray)
+        ``(offset, values)`` with ``values[i] = M[i, i + offset]`` (length ``rows``).
+    blocks : tuple of (int, int, ndarray)
+        ``(row, col, values)`` rectangles.
+    entries : tuple of (int, int, float)
+        ``(row, col, value)`` single nonzeros.
+    """
+
+    shape: tuple
+    diagonals: tuple
+    blocks: tuple
+    entries: tuple = ()
+
+    @property
+    def stored(self):
+        """Products the kernel computes (diagonal entries that are nonzero count once)."""
+        diagonal = sum(int(np.count_nonzero(values)) for _, values in self.diagonals)
+        return diagonal + sum(values.size for _, _, values in self.blocks) + len(self.entries)
+
+    def to_dense(self):
+        """The matrix as a dense array (for tests)."""
+        rows, cols = self.shape
+        out = np.zeros((rows, cols))
+        for offset, values in self.diagonals:
+            for i in range(max(0, -offset), min(rows, cols - offset)):
+                out[i, i + offset] += values[i]
+        for row, col, values in self.blocks:
+            out[row : row + values.shape[0], col : col + values.shape[1]] += values
+        for row, col, value in self.entries:
+            out[row, col] += value
+        return out
+
+
+def _row_runs(row):
+    """``[(start, stop), ...]`` covering the nonzeros of a 1-D array, bridging gaps of up to ``_GAP`` zeros."""
+    columns = np.flatnonzero(row)
+    if columns.size == 0:
+        return []
+    runs = []
+    start = previous = columns[0]
+    for column in columns[1:]:
+        if column - previous > _GAP + 1:
+            runs.append((int(start), int(previous) + 1))
+            start = column
+        previous = column
+    runs.append((int(start), int(previous) + 1))
+    return runs
+
+
+def _runs_layout(matrix):
+    """Row-run blocks of ``matrix``, small ones as single entries: ``(blocks, entries)``."""
+    rectangles = []
+    open_blocks = {}
+    for i, row in enumerate(matrix):
+        runs = set(_row_runs(row))
+        for run in list(open_blocks):
+            if run not in runs:
+                rectangles.append((open_blocks.pop(run), i, run))
+        for run in runs:
+            open_blocks.setdefault(run, i)
+    rectangles += [(start_row, matrix.shape[0], run) for run, start_row in open_blocks.items()]
+    blocks, entries = [], []
+    for r0, r1, (c0, c1) in sorted(rectangles):
+        values = matrix[r0:r1, c0:c1]
+        if values.size < _MIN_BLOCK:
+            entries += [(r0 + i, c0 + j, float(values[i, j])) for i, j in zip(*np.nonzero(values))]
+        else:
+            blocks.append((r0, c0, np.ascontiguousarray(values)))
+    return tuple(blocks), tuple(entries)
+
+
+def _bounding_layout(matrix):
+    """One block over the bounding box of the nonzeros."""
+    rows, cols = np.nonzero(matrix)
+    if rows.size == 0:
+        return (), ()
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    return ((int(r0), int(c0), np.ascontiguousarray(matrix[r0:r1, c0:c1])),), ()
+
+
+def _cost(blocks, entries):
+    cost = _ENTRY_COST * len(entries)
+    for _, _, values in blocks:
+        cost += values.size + _BLOCK_COST + _LINE_COST * min(values.shape)
+    return cost
+
+
+def _diagonal(matrix, offset):
+    """``values`` with ``values[i] = M[i, i + offset]`` (zero outside) and the valid rows."""
+    rows, cols = matrix.shape
+    index = np.arange(rows)
+    valid = index[(index + offset >= 0) & (index + offset < cols)]
+    values = np.zeros(rows)
+    values[valid] = matrix[valid, valid + offset]
+    return values, valid
+
+
+def _split_diagonals(matrix, offsets):
+    """``(diagonals, rest)``: the given diagonals of ``matrix`` stored whole, and the matrix without them."""
+    rest = matrix.copy()
+    diagonals = []
+    for offset in offsets:
+        values, valid = _diagonal(matrix, offset)
+        if np.any(values):
+            diagonals.append((offset, values))
+            rest[valid, valid + offset] = 0.0
+    return tuple(diagonals), rest
+
+
+def _filled_offsets(matrix):
+    """Offsets of the diagonals of ``matrix`` with at least ``_MIN_BLOCK`` nonzeros filling a quarter of them."""
+    rows, cols = matrix.shape
+    offsets = []
+    for offset in range(-rows + 1, cols):
+        values, valid = _diagonal(matrix, offset)
+        nonzero = int(np.count_nonzero(values))
+        if nonzero >= _MIN_BLOCK and 4 * nonzero >= valid.size:
+            offsets.append(offset)
+    return offsets
+
+
+def _layouts(matrix, base_offsets):
+    """Candidates with the ``base_offsets`` diagonals, then blocks, then diagonals through the isolated entries."""
+    diagonals, rest = _split_diagonals(matrix, base_offsets)
+    blocks, entries = _runs_layout(rest)
+    candidates = [(diagonals, blocks, entries), (diagonals,) + _bounding_layout(rest)]
+    isolated = np.zeros_like(matrix)
+    for row, col, value in entries:
+        isolated[row, col] = value
+    extra = _filled_offsets(isolated)
+    if extra:
+        more, isolated_rest = _split_diagonals(isolated, extra)
+        candidates.append((diagonals + more,) + _runs_layout(rest - isolated + isolated_rest))
+    return candidates
+
+
+def structure(matrix):
+    """Store ``matrix`` in the cheapest of the candidate layouts of the module docstring.
+
+    Parameters
+    ----------
+    matrix : array_like, 2-D
+
+    Returns
+    -------
+    StructuredMatrix
+    """
+    matrix = np.array(matrix, dtype=float, ndmin=2)
+    rows, cols = matrix.shape
+    candidates = _layouts(matrix, ())
+    if rows > 0 and cols > 0:
+        candidates += _layouts(matrix, (-1, 0, 1))
+
+    def cost(candidate):
+        diagonals, blocks, entries = candidate
+        return sum(_DIAGONAL_COST + rows for _ in diagonals) + _cost(blocks, entries)
+
+    diagonals, blocks, entries = min(candidates, key=cost)
+    return StructuredMatrix((rows, cols), diagonals, blocks, entries)
+
+
+def pack(matrices):
+    """Concatenate structured matrices into ``(ints, floats)`` for the kernel (module docstring)."""
+    header, tail, floats = [], [], []
+    n_floats = 0
+    tail_start = HEADER * len(matrices)
+    for matrix in matrices:
+        rows, cols = matrix.shape
+        diagonal_start = tail_start + len(tail)
+        for offset, values in matrix.diagonals:
+            tail.extend((offset, n_floats))
+            floats.append(values)
+            n_floats += values.size
+        block_start = tail_start + len(tail)
+        for row, col, values in matrix.blocks:
+            by_column = int(values.shape[0] > values.shape[1])
+            tail.extend((row, col, values.shape[0], values.shape[1], n_floats, by_column))
+            floats.append((values.T if by_column else values).ravel())
+            n_floats += values.size
+        entry_start = tail_start + len(tail)
+        for row, col, _ in matrix.entries:
+            tail.extend((row, col))
+        tail.append(n_floats)
+        floats.append(np.array([value for _, _, value in matrix.entries], dtype=float))
+        n_floats += len(matrix.entries)
+        header.extend((rows, cols, len(matrix.diagonals), diagonal_start, len(matrix.blocks), block_start,
+                       len(matrix.entries), entry_start))
+    ints = np.array(header + tail, dtype=np.int64)
+    values = np.concatenate(floats) if floats else np.zeros(0)
+    return ints, np.ascontiguousarray(values, dtype=float)

@@ -1,0 +1,675 @@
+"""The engine: a plant, an ILC law and a reference, over several trials.
+
+The simulator owns the plant; the law sees only the reference and the
+measured output. Before every trial the plant state is reset to zero (the
+paper's assumption under eq. 7).
+
+Signal timing at sample ``p`` of trial ``k``::
+
+    y(p)  = C x(p) + output_disturbance(p)          (true output)
+    ym(p) = y(p) + noise_k(p)                        (measured output)
+    u(p)  = law(ym(p), r(p))
+    x(p+1) = A x(p) + B (u(p) + input_disturbance(p))
+
+Two ways to run a trial, with the same result to rounding
+(``tests/test_engine.py``):
+
+* **compiled** - when the law is linear along the trial
+  (:class:`~pilc.laws.base.LinearILCLaw`) and the plant describes itself
+  (:meth:`~pilc.lti.plants.Plant.engine_form`), the law's
+  :class:`~pilc.laws.description.TrialPlan` and the plant are run together
+  in one compiled kernel (:func:`pilc.engine.kernels.closed_loop_trial`), the plant
+  in modal coordinates when that is well conditioned
+  (:func:`pilc.lti.models.modal_form`), every matrix stored by its nonzeros
+  (:mod:`pilc.engine.packing`); several noise seeds of one law run in one call
+  (:func:`simulate_seeds`);
+* **steps** - otherwise, sample by sample through the law's step API and the
+  plant's ``output``/``advance``.
+
+Measurement noise: all noise of a run is drawn before the first trial,
+``numpy.random.default_rng(seed).standard_normal((n_trials, T, m_y)) * std``,
+so a seed gives the same noise on either path and in :func:`simulate_seeds`.
+"""
+
+import math
+import numbers
+import threading
+import weakref
+
+import numpy as np
+
+from pilc.engine import kernels
+from pilc._validation import as_int, as_real_array, as_signal, require_memory
+from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
+from pilc.laws.base import ILCLaw, LinearILCLaw
+from pilc.laws.description import TrialRecord
+from pilc.lti.models import modal_form
+from pilc.engine.packing import pack, structure
+from pilc.lti.plants import LinearPlant, as_plant
+from pilc.results.trial_result import TrialResult
+
+__all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
+
+ENGINES = ("auto", "compiled", "steps")
+"""``engine=`` choices of :func:`simulate_trials`: the compiled kernel when possible, always it, or the step loop."""
+
+ON_DIVERGENCE = ("raise", "flag")
+"""``on_divergence=`` choices: raise :class:`~pilc.DivergenceError`, or return the trials so far, flagged."""
+
+
+def _per_trial(signal, name, n_trials, n_samples, n_channels):
+    """A disturbance as ``(trial, time, channel)``: repeated unless given per trial."""
+    if signal is None:
+        return np.zeros((1, n_samples, n_channels))
+    array = as_real_array(signal, name, "a real array shaped (time, channel) or (trial, time, channel)")
+    if array.ndim == 3:
+        if array.shape[0] != n_trials:
+            raise PilcValueError(f"{name} given per trial must have {n_trials} trials, got {array.shape[0]}")
+        return np.stack([as_signal(a, name, n_channels, n_samples) for a in array])
+    return as_signal(array, name, n_channels, n_samples)[None]
+
+
+def _noise_std(noise_std, n_outputs):
+    if noise_std is None:
+        return np.zeros(n_outputs)
+    if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
+        return np.full(n_outputs, noise_std)
+    message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
+    std = np.array(as_real_array(noise_std, "noise_std", f"a non-negative scalar or {n_outputs} values"))
+    if std.ndim == 0:
+        std = np.full(n_outputs, float(std))
+    if std.shape != (n_outputs,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+        raise PilcValueError(message)
+    return std
+
+
+_LARGEST_ENERGY = 1e300
+"""The largest error energy ``E`` pilc accepts as a number (beyond it squares overflow)."""
+
+
+def _safe_peak(n_values):
+    """A magnitude below which ``n_values`` squared errors cannot reach :data:`_LARGEST_ENERGY`."""
+    return math.sqrt(_LARGEST_ENERGY / max(n_values, 1)) / 2.0
+
+
+def _divergence_limit(value):
+    """``divergence_limit``: a positive float, or ``None`` for no limit (only non-finite outputs stop a trial)."""
+    if value is None:
+        return np.inf
+    allowed = "a positive number, or None for no limit"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise PilcTypeError(f"divergence_limit must be {allowed}, got {value!r}")
+    if not (0.0 < value < np.inf):
+        raise PilcValueError(f"divergence_limit must be {allowed}, got {value!r}")
+    return float(value)
+
+
+def _seed(value):
+    """``seed``: ``None``, an integer >= 0 or a ``numpy.random.Generator``."""
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    allowed = "None, an integer >= 0 or a numpy.random.Generator"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise PilcTypeError(f"seed must be {allowed}, got {value!r}")
+    if value < 0:
+        raise PilcValueError(f"seed must be {allowed}, got {value!r}")
+    return int(value)
+
+
+_SEEDED = threading.local()
+_SEEDED_STATES = {}
+"""``PCG64`` states of ``numpy.random.default_rng(seed)`` for the integer seeds seen (at most 4096)."""
+
+
+def _generator(seed):
+    """``numpy.random.default_rng(seed)``, without hashing the seed again for an integer seen before.
+
+    Setting a cached bit-generator state gives the same stream as
+    ``default_rng(seed)`` (checked in the tests) at a tenth of its cost.
+    """
+    if not isinstance(seed, int):
+        return np.random.default_rng(seed)
+    state = _SEEDED_STATES.get(seed)
+    if state is None:
+        generator = np.random.default_rng(seed)
+        if len(_SEEDED_STATES) < 4096:
+            _SEEDED_STATES[seed] = generator.bit_generator.state
+        return generator
+    generator = getattr(_SEEDED, "generator", None)
+    if generator is None:
+        generator = _SEEDED.generator = np.random.Generator(np.random.PCG64(0))
+    generator.bit_generator.state = state
+    return generator
+
+
+def _noise(seed, std, n_trials, n_samples):
+    """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
+    if not std.any():
+        return np.zeros((n_trials, n_samples, std.size))
+    noise = _generator(seed).standard_normal((n_trials, n_samples, std.size))
+    noise *= std
+    return noise
+
+
+class _Run:
+    """Everything of one run that does not depend on the law's learning: validated once."""
+
+    def __init__(self, plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
+                 divergence_limit, engine, on_divergence, label="", reset=True):
+        self.plant = as_plant(plant)
+        if not isinstance(law, ILCLaw):
+            raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
+        self.law = law
+        self.n_trials = as_int(n_trials, "n_trials", 1)
+        if not isinstance(label, str):
+            raise PilcTypeError(f"label must be a str, got {label!r}")
+        if not isinstance(reset, (bool, np.bool_)):
+            raise PilcTypeError(f"reset must be True or False, got {reset!r}")
+        if law.n_inputs != self.plant.n_inputs or law.n_outputs != self.plant.n_outputs:
+            raise PilcValueError(
+                f"law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the "
+                f"plant has {self.plant.n_inputs} / {self.plant.n_outputs}"
+            )
+        if engine not in ENGINES:
+            raise PilcValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if on_divergence not in ON_DIVERGENCE:
+            raise PilcValueError(f"on_divergence must be one of {ON_DIVERGENCE}, got {on_divergence!r}")
+        self.on_divergence = on_divergence
+        self.reference = np.ascontiguousarray(as_signal(reference, "reference", self.plant.n_outputs))
+        self.n_samples = self.reference.shape[0]
+        channels = 2 * self.plant.n_outputs + self.plant.n_inputs
+        require_memory(8.0 * self.n_trials * self.n_samples * channels,
+                       f"n_trials={self.n_trials} trials of {self.n_samples} samples", "run fewer trials per call")
+        self.peak = float(np.max(np.abs(self.reference)))
+        if self.peak > _safe_peak(self.reference.size):
+            with np.errstate(over="ignore"):
+                energy = np.sum(self.reference**2)
+            if not energy < _LARGEST_ENERGY:
+                raise PilcValueError(
+                    f"reference is too large for float64 arithmetic: its largest entry {self.peak:.3g} makes the "
+                    "squared error sum overflow; rescale its units"
+                )
+        self.limit = _divergence_limit(divergence_limit) * max(1.0, self.peak)
+        if not math.isfinite(self.limit):
+            self.limit = np.finfo(float).max
+        shape = (self.n_trials, self.n_samples)
+        self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
+        self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
+        self.std = _noise_std(noise_std, self.plant.n_outputs)
+        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) and law.linear else None
+        if engine == "compiled" and form is None:
+            raise PilcValueError(
+                "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
+                "an engine form (LinearPlant, PerturbedPlant)"
+            )
+        use_compiled = form is not None and (engine == "compiled" or (engine == "auto" and kernels.FAST))
+        self.form = form if use_compiled else None
+
+    def dt(self):
+        return getattr(self.plant, "dt", None)
+
+    def metadata(self, seed):
+        """JSON types describing the run, stored with the result."""
+        from pilc import __version__
+
+        return {
+            "law": self.law.describe(),
+            "seed": seed if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None,
+            "noise_std": self.std.tolist(),
+            "n_trials": self.n_trials,
+            "engine": "compiled" if self.form is not None else "steps",
+            "plant": repr(self.plant),
+            "pilc_version": __version__,
+        }
+
+
+def simulate_trials(
+    plant,
+    law,
+    reference,
+    n_trials,
+    *,
+    input_disturbance=None,
+    output_disturbance=None,
+    noise_std=None,
+    seed=None,
+    reset=True,
+    label="",
+    divergence_limit=1e6,
+    engine="auto",
+    on_divergence="raise",
+):
+    """Run ``n_trials`` trials of an ILC law on a plant.
+
+    Parameters
+    ----------
+    plant : Plant, control.StateSpace or (A, B, C[, dt])
+        The "true" plant; may differ from the law's design model.
+    law : ILCLaw
+        Any law following the step protocol.
+    reference : array_like, shape (time,) or (time, m_y)
+        ``r(p)``, the same on every trial.
+    n_trials : int
+        Number of trials, at least 1.
+    input_disturbance : array_like, optional
+        Added to the plant input; ``(time, m_u)`` (or ``(time,)``) repeats on
+        every trial, ``(trial, time, m_u)`` gives one realisation per trial.
+    output_disturbance : array_like, optional
+        Added to the plant output, same shapes with ``m_y`` channels.
+    noise_std : float or array_like, optional
+        Standard deviation of white Gaussian measurement noise, scalar or one
+        per output. New noise is drawn on every trial.
+    seed : int >= 0 or numpy.random.Generator, optional
+        Seed of the measurement noise (module docstring: the stream).
+    reset : bool, default True
+        Call ``law.reset()`` first, so that the run starts from a first trial.
+    label : str
+        Stored in the result.
+    divergence_limit : float > 0 or None, default 1e6
+        A trial stops once an output exceeds
+        ``divergence_limit * max(1, max |r|)`` in magnitude: by then the loop
+        is unstable and the numbers that follow would overflow. ``None``: no
+        limit; a trial stops only when an output stops being finite. Either
+        way a finished run whose error energy ``E`` overflows float64 counts
+        as diverged.
+    engine : {"auto", "compiled", "steps"}
+        ``"auto"``: the compiled kernel when the law is linear along the trial
+        and the plant has an engine form and numba is available, else the
+        step loop; ``"compiled"``: the kernel (plain Python without numba);
+        ``"steps"``: the law's step API sample by sample.
+    on_divergence : {"raise", "flag"}
+        ``"raise"``: :class:`~pilc.DivergenceError`. ``"flag"``: return the
+        result, with ``diverged`` set, the stopped trial's samples from the stop
+        on and every later trial NaN.
+
+    Returns
+    -------
+    TrialResult
+        Arrays shaped ``(trial, time, channel)``.
+
+    Raises
+    ------
+    DivergenceError
+        With ``on_divergence="raise"``, if an output leaves the divergence
+        limit or stops being finite, the law returns a non-finite input, or
+        ``E`` overflows; the same class on every engine.
+    PilcValueError, PilcTypeError
+        For bad arguments, before any trial runs (a reference so large that
+        its squared error sum overflows float64 included).
+    """
+    run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
+               divergence_limit, engine, on_divergence, label, reset)
+    seed = _seed(seed)
+    noise = _noise(seed, run.std, run.n_trials, run.n_samples)
+    if reset:
+        law.reset()
+    if run.form is not None:
+        inputs, true_outputs, measured, stops = _run_compiled(run, law, noise[:, None])
+        inputs, true_outputs, measured, stop = inputs[0], true_outputs[0], measured[0], stops[0]
+    else:
+        inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
+    diverged = None
+    if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
+            run.reference.size):
+        stop = _energy_overflow(run.reference, measured, true_outputs)
+    if stop is not None:
+        diverged = _divergence_message(stop, run.limit)
+        if run.on_divergence == "raise":
+            raise DivergenceError(diverged)
+    return TrialResult(run.reference, measured, true_outputs, inputs, dt=run.dt(), label=label, diverged=diverged,
+                       metadata=run.metadata(seed))
+
+
+STOP_ENERGY = -1
+"""Stop reason of a finished run whose error energy ``E`` overflowed (every sample finite)."""
+
+
+def _energy_overflow(reference, measured, true_outputs):
+    """``(trial, 0, STOP_ENERGY)`` of the first trial whose ``E`` or ``E_true`` is not a finite number."""
+    for outputs in (measured, true_outputs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            energy = np.sum((reference[None] - outputs) ** 2, axis=(1, 2))
+        bad = np.flatnonzero(~(energy < _LARGEST_ENERGY))
+        if bad.size:
+            return int(bad[0]), 0, STOP_ENERGY
+    return None
+
+
+def _divergence_message(stop, limit):
+    trial, sample, reason = stop
+    if reason == STOP_ENERGY:
+        return (f"the error energy E of trial {trial + 1} overflowed float64 although every sample is finite: "
+                "the loop is unstable or the signals need rescaling")
+    if reason == kernels.STOP_INPUT:
+        return f"the law returned a non-finite input at trial {trial + 1}, sample {sample}"
+    if limit >= np.finfo(float).max:
+        return f"the plant output stopped being finite at trial {trial + 1}, sample {sample}: the closed loop is unstable"
+    return (
+        f"the plant output left the divergence limit {limit:.3g} (or stopped being finite) at trial "
+        f"{trial + 1}, sample {sample}: the closed loop is unstable"
+    )
+
+
+def _run_steps(run, law, noise):
+    """Sample by sample through the step API; returns the arrays and ``(trial, sample, reason)`` or ``None``."""
+    plant, r, limit = run.plant, run.reference, run.limit
+    K, T = run.n_trials, run.n_samples
+    outputs = np.full((K, T, plant.n_outputs), np.nan)
+    true_outputs = np.full_like(outputs, np.nan)
+    inputs = np.full((K, T, plant.n_inputs), np.nan)
+    for k in range(K):
+        disturbance_in = run.d_in[k % run.d_in.shape[0]]
+        disturbance_out = run.d_out[k % run.d_out.shape[0]]
+        plant.reset()
+        law.start_trial()
+        for p in range(T):
+            y = plant.output() + disturbance_out[p]
+            if not np.all(np.abs(y) <= limit):
+                law.abort_trial()
+                return inputs, true_outputs, outputs, (k, p, kernels.STOP_OUTPUT)
+            measured = y + noise[k, p]
+            u = np.asarray(law.step(measured, r[p]), dtype=float)
+            true_outputs[k, p] = y
+            outputs[k, p] = measured
+            if u.shape != (plant.n_inputs,):
+                law.abort_trial()
+                raise PilcValueError(
+                    f"the law returned an input of shape {u.shape} at trial {k + 1}, sample {p}; "
+                    f"expected ({plant.n_inputs},)"
+                )
+            if not np.all(np.isfinite(u)):
+                law.abort_trial()
+                return inputs, true_outputs, outputs, (k, p, kernels.STOP_INPUT)
+            inputs[k, p] = u
+            plant.advance(u + disturbance_in[p])
+        law.end_trial()
+    return inputs, true_outputs, outputs, None
+
+
+class _PlantStructure:
+    """A plant's engine form with its matrices stored for the kernel (modal when safe); cached per plant."""
+
+    def __init__(self, form):
+        model = form.model
+        modal = modal_form(model.A)
+        if modal is None:
+            A, B, C = model.A, model.B, model.C
+        else:
+            T, A = modal
+            B, C = np.linalg.solve(T, model.B), model.C @ T
+        self.form = form
+        self.modal = modal is not None
+        self.matrices = (structure(C), structure(np.hstack([A, B])))
+
+
+_PLANT_CACHE = weakref.WeakKeyDictionary()
+_CONTROLLER_CACHE = weakref.WeakKeyDictionary()
+_PACK_CACHE = weakref.WeakKeyDictionary()
+
+
+# A plain model given as the plant is wrapped in a new LinearPlant on every call, so its
+# structure is cached by the model's content (a few microseconds to key, against a
+# millisecond or more for the modal form and the packing).
+_MODEL_CACHE = {}
+_MODEL_CACHE_SIZE = 32
+
+
+def _model_key(model):
+    return (model.A.shape, model.B.shape, model.dt, model.A.tobytes(), model.B.tobytes(), model.C.tobytes())
+
+
+def _plant_structure(plant):
+    if type(plant) is LinearPlant:
+        key = _model_key(plant.model)
+        cached = _MODEL_CACHE.get(key)
+        if cached is None:
+            if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+                _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+            cached = _MODEL_CACHE[key] = _PlantStructure(plant.engine_form())
+        return cached
+    cached = _PLANT_CACHE.get(plant)
+    if cached is None:
+        cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
+    return cached
+
+
+def _engine_form(plant):
+    """The plant's :class:`~pilc.lti.plants.PlantForm` (cached with its structure), or ``None``."""
+    if type(plant) is LinearPlant:
+        return _plant_structure(plant).form
+    cached = _PLANT_CACHE.get(plant)
+    if cached is not None:
+        return cached.form
+    return None if plant.engine_form() is None else _plant_structure(plant).form
+
+
+def _controller_structure(controller):
+    cached = _CONTROLLER_CACHE.get(controller)
+    if cached is None:
+        outputs = np.block([[controller.C_s, controller.D_s], [controller.C, controller.D]])
+        state = np.hstack([controller.A, controller.B, controller.B_u])
+        cached = _CONTROLLER_CACHE[controller] = (structure(outputs), structure(state))
+    return cached
+
+
+def _packed(controller, plant_structure):
+    """``(ints, floats)`` of plant and controller for :func:`pilc.engine.kernels.closed_loop_trial`, cached."""
+    per_controller = _PACK_CACHE.get(controller)
+    if per_controller is None:
+        per_controller = _PACK_CACHE[controller] = weakref.WeakKeyDictionary()
+    packed = per_controller.get(plant_structure)
+    if packed is None:
+        packed = per_controller[plant_structure] = pack(plant_structure.matrices + _controller_structure(controller))
+    return packed
+
+
+def engine_flops(plant, controller):
+    """Floating-point operations per sample and seed of the compiled kernel for this plant and controller.
+
+    Two per stored matrix entry (a multiply and an add), i.e. the cost of the
+    realisation the kernel actually runs (modal plant, sparse controller).
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with an engine form.
+    controller : LTIController
+
+    Returns
+    -------
+    int
+    """
+    matrices = _plant_structure(as_plant(plant)).matrices + _controller_structure(controller)
+    return 2 * sum(m.stored for m in matrices)
+
+
+def _batched(array, n_samples, n_channels):
+    """``array`` as a C-contiguous ``(seed or 1, time, channel)`` array."""
+    array = np.asarray(array, dtype=float)
+    return np.ascontiguousarray(array.reshape(-1, n_samples, n_channels))
+
+
+def _run_compiled(run, law, noise):
+    """All trials in the compiled kernel for ``S`` seeds: ``noise`` is ``(trial, seed, time, m_y)``.
+
+    Returns ``(inputs, true_outputs, measured, stops)`` with arrays
+    ``(seed, trial, time, channel)`` and per seed ``(trial, sample, reason)`` or ``None``.
+    """
+    K, S, T, m_y = noise.shape
+    m_u = run.plant.n_inputs
+    plant_structure = _plant_structure(run.plant)
+    form = plant_structure.form
+    inputs = np.empty((S, K, T, m_u))
+    true_outputs = np.empty((S, K, T, m_y))
+    measured = np.empty((S, K, T, m_y))
+    status = np.empty((S, 3), dtype=np.int64)
+    stops = [None] * S
+    dead = np.zeros(S, dtype=bool)
+    zeros_u = np.zeros((1, T, m_u))
+    for k in range(K):
+        plan = law.trial_plan(T)
+        controller = plan.controller
+        ints, floats = _packed(controller, plant_structure)
+        m_f = controller.n_feedforward
+        feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
+        error_limit, fallback = np.inf, zeros_u
+        if plan.watchdog is not None:
+            error_limit = float(plan.watchdog.error_limit)
+            if isinstance(plan.watchdog.fallback, str):
+                fallback = run.reference[None]
+            elif plan.watchdog.fallback is not None:
+                fallback = _batched(plan.watchdog.fallback, T, m_u)
+        signals = np.empty((S, T, controller.n_signals))
+        kernels.closed_loop_trial(
+            ints, floats, form.delay, form.lower, form.upper, form.quantum, run.limit, run.reference,
+            feedforward, run.d_in[k % run.d_in.shape[0]][None], run.d_out[k % run.d_out.shape[0]][None],
+            noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals, status,
+        )
+        stopped = status[:, 0] >= 0
+        if stopped.any():
+            for s in np.flatnonzero(stopped & ~dead):
+                stops[s] = (k, int(status[s, 0]), int(status[s, 1]))
+            dead |= stopped
+            if dead.all():
+                break
+        if S == 1:
+            record = TrialRecord.trusted(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
+        else:
+            outputs_k, inputs_k = measured[:, k], inputs[:, k]
+            if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
+                outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
+                outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
+            record = TrialRecord.trusted(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
+        law.complete_trial(record)
+    for s, stop in enumerate(stops):
+        if stop is not None:
+            trial, sample, _ = stop
+            for array in (inputs, true_outputs, measured):
+                array[s, trial, sample:] = np.nan
+                array[s, trial + 1 :] = np.nan
+    return inputs, true_outputs, measured, stops
+
+
+_PENDING_JOBS = []
+
+
+def _simulate_seed(job):
+    plant, make_law, reference, n_trials, seed, options = job
+    return simulate_trials(plant, make_law(seed), reference, n_trials, seed=seed, **options)
+
+
+def _simulate_pending(index):
+    return _PENDING_JOBS[index]()
+
+
+def _seed_batch(plant, law, reference, n_trials, seeds, options):
+    """One batched compiled run of ``law`` (a copy) over ``seeds``; a list of TrialResult."""
+    import copy
+
+    label = options.pop("label", "")
+    on_divergence = options.pop("on_divergence", "flag")
+    run = _Run(plant, law, reference, n_trials, options.pop("input_disturbance", None),
+               options.pop("output_disturbance", None), options.pop("noise_std", None),
+               options.pop("divergence_limit", 1e6), "compiled", on_divergence)
+    if options:
+        raise PilcTypeError(f"simulate_seeds got unexpected options: {sorted(options)}")
+    batch_law = copy.deepcopy(law)
+    batch_law.reset()
+    noise = np.stack([_noise(seed, run.std, run.n_trials, run.n_samples) for seed in seeds], axis=1)
+    inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
+    results = []
+    for s, stop in enumerate(stops):
+        if stop is None:
+            stop = _energy_overflow(run.reference, measured[s], true_outputs[s])
+        diverged = None if stop is None else _divergence_message(stop, run.limit)
+        if diverged is not None and on_divergence == "raise":
+            raise DivergenceError(f"seed {seeds[s]}: {diverged}")
+        results.append(TrialResult(run.reference, measured[s], true_outputs[s], inputs[s], dt=run.dt(),
+                                   label=label, diverged=diverged, metadata=run.metadata(seeds[s])))
+    return results
+
+
+def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **options):
+    """Monte-Carlo runs of :func:`simulate_trials`, one per noise seed.
+
+    When ``law`` is one law linear along the trial (a
+    :class:`~pilc.laws.base.LinearILCLaw` with ``batchable``) and the plant
+    has an engine form, every seed runs in the same compiled kernel call
+    (the products of all seeds as matrix-matrix products), split over
+    ``processes`` worker processes; each seed's result equals
+    ``simulate_trials(plant, law, reference, n_trials, seed=seed, ...)`` to
+    rounding. Otherwise (a factory ``seed -> law``, a law of the step
+    protocol only) the seeds run one by one, on ``processes`` processes.
+
+    Parameters
+    ----------
+    plant : Plant or LTI model
+        The plant, shared by every run (each run resets it).
+    law : ILCLaw or callable
+        The law (copied for the runs; the object itself is not changed), or
+        ``seed -> ILCLaw`` for a fresh law per run. Where processes are forked
+        (Linux) a factory may be any callable, a lambda included; elsewhere
+        it must be picklable.
+    reference : array_like
+        As in :func:`simulate_trials`.
+    n_trials : int
+        Trials per run.
+    seeds : sequence of int
+        One run per seed (the measurement-noise seed).
+    processes : int, optional
+        Worker processes (default: all cores); 1 runs in this process.
+    **options
+        Passed to :func:`simulate_trials` (``noise_std``, disturbances,
+        ``divergence_limit``, ``on_divergence``, ``label``). A diverged seed
+        is flagged in its result by default (``on_divergence="flag"``).
+
+    Returns
+    -------
+    list of TrialResult
+        In the order of ``seeds``.
+    """
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    if "seed" in options:
+        raise PilcValueError("give the seeds in seeds=, not seed= in the options")
+    if np.ndim(seeds) != 1:
+        raise PilcTypeError(f"seeds must be a sequence of integers, got {seeds!r}")
+    seeds = [as_int(seed, "seeds entry", 0) for seed in seeds]
+    if not seeds:
+        raise PilcValueError("seeds must hold at least one seed, got an empty sequence")
+    processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
+    options.setdefault("on_divergence", "flag")
+    batched = (
+        isinstance(law, LinearILCLaw) and law.linear and law.batchable and kernels.FAST
+        and as_plant(plant).engine_form() is not None and options.get("engine", "auto") != "steps"
+    )
+    options.pop("engine", None) if batched else None
+    if isinstance(law, ILCLaw) and not batched:
+        import copy
+
+        template = law
+        law = lambda seed: copy.deepcopy(template)  # noqa: E731
+    elif not isinstance(law, ILCLaw) and not callable(law):
+        raise PilcTypeError(f"law must be an ILCLaw or a callable seed -> ILCLaw, got {type(law).__name__}")
+    if batched:
+        chunks = [list(chunk) for chunk in np.array_split(seeds, min(processes, len(seeds))) if len(chunk)]
+        jobs = [lambda chunk=chunk: _seed_batch(plant, law, reference, n_trials, chunk, dict(options))
+                for chunk in chunks]
+    else:
+        jobs = [lambda seed=seed: _simulate_seed((plant, law, reference, n_trials, seed, options)) for seed in seeds]
+    # Jobs are closures: they cross to forked workers by inheritance; without fork they run here.
+    if processes == 1 or len(jobs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        outputs = [job() for job in jobs]
+    else:
+        _PENDING_JOBS[:] = jobs
+        try:
+            with ProcessPoolExecutor(max_workers=processes, mp_context=multiprocessing.get_context("fork")) as pool:
+                outputs = list(pool.map(_simulate_pending, range(len(jobs)), chunksize=max(1, len(jobs) // (4 * processes))))
+        finally:
+            _PENDING_JOBS.clear()
+    if batched:
+        return [result for chunk in outputs for result in chunk]
+    return outputs
+

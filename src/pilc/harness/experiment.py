@@ -1,0 +1,529 @@
+"""One experiment harness: an experiment as data, run the same way for every law.
+
+An :class:`Experiment` holds everything a comparison of ILC laws needs: the
+design model the laws are built on, the "true" plant the simulator runs, the
+reference, disturbances and measurement noise, the number of trials, the
+seeds, and the named laws (each a factory, so every seed gets a fresh law).
+:func:`run_experiment` runs every law on every seed on equal terms (the same
+plant, reference, disturbance and noise realisation) and returns an
+:class:`ExperimentResult` with the :class:`~pilc.TrialResult` of every run,
+E per trial and seed, divergence flags and timings, and ``table()``,
+``plot()``, ``to_json()`` and ``save()``.
+
+Both of the paper's studies are experiments (:func:`pilc.studies.chemical.experiment`,
+:func:`pilc.studies.robot.experiment`), and so is any experiment file
+(:func:`pilc.load_experiment`, ``pilc run FILE.toml``).
+
+A law is given as
+
+* a :class:`LawSpec` (a kind from :data:`LAW_KINDS` with its parameters,
+  what an experiment file holds), or
+* a callable ``experiment -> ILCLaw`` (or ``(experiment, seed) -> ILCLaw``
+  when it takes two arguments without defaults), or
+* an :class:`~pilc.ILCLaw` instance, reset before every run.
+"""
+
+import inspect
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from pilc._validation import as_int, as_signal
+from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
+from pilc.laws.base import ILCLaw
+from pilc.lti.models import as_discrete_model
+from pilc.lti.plants import as_plant
+from pilc.engine.simulate import simulate_trials
+
+__all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """A law to build for an experiment: a kind of :data:`LAW_KINDS` and its parameters.
+
+    Attributes
+    ----------
+    kind : str
+    parameters : dict
+        Keyword arguments of the kind's builder (module docstring of
+        :mod:`pilc.harness.files` lists them).
+    """
+
+    kind: str
+    parameters: dict = field(default_factory=dict)
+
+    def build(self, experiment):
+        """The law for ``experiment``."""
+        return build_law(self.kind, experiment, **self.parameters)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """An ILC experiment as data (module docstring).
+
+    Attributes
+    ----------
+    name : str
+    model : DiscreteModel
+        The design model every law is built on.
+    plant : Plant or model
+        The "true" plant the simulator runs (may differ from ``model``).
+    reference : ndarray, shape (time, m_y)
+    laws : dict
+        ``label -> LawSpec | callable | ILCLaw``, in the order they run.
+    n_trials : int
+    seeds : tuple of int
+        Seeds of the measurement noise and of any seeded disturbance.
+    noise_std : float, sequence or None
+        Measurement noise standard deviation per output.
+    input_disturbance, output_disturbance : array, callable or None
+        As in :func:`pilc.simulate_trials`, or ``seed -> array``, or
+        ``(seed, n_trials) -> array`` (a disturbance that differs per trial).
+    description : str
+    settings : dict
+        Free-form, JSON types: what built the experiment (stored with the
+        result).
+    """
+
+    name: str
+    model: object
+    plant: object
+    reference: np.ndarray
+    laws: dict
+    n_trials: int = 10
+    seeds: tuple = (0,)
+    noise_std: object = None
+    input_disturbance: object = None
+    output_disturbance: object = None
+    description: str = ""
+    settings: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "model", as_discrete_model(self.model, name="model"))
+        object.__setattr__(self, "plant", as_plant(self.plant))
+        object.__setattr__(self, "reference", as_signal(self.reference, "reference", self.plant.n_outputs))
+        object.__setattr__(self, "n_trials", as_int(self.n_trials, "n_trials", 1))
+        seeds = tuple(as_int(seed, "seed", 0) for seed in np.atleast_1d(np.asarray(self.seeds, dtype=object)))
+        if not seeds:
+            raise PilcValueError("seeds must hold at least one seed")
+        object.__setattr__(self, "seeds", seeds)
+        if not isinstance(self.laws, dict) or not self.laws:
+            raise PilcTypeError("laws must be a non-empty dict label -> LawSpec, factory or ILCLaw")
+        for label, law in self.laws.items():
+            if not isinstance(label, str):
+                raise PilcTypeError(f"law labels must be strings, got {label!r}")
+            if not (isinstance(law, (LawSpec, ILCLaw)) or callable(law)):
+                raise PilcTypeError(f"law {label!r} must be a LawSpec, a factory or an ILCLaw, got {type(law).__name__}")
+        if (self.model.n_inputs, self.model.n_outputs) != (self.plant.n_inputs, self.plant.n_outputs):
+            raise PilcValueError(
+                f"the model has {self.model.n_inputs} input(s) / {self.model.n_outputs} output(s) but the plant "
+                f"{self.plant.n_inputs} / {self.plant.n_outputs}"
+            )
+
+    @property
+    def dt(self):
+        """Sampling interval in seconds (the model's), or ``None``."""
+        return self.model.dt if isinstance(self.model.dt, float) else None
+
+    def with_changes(self, **changes):
+        """A copy with some fields replaced (e.g. ``n_trials``, ``seeds``, ``laws``).
+
+        Parameters
+        ----------
+        **changes
+            Field values.
+        """
+        return replace(self, **changes)
+
+    def build(self, label, seed):
+        """A fresh law ``label`` for the run with ``seed``.
+
+        Parameters
+        ----------
+        label : str
+        seed : int
+        """
+        law = self.laws[label]
+        if isinstance(law, LawSpec):
+            law = law.build(self)
+        elif isinstance(law, ILCLaw):
+            law.reset()
+        else:
+            positional = [p for p in inspect.signature(law).parameters.values()
+                          if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+            law = law(self, seed) if len(positional) >= 2 else law(self)
+        if not isinstance(law, ILCLaw):
+            raise PilcTypeError(f"law {label!r} did not build an ILCLaw, got {type(law).__name__}")
+        return law
+
+    def disturbances(self, seed):
+        """``(input_disturbance, output_disturbance)`` for the run with ``seed``.
+
+        Parameters
+        ----------
+        seed : int
+        """
+        return tuple(_disturbance(value, seed, self.n_trials)
+                     for value in (self.input_disturbance, self.output_disturbance))
+
+
+def _required_positional(function):
+    return [p for p in inspect.signature(function).parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+
+
+def _disturbance(value, seed, n_trials):
+    """A disturbance of an experiment for one run: an array, ``seed -> array`` or ``(seed, n_trials) -> array``."""
+    if not callable(value):
+        return value
+    return value(seed, n_trials) if len(_required_positional(value)) >= 2 else value(seed)
+
+
+@dataclass
+class ExperimentResult:
+    """Every run of an experiment.
+
+    Attributes
+    ----------
+    experiment : Experiment
+    runs : dict
+        ``label -> [TrialResult, ...]`` (one per seed, in the experiment's order).
+    seconds : dict
+        ``label -> wall-clock seconds`` for all its runs.
+    """
+
+    experiment: Experiment
+    runs: dict
+    seconds: dict
+
+    @property
+    def name(self):
+        """The experiment's name."""
+        return self.experiment.name
+
+    @property
+    def labels(self):
+        """Law labels in the order they ran."""
+        return list(self.runs)
+
+    @property
+    def seeds(self):
+        """The seeds."""
+        return self.experiment.seeds
+
+    def E_per_seed(self, label):
+        """E_k of ``label`` for every seed, shape ``(seed, trial)`` (NaN after a divergence)."""
+        return np.array([result.E for result in self.runs[label]])
+
+    def E(self, label):
+        """E_k of ``label`` averaged over the seeds, shape ``(trial,)`` (NaN where any seed diverged)."""
+        return self.E_per_seed(label).mean(axis=0)
+
+    def diverged(self, label):
+        """Divergence messages of ``label`` per seed (``None`` for a run that completed)."""
+        return [result.diverged for result in self.runs[label]]
+
+    def trials_to_within(self, label, fraction=0.02):
+        """First trial (1-based) with E_k within ``fraction`` of the law's own best E (``None`` if diverged)."""
+        E = self.E(label)
+        if not np.all(np.isfinite(E)):
+            return None
+        return int(np.argmax(E <= (1.0 + fraction) * E.min())) + 1
+
+    def input_effort(self, label):
+        """``sum_p ||u_k(p)||^2`` of the last trial, averaged over the seeds (NaN if diverged)."""
+        return float(np.mean([np.sum(result.inputs[-1] ** 2) for result in self.runs[label]]))
+
+    def best_at(self, trial, rtol=1e-9):
+        """The labels with the lowest E at the 1-based ``trial``, all of those within ``rtol`` of it (ties).
+
+        Parameters
+        ----------
+        trial : int
+        rtol : float
+            Relative tolerance of a tie: laws that run the same trial by
+            different arithmetic agree to about 1e-12, not exactly.
+        """
+        values = {label: self.E(label)[trial - 1] for label in self.labels}
+        finite = {label: value for label, value in values.items() if np.isfinite(value)}
+        if not finite:
+            return []
+        best = min(finite.values())
+        return [label for label, value in finite.items() if value <= best * (1 + rtol) + 1e-300]
+
+    def table(self):
+        """A text table: E_k per trial per law, then the summary rows."""
+        from pilc.viz.tables import experiment_table
+
+        return experiment_table(self)
+
+    def to_dict(self):
+        """``{"case": name, "seeds": [...], "laws": [{"label", "law", "E", "E_per_seed", "diverged", "seconds"}]}``.
+
+        ``E`` is the mean over seeds (``null`` for a trial where a seed
+        diverged).
+        """
+        laws = []
+        for label in self.labels:
+            E = self.E(label)
+            laws.append({
+                "label": label,
+                "law": self.runs[label][0].metadata.get("law"),
+                "E": [None if not np.isfinite(e) else float(e) for e in E],
+                "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in self.E_per_seed(label)],
+                "diverged": self.diverged(label),
+                "seconds": self.seconds[label],
+            })
+        return {"case": self.name, "seeds": list(self.seeds), "n_trials": self.experiment.n_trials,
+                "settings": self.experiment.settings, "laws": laws}
+
+    def to_json(self):
+        """:meth:`to_dict` as a JSON string."""
+        return json.dumps(self.to_dict())
+
+    def plot(self, ax=None):
+        """E_k against trial for every law on one axes (log scale). Returns the axes."""
+        from pilc.viz.plots import plot_experiment
+
+        return plot_experiment(self, ax=ax)
+
+    def save(self, folder, suffix=".npz"):
+        """Write every run (``LABEL_seedS.npz`` or ``.nc``) and ``summary.json`` into ``folder``.
+
+        Parameters
+        ----------
+        folder : str or pathlib.Path
+            Created if missing.
+        suffix : {".npz", ".nc"}
+
+        Returns
+        -------
+        list of pathlib.Path
+        """
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for label in self.labels:
+            for seed, result in zip(self.seeds, self.runs[label]):
+                path = folder / f"{label}_seed{seed}{suffix}"
+                result.save(path)
+                paths.append(path)
+        summary = folder / "summary.json"
+        summary.write_text(self.to_json())
+        return paths + [summary]
+
+
+def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergence="flag"):
+    """Run every law of ``experiment`` on every seed, on equal terms.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    laws : sequence of str, optional
+        A subset of the labels, in this order (default: all).
+    n_trials : int, optional
+        Override the experiment's number of trials.
+    seeds : sequence of int, optional
+        Override the experiment's seeds.
+    on_divergence : {"flag", "raise"}
+        A run whose loop diverges is flagged in its result (default) or
+        raises :class:`~pilc.DivergenceError`.
+
+    Returns
+    -------
+    ExperimentResult
+    """
+    if not isinstance(experiment, Experiment):
+        raise PilcTypeError(f"experiment must be a pilc.Experiment, got {type(experiment).__name__}")
+    changes = {}
+    if n_trials is not None:
+        changes["n_trials"] = n_trials
+    if seeds is not None:
+        changes["seeds"] = tuple(seeds)
+    experiment = experiment.with_changes(**changes) if changes else experiment
+    labels = list(experiment.laws) if laws is None else list(laws)
+    unknown = [label for label in labels if label not in experiment.laws]
+    if unknown:
+        raise PilcValueError(f"unknown law label(s) {unknown}; the experiment has {list(experiment.laws)}")
+    runs = {label: [] for label in labels}
+    seconds = dict.fromkeys(labels, 0.0)
+    for seed in experiment.seeds:
+        input_disturbance, output_disturbance = experiment.disturbances(seed)
+        for label in labels:
+            start = time.perf_counter()
+            law = experiment.build(label, seed)
+            try:
+                result = simulate_trials(
+                    experiment.plant, law, experiment.reference, experiment.n_trials,
+                    input_disturbance=input_disturbance, output_disturbance=output_disturbance,
+                    noise_std=experiment.noise_std, seed=seed, label=label, on_divergence=on_divergence,
+                )
+            except DivergenceError as exc:
+                raise DivergenceError(f"{label}, seed {seed}: {exc}") from exc
+            seconds[label] += time.perf_counter() - start
+            runs[label].append(result)
+    return ExperimentResult(experiment, runs, seconds)
+
+
+# --------------------------------------------------------------------------
+# Law kinds
+# --------------------------------------------------------------------------
+def _internal_model(experiment, internal_model):
+    """An InternalModel from a spec: an InternalModel, or a dict for the file format."""
+    from pilc.design.internal_model import InternalModel
+
+    if internal_model is None:
+        return InternalModel.constant()
+    if isinstance(internal_model, InternalModel):
+        return internal_model
+    if not isinstance(internal_model, dict):
+        raise PilcTypeError(f"internal_model must be an InternalModel or a table, got {type(internal_model).__name__}")
+    spec = dict(internal_model)
+    integrators = spec.pop("integrators", 1)
+    if spec.pop("from_reference", False):
+        return InternalModel.from_reference(experiment.reference, dt=experiment.dt, integrators=integrators, **spec)
+    if "period" in spec or "harmonics" in spec:
+        if experiment.dt is not None and spec.pop("period_in_seconds", False):
+            spec["period"] = spec["period"] / experiment.dt
+        return InternalModel.periodic(spec.pop("period"), spec.pop("harmonics", 1), integrators=integrators, **spec)
+    return InternalModel(integrators=integrators, **spec)
+
+
+def _observer(observer):
+    from pilc.design.observer import KalmanObserver, PolePlacementObserver, PoleRadiusObserver
+
+    if not isinstance(observer, dict):
+        return observer
+    spec = dict(observer)
+    kind = spec.pop("kind", "kalman")
+    builders = {"kalman": KalmanObserver, "pole_radius": PoleRadiusObserver, "poles": PolePlacementObserver}
+    if kind not in builders:
+        raise PilcValueError(f"observer kind must be one of {sorted(builders)}, got {kind!r}")
+    return builders[kind](**spec)
+
+
+def _predictive(experiment, internal_model=None, settling_time=None, observer=None, **parameters):
+    from pilc.laws.predictive import PredictiveILC
+
+    im = _internal_model(experiment, internal_model)
+    if settling_time is not None:
+        suggestion = PredictiveILC.suggest(experiment.model, im, settling_time=settling_time)
+        parameters = {**suggestion.parameters, **parameters}
+    if parameters.get("weights") == "normalised":
+        parameters.setdefault("reference", experiment.reference)
+    return PredictiveILC(experiment.model, im, observer=_observer(observer), **parameters)
+
+
+def _with_reference(parameters, experiment):
+    if parameters.get("weights") == "normalised":
+        parameters = {**parameters, "reference": parameters.get("reference", experiment.reference)}
+    return parameters
+
+
+def _norm_optimal(experiment, **parameters):
+    from pilc.laws.norm_optimal import NormOptimalILC
+
+    return NormOptimalILC(experiment.model, **_with_reference(parameters, experiment))
+
+
+def _phase_lead_kind(cls):
+    def build(experiment, **parameters):
+        parameters = _with_reference(parameters, experiment)
+        if parameters.get("weights") == "normalised":
+            parameters.setdefault("model", experiment.model)
+        if np.ndim(parameters.get("gain", 1.0)) == 0 and "channels" not in parameters:
+            parameters["channels"] = experiment.model.n_outputs
+        return cls(**parameters)
+
+    return build
+
+
+def _composite(cls):
+    def build(experiment, feedback=None, **parameters):
+        feedback = _predictive(experiment, **(feedback or {}))
+        return cls(feedback, **_with_reference(parameters, experiment))
+
+    return build
+
+
+def _kinds():
+    from pilc.laws.phase_lead import DTypeILC, PhaseLeadILC
+    from pilc.laws.qfilter import QFilterILC
+    from pilc.laws.serial import SerialPredictiveILC
+    from pilc.laws.warm_start import PredictiveWarmStartILC
+
+    return {
+        "predictive": _predictive,
+        "norm_optimal": _norm_optimal,
+        "phase_lead": _phase_lead_kind(PhaseLeadILC),
+        "d_type": _phase_lead_kind(DTypeILC),
+        "q_filter": _phase_lead_kind(QFilterILC),
+        "warm_start": _composite(PredictiveWarmStartILC),
+        "serial": _composite(SerialPredictiveILC),
+        "robust": _robust,
+    }
+
+
+def _robust(experiment, design, **overrides):
+    """A RobustPredictiveILC from a stored design: a JSON file, or the name of a study's ("robot", "chemical")."""
+    from pilc.robust.design import RobustDesign
+
+    stored = {"robot": "pilc.studies.robot.robust", "chemical": "pilc.studies.chemical.robust"}
+    if not isinstance(design, str):
+        raise PilcTypeError(f"robust: design must be a file name or one of {sorted(stored)}, got {design!r}")
+    if design in stored:
+        import importlib
+
+        loaded = importlib.import_module(stored[design]).stored_design()
+    else:
+        loaded = RobustDesign.load(design)
+    return loaded.law(experiment.model, experiment.reference, **overrides)
+
+
+LAW_KINDS = ("predictive", "norm_optimal", "phase_lead", "d_type", "q_filter", "warm_start", "serial", "robust")
+"""Law kinds :class:`LawSpec` and experiment files name."""
+
+
+def build_law(kind, experiment, **parameters):
+    """Build a law of ``kind`` on the experiment's design model.
+
+    ``"predictive"`` takes :class:`pilc.PredictiveILC`'s parameters, with
+    ``internal_model`` an :class:`~pilc.InternalModel` or a table
+    (``integrators``, ``frequencies``, or ``period`` and ``harmonics``, or
+    ``from_reference = true``), ``observer`` a table (``kind`` = ``"kalman"``,
+    ``"pole_radius"`` or ``"poles"`` and its parameters) and an optional
+    ``settling_time`` (s) that fills ``a``, ``N``, ``Np`` and ``pole_radius``
+    from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
+    take a ``feedback`` table of predictive parameters. ``"robust"`` takes
+    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
+    or ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
+    study's design model) and keyword arguments of
+    :class:`pilc.robust.RobustPredictiveILC`. The others take their
+    class's parameters. With ``weights = "normalised"`` the experiment's
+    reference (and model) are passed on.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`LAW_KINDS`.
+    experiment : Experiment
+    **parameters
+        The kind's parameters.
+
+    Returns
+    -------
+    ILCLaw
+    """
+    kinds = _kinds()
+    if kind not in kinds:
+        raise PilcValueError(f"law kind must be one of {list(LAW_KINDS)}, got {kind!r}")
+    try:
+        return kinds[kind](experiment, **parameters)
+    except TypeError as exc:
+        if "unexpected keyword" in str(exc) or "got multiple values" in str(exc):
+            raise PilcTypeError(f"law kind {kind!r}: {exc}") from exc
+        raise

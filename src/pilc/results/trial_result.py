@@ -1,0 +1,119 @@
+"""The result of a multi-trial simulation.
+
+Array layout, used everywhere in pilc: a run's signals are ``(trial, time,
+channel)`` arrays; one trial's are ``(time, channel)``. Trial ``k`` of the
+paper (1-based) is index ``k - 1``.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["TrialResult"]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Signals of every trial of a run, and the performance measure E_k.
+
+    Attributes
+    ----------
+    reference : ndarray, shape (time, m_y)
+        ``r(p)``, the same on every trial.
+    outputs : ndarray, shape (trial, time, m_y)
+        Measured outputs ``y_k(p)`` (true output plus measurement noise): what
+        the law saw and what an experiment records.
+    true_outputs : ndarray, shape (trial, time, m_y)
+        Noise-free plant outputs (including any output disturbance).
+    inputs : ndarray, shape (trial, time, m_u)
+        Plant inputs ``u_k(p)`` produced by the law (before input disturbances).
+    dt : float or None
+        Sampling interval in seconds, when known.
+    label : str
+        Name of the run, e.g. the law.
+    diverged : str or None
+        Why the run stopped early (``simulate_trials(..., on_divergence="flag")``);
+        the stopped trial's samples from the stop on, and every later trial,
+        are then NaN, and so is their ``E``.
+    metadata : dict
+        JSON types describing the run: the law (:meth:`pilc.ILCLaw.describe`),
+        the noise seed and level, the engine, the pilc version.
+    """
+
+    reference: np.ndarray
+    outputs: np.ndarray
+    true_outputs: np.ndarray
+    inputs: np.ndarray
+    dt: object = None
+    label: str = ""
+    diverged: object = None
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def n_trials(self):
+        """Number of trials."""
+        return self.outputs.shape[0]
+
+    @property
+    def errors(self):
+        """``r(p) - y_k(p)`` on the measured output, shape ``(trial, time, m_y)``."""
+        return self.reference[None] - self.outputs
+
+    @property
+    def E(self):
+        """``E_k = sum_p ||r(p) - y_k(p)||^2`` on the measured output, shape ``(trial,)``."""
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial's E is inf or NaN, flagged by diverged
+            return np.sum(self.errors**2, axis=(1, 2))
+
+    @property
+    def E_true(self):
+        """E_k on the noise-free output (NOTES item 25), shape ``(trial,)``."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.sum((self.reference[None] - self.true_outputs) ** 2, axis=(1, 2))
+
+    @property
+    def time(self):
+        """Sample times ``p * dt`` (or sample indices when ``dt`` is unknown)."""
+        step = self.dt if isinstance(self.dt, float) else 1.0
+        return np.arange(self.reference.shape[0]) * step
+
+    def save(self, path):
+        """Write the result to ``path``: ``.npz`` (numpy, no extra needed) or ``.nc`` (netCDF).
+
+        Every array and the metadata round-trip through :func:`pilc.load`.
+        netCDF needs the ``netcdf`` extra (xarray and h5netcdf); see
+        :mod:`pilc.results.io`.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+        """
+        from pilc.results.io import save
+
+        save(self, path)
+
+    def to_xarray(self):
+        """The result as an ``xarray.Dataset`` with named dimensions ``(trial, time, output | input)``."""
+        from pilc.results.io import to_xarray
+
+        return to_xarray(self)
+
+    def plot_error_norms(self, ax=None, **kwargs):
+        """Plot E_k against trial (as the paper's Figure 6). Returns the axes."""
+        from pilc.viz.plots import plot_error_norms
+
+        return plot_error_norms([self], ax=ax, **kwargs)
+
+    def plot_trials(self, trials=None, axes=None, channels=None):
+        """Plot reference, outputs and errors of the given 1-based trials. Returns the figure."""
+        from pilc.viz.plots import plot_trials
+
+        return plot_trials(self, trials=trials, axes=axes, channels=channels)
+
+    def plot_inputs(self, trials=None, ax=None):
+        """Plot the plant inputs of the given 1-based trials. Returns the axes."""
+        from pilc.viz.plots import plot_inputs
+
+        return plot_inputs(self, trials=trials, ax=ax)
+
+    plot = plot_trials
