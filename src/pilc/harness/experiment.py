@@ -37,6 +37,7 @@ from pilc.laws.base import ILCLaw
 from pilc.lti.models import as_discrete_model
 from pilc.lti.plants import as_plant
 from pilc.engine.simulate import simulate_trials
+from pilc.results.atomic import atomic_write
 
 __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
 
@@ -313,7 +314,7 @@ class ExperimentResult:
                 result.save(path)
                 paths.append(path)
         summary = folder / "summary.json"
-        summary.write_text(self.to_json())
+        atomic_write(summary, self.to_json())
         return paths + [summary]
 
 

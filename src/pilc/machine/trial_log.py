@@ -7,7 +7,8 @@ A log is a folder::
     trial_0002.nc        ...
 
 Each trial file is written complete under a temporary name (``.tmp-...``),
-closed, flushed to disk (``fsync``) and then renamed to its final name, which
+closed, flushed to disk (``fsync``) and then renamed to its final name
+(:func:`pilc.results.atomic.atomic_write`, as every pilc results writer), which
 is atomic: a reader sees a trial file whole or not at all, never waits for
 the writer (no file is open for writing under a name a reader uses), and a
 run killed at any moment loses at most the trial in progress (its temporary
@@ -38,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc.errors import PilcTypeError, PilcValueError
+from pilc.results.atomic import atomic_write, remove_temporaries
 from pilc.results.io import load, load_extra, save
 from pilc.laws.base import _same_description
 from pilc.results.trial_result import TrialResult
@@ -68,37 +70,6 @@ def _file_format(file_format):
     if file_format == "nc" and not netcdf_available():
         raise PilcValueError('file_format="nc" needs the netcdf extra: pip install "pilc[netcdf]"')
     return file_format
-
-
-def _fsync(path):
-    with open(path, "rb") as handle:
-        os.fsync(handle.fileno())
-
-
-def _fsync_folder(folder):
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory descriptors
-        return
-    try:
-        os.fsync(descriptor)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(descriptor)
-
-
-def _write_atomically(path, write):
-    """``write(temporary_path)``, flush it to disk, rename it to ``path``."""
-    temporary = path.with_name(f".tmp-{path.name}")
-    try:
-        write(temporary)
-        _fsync(temporary)
-        os.replace(temporary, path)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
-    _fsync_folder(path.parent)
 
 
 def _trial_files(folder):
@@ -188,8 +159,7 @@ class TrialLog:
 
     @staticmethod
     def _remove_partial(folder):
-        for path in folder.glob(".tmp-*"):
-            path.unlink()
+        remove_temporaries(folder)
 
     @classmethod
     def create(cls, folder, campaign, file_format="auto"):
@@ -215,7 +185,7 @@ class TrialLog:
         campaign = {"format": "pilc trial log", "format_version": LOG_FORMAT_VERSION, "file_format": file_format,
                     "pilc_version": __version__, **campaign}
         text = json.dumps(campaign)
-        _write_atomically(folder / CAMPAIGN_FILE, lambda path: path.write_text(text))
+        atomic_write(folder / CAMPAIGN_FILE, text)
         return cls(folder, campaign, 0)
 
     @classmethod
@@ -278,7 +248,7 @@ class TrialLog:
         extra["learned"] = (("trial",), np.array([1 if trial.learned else 0], dtype=np.int8))
         extra.update(state_arrays)
         path = self.path(trial.index + 1)
-        _write_atomically(path, lambda temporary: save(result, temporary, extra))
+        save(result, path, extra)  # atomic (pilc.results.atomic)
         self.n_logged += 1
         return path
 

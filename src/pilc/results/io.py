@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc.errors import PilcError, PilcFileError, PilcTypeError, PilcValueError
+from pilc.results.atomic import atomic_write
 
 __all__ = ["save", "load", "load_extra", "to_xarray", "from_xarray", "FORMAT_VERSION"]
 
@@ -73,7 +74,10 @@ def _suffix(path):
 
 
 def save(result, path, extra=None):
-    """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``).
+    """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``), atomically.
+
+    The file is replaced whole (:func:`pilc.results.atomic.atomic_write`):
+    a crash while writing leaves the previous file, if any, intact.
 
     Parameters
     ----------
@@ -98,16 +102,20 @@ def save(result, path, extra=None):
     taken = set(_ARRAYS) | {"E", "E_true", "attributes"}
     if taken & set(extra):
         raise PilcValueError(f"extra array names must not be any of {sorted(taken)}, got {sorted(taken & set(extra))}")
-    try:
-        if suffix == ".npz":
-            np.savez(path, **{name: getattr(result, name) for name in _ARRAYS},
+    if suffix == ".npz":
+        def write(temporary):
+            np.savez(temporary, **{name: getattr(result, name) for name in _ARRAYS},
                      attributes=np.array(json.dumps(_attributes(result))),
                      **{name: np.asarray(array) for name, (_, array) in extra.items()})
-        else:
-            dataset = to_xarray(result)
-            for name, (dims, array) in extra.items():
-                dataset[name] = (tuple(dims), np.asarray(array))
-            dataset.to_netcdf(path, engine="h5netcdf")
+    else:
+        dataset = to_xarray(result)
+        for name, (dims, array) in extra.items():
+            dataset[name] = (tuple(dims), np.asarray(array))
+
+        def write(temporary):
+            dataset.to_netcdf(temporary, engine="h5netcdf")
+    try:
+        atomic_write(path, write)
     except OSError as exc:
         raise PilcFileError(f"path {str(path)!r} cannot be written: {exc.strerror or exc}") from exc
 

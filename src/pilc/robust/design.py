@@ -64,6 +64,7 @@ import scipy.optimize
 from pilc._validation import as_float, as_int, as_signal
 from pilc.errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model
+from pilc.results.atomic import atomic_write
 from pilc.robust.analysis import learning_conditions, residual_plants
 from pilc.robust.feedback import FeedbackParameters
 from pilc.robust.law import RobustPredictiveILC
@@ -325,7 +326,7 @@ class RobustDesign:
         data = self.to_dict()
         if extra:
             data.update(_jsonable(extra))
-        Path(path).write_text(json.dumps(data, indent=1) + "\n")
+        atomic_write(path, json.dumps(data, indent=1) + "\n")
         return Path(path)
 
     @classmethod

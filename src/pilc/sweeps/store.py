@@ -19,9 +19,9 @@ their values, the laws, the seeds), ``fingerprint``, ``pilc_version``,
 
 How a kill is survived. While a sweep runs, each batch of results goes to a
 small file of its own in ``OUT.nc.parts/`` (``part-N.npz``, written under a
-temporary name and renamed when closed, so a part is either complete or
-absent). ``OUT.nc`` itself is only ever replaced whole (written to a
-temporary file, then renamed), at the start, every few minutes and at the
+temporary name, flushed to disk and renamed when closed, so a part is either
+complete or absent). ``OUT.nc`` itself is only ever replaced whole (written
+to a temporary file, then renamed; both by :func:`pilc.results.atomic.atomic_write`), at the start, every few minutes and at the
 end, when the parts it absorbed are deleted. A SIGKILL at any moment leaves
 ``OUT.nc`` and the parts readable; resuming absorbs the parts and runs only
 the cells not stored. Parts are ``.npz`` rather than netCDF because a small
@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc.errors import PilcValueError
+from pilc.results.atomic import atomic_write, remove_temporaries
 
 __all__ = ["SweepState", "SweepStore", "open_sweep", "FORMAT_VERSION", "check_store_path"]
 
@@ -158,16 +159,6 @@ def _read_part(path):
         return {name: archive[name] for name in archive.files}
 
 
-def _write_atomically(path, write):
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(temporary)
-        os.replace(temporary, path)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
-
-
 class SweepStore:
     """The files of one sweep (module docstring); ``path=None`` keeps everything in memory.
 
@@ -198,6 +189,9 @@ class SweepStore:
             return self.state
         self.parts.mkdir(exist_ok=True)
         self._acquire_lock()
+        remove_temporaries(self.parts)
+        remove_temporaries(self.path.parent, self.path.name)
+        # temporary names of pilc before the one atomic writer (a store written by it resumes too)
         for stale in [*self.parts.glob(".*.tmp"), *self.path.parent.glob(f".{self.path.name}.*.tmp")]:
             stale.unlink(missing_ok=True)
         if self.path.exists():
@@ -254,7 +248,7 @@ class SweepStore:
                     name: (np.asarray(value, dtype=str) if name in _TEXTS else value)
                     for name, value in arrays.items()})
 
-        _write_atomically(path, write)
+        atomic_write(path, write)
         self._absorbed.append(path)
         if time.monotonic() - self._last_consolidation > max(self.consolidate_every, 20 * self._consolidation_seconds):
             self.consolidate()
@@ -269,7 +263,7 @@ class SweepStore:
             return
         start = time.monotonic()
         dataset = self.dataset()
-        _write_atomically(self.path, lambda temporary: dataset.to_netcdf(temporary, engine="h5netcdf"))
+        atomic_write(self.path, lambda temporary: dataset.to_netcdf(temporary, engine="h5netcdf"))
         for part in self._absorbed:
             part.unlink(missing_ok=True)
         self._absorbed = []
