@@ -107,8 +107,8 @@ def test_robot_trial_three_and_noise_floor_targets(robot_runs, arm):
 def test_chemical_trial_three_target(chem):
     comparison = pilc.run_experiment(chemical.experiment("compare", n_trials=3, disturbance="input"))
     baselines = [label for label in comparison.labels if label not in ("predictive_warm_start", "predictive_serial")]
-    best_third = min(comparison.E(label)[2] for label in baselines)
-    assert comparison.E("predictive_warm_start")[2] <= 2.0 * best_third
+    best_third = min(comparison.E[label][2] for label in baselines)
+    assert comparison.E["predictive_warm_start"][2] <= 2.0 * best_third
 
 
 def test_watchdog_falls_back_and_learning_recovers_under_an_unmodelled_delay():

@@ -69,6 +69,6 @@ def test_the_tutorial_runs_as_written(monkeypatch):
     result = namespace["result"]
     uncontrolled = float((namespace["reference"] ** 2).sum())
     for label in ("predictive", "norm_optimal"):
-        assert result.E(label)[-1] <= uncontrolled / 100
-    assert result.E("norm_optimal")[4] < result.E("predictive")[4] < result.E("norm_optimal")[3]
+        assert result.E[label][-1] <= uncontrolled / 100
+    assert result.E["norm_optimal"][4] < result.E["predictive"][4] < result.E["norm_optimal"][3]
     assert namespace["law"].trials_completed == 1

@@ -48,10 +48,10 @@ def test_identical_laws_see_identical_conditions():
     }
     result = run_experiment(_experiment(laws, seeds=(3,)))
     assert result.name == "small" and result.labels == ["a", "b", "no"]
-    np.testing.assert_array_equal(result.E("a"), result.E("b"))
-    np.testing.assert_array_equal(result.E("a"), _direct(PhaseLeadILC(0.5, lead=1), 3))
-    np.testing.assert_array_equal(result.E("no"), _direct(NormOptimalILC(MODEL, 1.0, 0.1), 3))
-    assert not np.array_equal(result.E("a"), result.E("no"))
+    np.testing.assert_array_equal(result.E["a"], result.E["b"])
+    np.testing.assert_array_equal(result.E["a"], _direct(PhaseLeadILC(0.5, lead=1), 3))
+    np.testing.assert_array_equal(result.E["no"], _direct(NormOptimalILC(MODEL, 1.0, 0.1), 3))
+    assert not np.array_equal(result.E["a"], result.E["no"])
 
 
 def test_seeded_factories_and_seed_average():
@@ -64,12 +64,12 @@ def test_seeded_factories_and_seed_average():
 
     result = run_experiment(_experiment({"inst": PhaseLeadILC(0.5, lead=1), "fact": factory}, seeds=(0, 1)))
     assert seen == [0, 1]
-    np.testing.assert_array_equal(result.E("inst"), result.E("fact"))
+    np.testing.assert_array_equal(result.E["inst"], result.E["fact"])
     E0, E1 = _direct(PhaseLeadILC(0.5, lead=1), 0), _direct(PhaseLeadILC(0.5, lead=1), 1)
     assert not np.array_equal(E0, E1)
-    np.testing.assert_allclose(result.E("fact"), 0.5 * (E0 + E1), rtol=1e-14)
+    np.testing.assert_allclose(result.E["fact"], 0.5 * (E0 + E1), rtol=1e-14)
     assert result.seeds == (0, 1) and len(result.runs["fact"]) == 2
-    np.testing.assert_array_equal(result.E_per_seed("fact"), np.array([E0, E1]))
+    np.testing.assert_array_equal(result.E_per_seed["fact"], np.array([E0, E1]))
 
 
 def test_a_seeded_disturbance_is_drawn_for_each_seed():
@@ -122,7 +122,7 @@ def test_to_dict_schema():
     for law in d["laws"]:
         assert {"label", "E", "law", "diverged"} <= set(law)
         assert len(law["E"]) == 3 and all(type(e) is float for e in law["E"])
-        assert law["E"] == list(result.E(law["label"]))
+        assert law["E"] == list(result.E[law["label"]])
         assert law["diverged"] == [None]
     assert d["laws"][1]["law"]["law"] == "NormOptimalILC"
     assert json.loads(result.to_json()) == d
@@ -131,8 +131,8 @@ def test_to_dict_schema():
 def test_a_diverging_law_is_flagged_and_the_others_run():
     result = run_experiment(_experiment({"wild": PhaseLeadILC(40.0, lead=0), "calm": PhaseLeadILC(0.5, lead=1)},
                                         n_trials=12))
-    assert result.diverged("wild")[0] is not None and result.diverged("calm") == [None]
-    assert np.isnan(result.E("wild")[-1]) and np.all(np.isfinite(result.E("calm")))
+    assert result.diverged["wild"][0] is not None and result.diverged["calm"] == [None]
+    assert np.isnan(result.E["wild"][-1]) and np.all(np.isfinite(result.E["calm"]))
     assert result.to_dict()["laws"][0]["E"][-1] is None
 
 

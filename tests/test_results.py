@@ -124,3 +124,114 @@ def test_the_trial_log_and_the_sweep_store_write_through_it_and_sync(tmp_path, f
     parts = [name for name in written if name.startswith("part-")]
     assert parts and written[0] == written[-1] == "OUT.nc"
     assert len(fsyncs) == 2 * len(written)  # every file written and its folder
+
+
+# --------------------------------------------------------------------------
+# The one run function: run_laws equals the per-seed loop it replaced
+# --------------------------------------------------------------------------
+def _old_loop(experiment):
+    """run_experiment's loop before run_laws: seeds outer, laws inner, one simulate_trials per run."""
+    runs = {label: [] for label in experiment.laws}
+    for seed in experiment.seeds:
+        d_in, d_out = experiment.disturbances(seed)
+        for label in experiment.laws:
+            runs[label].append(pilc.simulate_trials(
+                experiment.plant, experiment.build(label, seed), experiment.reference, experiment.n_trials,
+                input_disturbance=d_in, output_disturbance=d_out, noise_std=experiment.noise_std, seed=seed,
+                label=label, on_divergence="flag"))
+    return runs
+
+
+def _same_runs(new, old, exact):
+    assert list(new) == list(old)
+    for label in old:
+        assert len(new[label]) == len(old[label])
+        for a, b in zip(new[label], old[label]):
+            for name in ("reference", "inputs", "outputs", "true_outputs"):
+                x, y = getattr(a, name), getattr(b, name)
+                if exact:
+                    np.testing.assert_array_equal(x, y, err_msg=f"{label} {name}")
+                else:  # batched seeds: matrix-matrix products, equal to rounding (tests/test_engine.py)
+                    np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12 * max(1.0, np.max(np.abs(y))),
+                                               err_msg=f"{label} {name}")
+            assert (a.label, a.diverged, a.dt, a.metadata) == (b.label, b.diverged, b.dt, b.metadata)
+
+
+@pytest.fixture(scope="module")
+def chem():
+    from pilc.studies import chemical
+
+    return chemical.build(0)
+
+
+def test_run_experiment_equals_the_old_per_seed_loop_for_every_kind_of_law(chem):
+    from pilc.studies import chemical
+
+    laws = {
+        "predictive": lambda experiment: chemical.design(chem, 2),                     # batched seeds
+        "norm_optimal": pilc.LawSpec("norm_optimal", {"Q": 1.0, "R": 0.1}),            # batched seeds
+        "phase_lead": pilc.PhaseLeadILC(**chemical.CLASSIC_TUNING["phase_lead"]),      # batched, bit-identical
+        "seeded": lambda experiment, seed: pilc.PhaseLeadILC(0.3 + 0.1 * seed, lead=1),  # one law per seed
+    }
+    experiment = pilc.Experiment("runs", chem.model, chem.plant, chem.reference, laws, n_trials=3, seeds=(0, 1, 2),
+                                 noise_std=1e-3, input_disturbance=chem.disturbance)
+    new, old = pilc.run_experiment(experiment).runs, _old_loop(experiment)
+    _same_runs({k: new[k] for k in ("phase_lead", "seeded")}, {k: old[k] for k in ("phase_lead", "seeded")}, True)
+    _same_runs(new, old, False)
+
+
+def test_run_experiment_batches_seeds_of_one_law_and_not_of_a_seeded_factory(monkeypatch):
+    from pilc.engine import runs as runs_module
+
+    batched = []
+    real = runs_module.simulate_seeds
+    monkeypatch.setattr(runs_module, "simulate_seeds",
+                        lambda *args, **kwargs: batched.append(kwargs["label"]) or real(*args, **kwargs))
+    laws = {"one": pilc.PhaseLeadILC(0.5, lead=1), "spec": pilc.LawSpec("norm_optimal"),
+            "per_seed": lambda experiment, seed: pilc.PhaseLeadILC(0.5, lead=1)}
+    experiment = pilc.Experiment("b", PLANT, PLANT, REFERENCE, laws, n_trials=2, seeds=(0, 1), noise_std=0.01)
+    result = pilc.run_experiment(experiment)
+    assert batched == ["one", "spec"]
+    np.testing.assert_array_equal(result.E_per_seed["one"], result.E_per_seed["per_seed"])
+    assert [run.metadata["seed"] for run in result.runs["one"]] == [0, 1]
+    assert all(type(run.metadata["seed"]) is int for run in result.runs["one"])  # JSON, so it saves
+
+
+def test_a_seeded_disturbance_is_drawn_once_per_seed_and_matches_the_old_loop():
+    drawn = []
+
+    def disturbance(seed, n_trials):
+        drawn.append(seed)
+        return np.random.default_rng(seed).normal(0.0, 0.05, (n_trials, REFERENCE.shape[0], 1))
+
+    laws = {"a": pilc.PhaseLeadILC(0.5, lead=1), "b": pilc.LawSpec("norm_optimal")}
+    experiment = pilc.Experiment("d", PLANT, PLANT, REFERENCE, laws, n_trials=2, seeds=(4, 5), noise_std=0.01,
+                                 input_disturbance=disturbance)
+    new = pilc.run_experiment(experiment).runs
+    assert drawn == [4, 5]  # once per seed, not per law
+    _same_runs(new, _old_loop(experiment), True)
+
+
+def test_one_seed_runs_the_given_law_itself():
+    from pilc.engine.runs import run_laws
+
+    law = pilc.PhaseLeadILC(0.5, lead=1)
+    runs, seconds = run_laws(PLANT, {"p": law}, REFERENCE, 3, [7], noise_std=0.01)
+    assert law.trials_completed == 3 and set(seconds) == {"p"}
+    direct = pilc.simulate_trials(PLANT, pilc.PhaseLeadILC(0.5, lead=1), REFERENCE, 3, noise_std=0.01, seed=7,
+                                  label="p")
+    np.testing.assert_array_equal(runs["p"][0].outputs, direct.outputs)
+
+
+def test_raise_names_the_first_diverged_run_in_seed_order_and_bad_input_is_refused():
+    from pilc.engine.runs import run_laws
+
+    laws = {"calm": pilc.PhaseLeadILC(0.5, lead=1), "wild": pilc.PhaseLeadILC(40.0, lead=0)}
+    with pytest.raises(pilc.DivergenceError, match=r"^wild, seed 0: "):
+        run_laws(PLANT, laws, REFERENCE, 12, [0, 1], on_divergence="raise")
+    with pytest.raises(pilc.PilcValueError, match="seeds must hold at least one seed"):
+        run_laws(PLANT, laws, REFERENCE, 2, [])
+    with pytest.raises(pilc.PilcTypeError, match="law 'x' must be an ILCLaw or a callable"):
+        run_laws(PLANT, {"x": 3}, REFERENCE, 2)
+    with pytest.raises(pilc.PilcValueError, match="on_divergence must be one of"):
+        run_laws(PLANT, laws, REFERENCE, 2, on_divergence="ignore")

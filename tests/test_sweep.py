@@ -74,7 +74,7 @@ def test_every_cell_equals_a_run_of_the_experiment_at_that_point(serial):
                 for label in laws:
                     cell = serial.sel(law=label, gain_error=gain_error, delay=delay)
                     cell = cell.sel({"phase_lead.gain": lead_gain})
-                    np.testing.assert_allclose(cell["E"].values, result.E_per_seed(label), rtol=1e-12, atol=0)
+                    np.testing.assert_allclose(cell["E"].values, result.E_per_seed[label], rtol=1e-12, atol=0)
                     expected = [r.E_true for r in result.runs[label]]
                     np.testing.assert_allclose(cell["E_true"].values, expected, rtol=1e-12, atol=0)
     # laws that do not depend on phase_lead.gain ran once per point, not once per gain

@@ -47,8 +47,8 @@ def test_the_experiment_table_flags_a_law_that_blows_up_and_fits_the_width(growi
     table = experiment_table(growing_experiment)
     assert max(len(line) for line in table.splitlines()) <= WIDTH
     flag_row = next(line for line in table.splitlines() if line.startswith("flag "))
-    E = growing_experiment.E("too_fast_to_converge_well")
-    assert trend(E, any(growing_experiment.diverged("too_fast_to_converge_well"))) in flag_row.split()
+    E = growing_experiment.E["too_fast_to_converge_well"]
+    assert trend(E, any(growing_experiment.diverged["too_fast_to_converge_well"])) in flag_row.split()
 
 
 @pytest.fixture(scope="module")

@@ -120,7 +120,7 @@ def _serve_plant(args):
 
 
 def _trial_line(record, result, n_trials):
-    E = record.E(result.reference)
+    E = record.error_energy(result.reference)
     faults = ", ".join(f"{fault.kind}@{fault.sample} ({fault.action})" for fault in record.faults) or "none"
     latency = record.latency[record.latency == record.latency]
     worst = f"{latency.max() * 1e3:.3g} ms" if latency.size else "-"

@@ -32,11 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from pilc._validation import as_int, as_signal
-from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw
 from pilc.lti.models import as_discrete_model
 from pilc.lti.plants import as_plant
-from pilc.engine.simulate import simulate_trials
+from pilc.engine.runs import run_laws
 from pilc.results.atomic import atomic_write
 
 __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
@@ -171,6 +171,16 @@ class Experiment:
         return tuple(_disturbance(value, seed, self.n_trials)
                      for value in (self.input_disturbance, self.output_disturbance))
 
+    def disturbances_per_seed(self):
+        """``(input_disturbance, output_disturbance)``, each an array, ``None`` or ``seed -> array``.
+
+        What :func:`pilc.engine.runs.run_laws` takes: a disturbance of the
+        experiment given as ``(seed, n_trials) -> array`` is bound to its
+        number of trials.
+        """
+        return tuple((lambda seed, value=value: _disturbance(value, seed, self.n_trials)) if callable(value) else value
+                     for value in (self.input_disturbance, self.output_disturbance))
+
 
 def _required_positional(function):
     return [p for p in inspect.signature(function).parameters.values()
@@ -216,21 +226,28 @@ class ExperimentResult:
         """The seeds."""
         return self.experiment.seeds
 
-    def E_per_seed(self, label):
-        """E_k of ``label`` for every seed, shape ``(seed, trial)`` (NaN after a divergence)."""
-        return np.array([result.E for result in self.runs[label]])
+    @property
+    def E_per_seed(self):
+        """``label -> E_k`` of every seed, shape ``(seed, trial)`` (NaN after a divergence).
 
-    def E(self, label):
-        """E_k of ``label`` averaged over the seeds, shape ``(trial,)`` (NaN where any seed diverged)."""
-        return self.E_per_seed(label).mean(axis=0)
+        ``E`` is a property here as on :class:`~pilc.TrialResult`: each row
+        is the ``E`` of one of the law's TrialResults (``runs``).
+        """
+        return {label: np.array([result.E for result in results]) for label, results in self.runs.items()}
 
-    def diverged(self, label):
-        """Divergence messages of ``label`` per seed (``None`` for a run that completed)."""
-        return [result.diverged for result in self.runs[label]]
+    @property
+    def E(self):
+        """``label -> E_k`` averaged over the seeds, shape ``(trial,)`` (NaN where any seed diverged)."""
+        return {label: E.mean(axis=0) for label, E in self.E_per_seed.items()}
+
+    @property
+    def diverged(self):
+        """``label ->`` divergence message per seed (``None`` for a run that completed)."""
+        return {label: [result.diverged for result in results] for label, results in self.runs.items()}
 
     def trials_to_within(self, label, fraction=0.02):
         """First trial (1-based) with E_k within ``fraction`` of the law's own best E (``None`` if diverged)."""
-        E = self.E(label)
+        E = self.E[label]
         if not np.all(np.isfinite(E)):
             return None
         return int(np.argmax(E <= (1.0 + fraction) * E.min())) + 1
@@ -249,7 +266,7 @@ class ExperimentResult:
             Relative tolerance of a tie: laws that run the same trial by
             different arithmetic agree to about 1e-12, not exactly.
         """
-        values = {label: self.E(label)[trial - 1] for label in self.labels}
+        values = {label: E[trial - 1] for label, E in self.E.items()}
         finite = {label: value for label, value in values.items() if np.isfinite(value)}
         if not finite:
             return []
@@ -269,14 +286,14 @@ class ExperimentResult:
         diverged).
         """
         laws = []
+        E_mean, E_per_seed, diverged = self.E, self.E_per_seed, self.diverged
         for label in self.labels:
-            E = self.E(label)
             laws.append({
                 "label": label,
                 "law": self.runs[label][0].metadata.get("law"),
-                "E": [None if not np.isfinite(e) else float(e) for e in E],
-                "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in self.E_per_seed(label)],
-                "diverged": self.diverged(label),
+                "E": [None if not np.isfinite(e) else float(e) for e in E_mean[label]],
+                "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in E_per_seed[label]],
+                "diverged": diverged[label],
                 "seconds": self.seconds[label],
             })
         return {"case": self.name, "seeds": list(self.seeds), "n_trials": self.experiment.n_trials,
@@ -321,6 +338,13 @@ class ExperimentResult:
 def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergence="flag"):
     """Run every law of ``experiment`` on every seed, on equal terms.
 
+    The runs go through :func:`pilc.engine.runs.run_laws`: a law that is the
+    same for every seed (a :class:`LawSpec`, an :class:`~pilc.ILCLaw`, a
+    factory of the experiment alone) is built once and its seeds batched
+    through :func:`pilc.simulate_seeds` where the law and the plant allow it;
+    a factory ``(experiment, seed)`` or a disturbance drawn per seed runs seed
+    by seed.
+
     Parameters
     ----------
     experiment : Experiment
@@ -350,23 +374,21 @@ def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergen
     unknown = [label for label in labels if label not in experiment.laws]
     if unknown:
         raise PilcValueError(f"unknown law label(s) {unknown}; the experiment has {list(experiment.laws)}")
-    runs = {label: [] for label in labels}
-    seconds = dict.fromkeys(labels, 0.0)
-    for seed in experiment.seeds:
-        input_disturbance, output_disturbance = experiment.disturbances(seed)
-        for label in labels:
-            start = time.perf_counter()
-            law = experiment.build(label, seed)
-            try:
-                result = simulate_trials(
-                    experiment.plant, law, experiment.reference, experiment.n_trials,
-                    input_disturbance=input_disturbance, output_disturbance=output_disturbance,
-                    noise_std=experiment.noise_std, seed=seed, label=label, on_divergence=on_divergence,
-                )
-            except DivergenceError as exc:
-                raise DivergenceError(f"{label}, seed {seed}: {exc}") from exc
-            seconds[label] += time.perf_counter() - start
-            runs[label].append(result)
+    built, seconds = {}, {}
+    for label in labels:
+        start = time.perf_counter()
+        given = experiment.laws[label]
+        if isinstance(given, (LawSpec, ILCLaw)) or len(_required_positional(given)) < 2:
+            built[label] = experiment.build(label, experiment.seeds[0])  # the same law for every seed
+        else:
+            built[label] = lambda seed, label=label: experiment.build(label, seed)
+        seconds[label] = time.perf_counter() - start
+    input_disturbance, output_disturbance = experiment.disturbances_per_seed()
+    runs, run_seconds = run_laws(experiment.plant, built, experiment.reference, experiment.n_trials,
+                                 experiment.seeds, input_disturbance=input_disturbance,
+                                 output_disturbance=output_disturbance, noise_std=experiment.noise_std,
+                                 on_divergence=on_divergence)
+    seconds = {label: seconds[label] + run_seconds[label] for label in labels}
     return ExperimentResult(experiment, runs, seconds)
 
 

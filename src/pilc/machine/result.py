@@ -60,8 +60,12 @@ class MachineTrial:
                    np.full((n_samples, n_inputs), np.nan), nan.copy(), nan.copy(),
                    np.zeros(n_samples, dtype=np.int64), np.zeros(n_samples, dtype=np.int64), faults=[])
 
-    def E(self, reference):
-        """``sum_p ||r(p) - y(p)||^2`` of this trial (NaN if a measurement is missing or NaN)."""
+    def error_energy(self, reference):
+        """``sum_p ||r(p) - y(p)||^2`` of this trial (NaN if a measurement is missing or NaN).
+
+        A method of the reference, which a trial record does not hold; a
+        result's ``E`` (:attr:`pilc.TrialResult.E`) is a property.
+        """
         return float(np.sum((reference - self.outputs) ** 2))
 
     @property

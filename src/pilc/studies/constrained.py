@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pilc.constrained.bounds import ClippedILC, LimitedActuator
-from pilc.errors import DivergenceError, PoleRadiusWarning
+from pilc.errors import PoleRadiusWarning
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.phase_lead import PhaseLeadILC
 from pilc.laws.qfilter import QFilterILC
@@ -31,7 +31,7 @@ from pilc.laws.serial import SerialPredictiveILC
 from pilc.laws.warm_start import PredictiveWarmStartILC
 from pilc.constrained.physical_limit import physical_limit
 from pilc.lti.plants import PerturbedPlant
-from pilc.engine.simulate import simulate_trials
+from pilc.engine.runs import run_laws
 from pilc.viz.tables import wrap
 
 __all__ = ["ConstrainedRun", "Case", "robot_case", "chemical_case", "run", "table", "VERSIONS"]
@@ -138,12 +138,8 @@ def run(case, n_trials=10, seed=0):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", PoleRadiusWarning)
                 law = factory()
-            try:
-                result = simulate_trials(plant, law, case.reference, n_trials, noise_std=case.noise_std, seed=seed,
-                                         on_divergence="flag")
-            except DivergenceError as exc:  # pragma: no cover - flagged instead
-                runs.append(ConstrainedRun(label, version, None, float("nan"), float("nan"), diverged=str(exc)))
-                continue
+            result = run_laws(plant, {label: law}, case.reference, n_trials, [seed],
+                              noise_std=case.noise_std)[0][label][0]
             applied = c.clip_signal(result.inputs[-1]) if version == "saturated" else result.inputs[-1]
             finished = np.all(np.isfinite(result.inputs), axis=(1, 2))
             violation = max((c.violation(u) for u, ok in zip(result.inputs, finished) if ok), default=float("nan"))

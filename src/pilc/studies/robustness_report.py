@@ -28,7 +28,7 @@ import numpy as np
 
 from pilc.errors import PoleRadiusWarning
 from pilc.harness.experiment import run_experiment
-from pilc.engine.simulate import simulate_trials
+from pilc.engine.runs import run_laws
 from pilc.robust.analysis import analyse
 
 GAINS, DELAYS, NOISES = (0.0, 0.05, 0.3), (0, 1, 2), (0.0, 1e-3)
@@ -74,9 +74,9 @@ def grid(seeds=1, n_trials=10):
             for noise in NOISES:
                 study = robot.build(gain_error=(gain, -gain), delay=delay, noise_std=noise)
                 row = {"gain_error": gain, "delay": delay, "noise": noise > 0, "runs": []}
-                for label, law in laws.items():
-                    runs = [simulate_trials(study.plant, law, study.reference, n_trials, noise_std=noise, seed=seed,
-                                            on_divergence="flag") for seed in range(seeds if noise else 1)]
+                by_label, _ = run_laws(study.plant, laws, study.reference, n_trials,
+                                       list(range(seeds if noise else 1)), noise_std=noise)
+                for label, runs in by_label.items():
                     E = runs[0].E
                     run = {"label": label, "E": None if runs[0].diverged else [float(e) for e in E],
                            "diverged": runs[0].diverged}
@@ -123,7 +123,7 @@ def scenario(case, seeds=(0, 1, 2), n_trials=10):
         result = run_experiment(experiment)
         entry = {"plant": plant, "laws": {}}
         for label in result.labels:
-            E = result.E_per_seed(label)[:, -1]
+            E = result.E_per_seed[label][:, -1]
             entry["laws"][label] = [None if not np.isfinite(e) else float(e) for e in E]
         others = [np.mean(v) if all(e is not None for e in v) else np.inf
                   for k, v in entry["laws"].items() if k != "robust"]

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pilc.engine.runs import run_laws
 from pilc.errors import PilcError
 from pilc.sweeps.processes import pin_blas
 
@@ -91,22 +92,12 @@ def _caches(key):
 
 
 def _simulate(spec, variant, task, law, make_law):
-    from pilc.engine.simulate import simulate_seeds, simulate_trials
-
-    experiment, seeds = variant, list(task.seeds)
-    common = dict(noise_std=experiment.noise_std, label=task.label, on_divergence="flag")
-    seeded = callable(experiment.input_disturbance) or callable(experiment.output_disturbance)
-    if make_law is None and not seeded and len(seeds) > 1:
-        return simulate_seeds(experiment.plant, law, experiment.reference, experiment.n_trials, seeds, processes=1,
-                              input_disturbance=experiment.input_disturbance,
-                              output_disturbance=experiment.output_disturbance, **common)
-    results = []  # one by one: seeds with their own law or disturbance, or a group of one (no copy of the law)
-    for seed in seeds:
-        d_in, d_out = experiment.disturbances(seed)
-        results.append(simulate_trials(experiment.plant, law if make_law is None else make_law(seed),
-                                       experiment.reference, experiment.n_trials, input_disturbance=d_in,
-                                       output_disturbance=d_out, seed=seed, **common))
-    return results
+    experiment = variant
+    input_disturbance, output_disturbance = experiment.disturbances_per_seed()
+    runs, _ = run_laws(experiment.plant, {task.label: law if make_law is None else make_law}, experiment.reference,
+                       experiment.n_trials, list(task.seeds), input_disturbance=input_disturbance,
+                       output_disturbance=output_disturbance, noise_std=experiment.noise_std)
+    return runs[task.label]
 
 
 def _warning_text(caught):

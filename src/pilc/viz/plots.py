@@ -200,7 +200,7 @@ def plot_experiment(result, ax=None, units=None, title=None):
     if ax is None:
         _, ax = plt.subplots(figsize=(8.4, 4.6), layout="constrained")
     for index, label in enumerate(result.labels):
-        E = result.E(label)
+        E = result.E[label]
         ax.plot(np.arange(1, len(E) + 1), E, label=label, **series_style(index))
     log_axis(ax)
     ax.set_xlabel("trial k")

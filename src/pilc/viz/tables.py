@@ -229,13 +229,15 @@ def experiment_table(result):
     labels = result.labels
     headers, legend = _codes(labels)
     n_trials = result.experiment.n_trials
-    values = [result.E(label) for label in labels]
+    E_mean = result.E
+    values = [E_mean[label] for label in labels]
     columns = [format_column(E) for E in values]
     rows = [[str(k + 1)] + row for k, row in enumerate(columns_to_rows(columns))]
     within = [result.trials_to_within(label) for label in labels]
     rows.append(["2%"] + ["-" if t is None else str(t) for t in within])
     rows.append(["effort"] + format_column([result.input_effort(label) for label in labels]))
-    flags = [trend(E, any(result.diverged(label))) for E, label in zip(values, labels)]
+    diverged = result.diverged
+    flags = [trend(E, any(diverged[label])) for E, label in zip(values, labels)]
     if any(flags):
         rows.append(["flag"] + flags)
     lines = [wrap(f"{result.name}: E_k = sum_p ||r(p) - y_k(p)||^2, mean over seeds {list(result.seeds)}"), ""]
@@ -248,7 +250,7 @@ def experiment_table(result):
     for trial in sorted({1, min(3, n_trials), n_trials}):
         best = result.best_at(trial)
         if best:
-            value = format_number(result.E(best[0])[trial - 1])
+            value = format_number(E_mean[best[0]][trial - 1])
             tie = f" ({len(best)}-way tie)" if len(best) > 1 else ""
             lines.append(f"best at trial {trial}{tie}: {', '.join(best)} (E = {value})")
     return "\n".join(wrap(line) for line in lines)
