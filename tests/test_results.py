@@ -235,3 +235,48 @@ def test_raise_names_the_first_diverged_run_in_seed_order_and_bad_input_is_refus
         run_laws(PLANT, {"x": 3}, REFERENCE, 2)
     with pytest.raises(pilc.PilcValueError, match="on_divergence must be one of"):
         run_laws(PLANT, laws, REFERENCE, 2, on_divergence="ignore")
+
+
+# --------------------------------------------------------------------------
+# .plot() returns the same kind everywhere: a matplotlib Figure
+# --------------------------------------------------------------------------
+def test_every_plot_of_every_result_returns_a_figure(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from pilc.machine.result import MachineResult, MachineTrial
+    from pilc.robust.analysis import RobustnessReport
+
+    result = pilc.simulate_trials(PLANT, pilc.PhaseLeadILC(0.5, lead=1), REFERENCE, 3)
+    experiment = pilc.run_experiment(pilc.Experiment("p", PLANT, PLANT, REFERENCE,
+                                                     {"p": pilc.PhaseLeadILC(0.5, lead=1)}, n_trials=3))
+    trials = []
+    for index in range(2):
+        trial = MachineTrial.empty(index, REFERENCE.shape[0], 1, 1)
+        trial.outputs[:] = trial.inputs[:] = 0.5
+        trials.append(trial)
+    machine = MachineResult.from_trials(REFERENCE, trials)
+    report = RobustnessReport([], None, 2)
+    plots = {
+        "TrialResult.plot": result.plot, "TrialResult.plot_trials": result.plot_trials,
+        "TrialResult.plot_error_norms": result.plot_error_norms, "TrialResult.plot_inputs": result.plot_inputs,
+        "MachineResult.plot": machine.plot, "MachineResult.plot_inputs": machine.plot_inputs,
+        "MachineResult.plot_error_norms": machine.plot_error_norms,
+        "ExperimentResult.plot": experiment.plot, "RobustnessReport.plot": report.plot,
+    }
+    for name, plot in plots.items():
+        figure = plot()
+        assert type(figure) is Figure, name
+        assert figure.axes, name
+        plt.close(figure)
+    # given axes to draw on, the same kind: the axes' figure
+    figure, ax = plt.subplots()
+    assert result.plot_error_norms(ax=ax) is figure and result.plot_inputs(ax=ax) is figure
+    assert experiment.plot(ax=ax) is figure
+    plt.close(figure)
+    figure, axes = plt.subplots(2, 1)
+    assert result.plot(axes=axes) is figure
+    plt.close(figure)

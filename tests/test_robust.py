@@ -294,7 +294,7 @@ def test_report_is_data_and_plots():
     data = json.loads(json.dumps(report.to_dict()))
     assert data["robust"] is False and data["conditions"][0]["passed"] is False
     assert "FAIL" in str(report) and "delay" in str(report)
-    bars, curves = report.plot()
+    bars, curves = report.plot().axes
     assert len(bars.patches) == len(report.conditions) and curves.lines
 
 

@@ -66,9 +66,9 @@ def test_every_axis_names_its_unit_and_trial_axes_have_integer_ticks(result):
     top, bottom = fig.axes[:2]
     assert top.get_ylabel().endswith("(rad)") and bottom.get_ylabel().endswith("(rad)")
     assert bottom.get_xlabel() == "time (s)"
-    ax = plot_inputs(result, units=units)
+    ax = plot_inputs(result, units=units).axes[0]
     assert ax.get_ylabel().endswith("(V)")
-    ax = plot_error_norms([result], units=units)
+    ax = plot_error_norms([result], units=units).axes[0]
     assert "rad$^2$" in ax.get_ylabel()
     ax.figure.canvas.draw()
     ticks = [t for t in ax.get_xticks() if 1 <= t <= 4]
@@ -76,8 +76,8 @@ def test_every_axis_names_its_unit_and_trial_axes_have_integer_ticks(result):
 
 
 def test_legends_sit_outside_the_data(result):
-    ax = plot_error_norms([result, result], labels=["a", "b"])
-    fig = ax.figure
+    fig = plot_error_norms([result, result], labels=["a", "b"])
+    ax = fig.axes[0]
     fig.canvas.draw()
     legend = ax.get_legend().get_window_extent()
     assert legend.x0 >= ax.get_window_extent().x1
@@ -103,7 +103,7 @@ def test_figures_are_written_as_png_and_svg_and_closed(result, tmp_path):
 
 
 def test_the_comparison_figure_has_one_style_per_law(growing_experiment):
-    ax = plot_experiment(growing_experiment)
+    ax = plot_experiment(growing_experiment).axes[0]
     lines = ax.get_lines()
     assert len({(line.get_color(), line.get_marker()) for line in lines}) == len(lines) == 2
     assert ax.get_legend() is not None

@@ -303,11 +303,23 @@ class ExperimentResult:
         """:meth:`to_dict` as a JSON string."""
         return json.dumps(self.to_dict())
 
-    def plot(self, ax=None):
-        """E_k against trial for every law on one axes (log scale). Returns the axes."""
+    def plot(self, ax=None, **kwargs):
+        """E_k against trial for every law on one axes (log scale, :func:`pilc.viz.plots.plot_experiment`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+        **kwargs
+            ``units``, ``title``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            As every result's ``.plot()``.
+        """
         from pilc.viz.plots import plot_experiment
 
-        return plot_experiment(self, ax=ax)
+        return plot_experiment(self, ax=ax, **kwargs)
 
     def save(self, folder, suffix=".npz"):
         """Write every run (``LABEL_seedS.npz`` or ``.nc``) and ``summary.json`` into ``folder``.

@@ -98,22 +98,39 @@ class TrialResult:
 
         return to_xarray(self)
 
+    # Every plot method returns a matplotlib Figure (pilc.viz.plots); matplotlib is imported on first use.
+    def plot(self, trials=None, axes=None, channels=None, **kwargs):
+        """Reference, outputs and errors of the given 1-based trials (:func:`pilc.viz.plots.plot_trials`).
+
+        Parameters
+        ----------
+        trials : sequence of int, optional
+            1-based (default: first, second and last).
+        axes : array of matplotlib.axes.Axes, optional
+            ``2 x len(channels)``.
+        channels : sequence of int, optional
+        **kwargs
+            ``units``, ``title``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            As every result's ``.plot*()`` method.
+        """
+        from pilc.viz.plots import plot_trials
+
+        return plot_trials(self, trials=trials, axes=axes, channels=channels, **kwargs)
+
+    plot_trials = plot
+
     def plot_error_norms(self, ax=None, **kwargs):
-        """Plot E_k against trial (as the paper's Figure 6). Returns the axes."""
+        """E_k against trial (as the paper's Figure 6, :func:`pilc.viz.plots.plot_error_norms`); a Figure."""
         from pilc.viz.plots import plot_error_norms
 
         return plot_error_norms([self], ax=ax, **kwargs)
 
-    def plot_trials(self, trials=None, axes=None, channels=None):
-        """Plot reference, outputs and errors of the given 1-based trials. Returns the figure."""
-        from pilc.viz.plots import plot_trials
-
-        return plot_trials(self, trials=trials, axes=axes, channels=channels)
-
-    def plot_inputs(self, trials=None, ax=None):
-        """Plot the plant inputs of the given 1-based trials. Returns the axes."""
+    def plot_inputs(self, trials=None, ax=None, **kwargs):
+        """The plant inputs of the given 1-based trials (:func:`pilc.viz.plots.plot_inputs`); a Figure."""
         from pilc.viz.plots import plot_inputs
 
-        return plot_inputs(self, trials=trials, ax=ax)
-
-    plot = plot_trials
+        return plot_inputs(self, trials=trials, ax=ax, **kwargs)

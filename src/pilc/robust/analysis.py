@@ -194,7 +194,8 @@ class RobustnessReport:
 
         Returns
         -------
-        sequence of axes
+        matplotlib.figure.Figure
+            As every result's ``.plot()``; ``figure.axes`` holds the bars and the curves.
         """
         import matplotlib.pyplot as plt
 
@@ -217,7 +218,7 @@ class RobustnessReport:
         curves.grid(alpha=0.3)
         if curves.get_legend_handles_labels()[0]:
             curves.legend(fontsize=8)
-        return axes
+        return bars.figure
 
 
 def loop_conditions(name, controller, model, uncertainty, points=3):

@@ -4,6 +4,12 @@ Every function takes the signals' :class:`~pilc.viz.style.Units` (default: none
 stated), labels every axis with its quantity and unit, gives trial axes
 integer ticks, draws curves that may coincide in distinct colours, line
 styles and markers, and puts legends outside the data.
+
+Every plot function, and every ``.plot*()`` method of a result
+(:class:`~pilc.TrialResult`, :class:`~pilc.harness.experiment.ExperimentResult`,
+:class:`~pilc.machine.MachineResult`, :class:`~pilc.robust.RobustnessReport`),
+returns the :class:`matplotlib.figure.Figure` it drew on, whether it made the
+figure or was given axes to draw on: its axes are ``figure.axes``.
 """
 
 import numpy as np
@@ -54,7 +60,8 @@ def plot_error_norms(results, ax=None, log=True, labels=None, units=None, title=
 
     Returns
     -------
-    matplotlib.axes.Axes
+    matplotlib.figure.Figure
+        The figure of ``ax`` (or a new one).
     """
     plt = _pyplot()
     units = units or Units()
@@ -74,7 +81,7 @@ def plot_error_norms(results, ax=None, log=True, labels=None, units=None, title=
         ax.set_title(title, fontsize="medium")
     if len(results) > 1 or labels is not None:
         legend_outside(ax)
-    return ax
+    return ax.figure
 
 
 def plot_trials(result, trials=None, axes=None, channels=None, units=None, title=None):
@@ -148,8 +155,9 @@ def plot_inputs(result, trials=None, ax=None, units=None, title=None):
 
     Returns
     -------
-    matplotlib.axes.Axes
-        The axes of the first input; ``.figure`` holds them all.
+    matplotlib.figure.Figure
+        The figure of the axes drawn on; ``figure.axes`` holds one per input
+        (or the given ``ax``).
     """
     plt = _pyplot()
     units = units or Units()
@@ -177,7 +185,7 @@ def plot_inputs(result, trials=None, ax=None, units=None, title=None):
     legend_outside(axes[0])
     if title:
         fig.suptitle(title, fontsize="medium")
-    return axes[0]
+    return fig
 
 
 def plot_experiment(result, ax=None, units=None, title=None):
@@ -193,7 +201,8 @@ def plot_experiment(result, ax=None, units=None, title=None):
 
     Returns
     -------
-    matplotlib.axes.Axes
+    matplotlib.figure.Figure
+        The figure of ``ax`` (or a new one).
     """
     plt = _pyplot()
     units = units or Units()
@@ -211,7 +220,7 @@ def plot_experiment(result, ax=None, units=None, title=None):
     ax.grid(True, which="major", alpha=0.3)
     ax.grid(True, which="minor", alpha=0.08)
     legend_outside(ax)
-    return ax
+    return ax.figure
 
 
 def save_numbered_figures(figures, out_dir):
