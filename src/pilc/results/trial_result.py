@@ -1,8 +1,17 @@
-"""The result of a multi-trial simulation.
+"""The result of a run of trials: :class:`TrialResult`, the one result type.
 
 Array layout, used everywhere in pilc: a run's signals are ``(trial, time,
 channel)`` arrays; one trial's are ``(time, channel)``. Trial ``k`` of the
 paper (1-based) is index ``k - 1``.
+
+Every run of trials is a TrialResult: :func:`pilc.simulate_trials` and
+:func:`pilc.simulate_seeds` return them, a run on a machine is a
+:class:`~pilc.machine.MachineResult` (a TrialResult with timing and faults),
+and collections hold them (:class:`~pilc.harness.experiment.ExperimentResult`
+``runs[label][seed_index]``). Two conventions hold for all of them: ``E`` is
+a property (on a collection, ``label -> array``), and every ``.plot*()``
+method returns a :class:`matplotlib.figure.Figure`. Files: :mod:`pilc.results.io`,
+written by :func:`pilc.results.atomic.atomic_write`.
 """
 
 from dataclasses import dataclass, field
