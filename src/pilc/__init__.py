@@ -58,6 +58,11 @@ from pilc.sweeps import open_sweep, sweep
 from pilc.constrained.physical_limit import PhysicalLimit, physical_limit
 from pilc import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
 from pilc.robust import RobustPredictiveILC, Uncertainty  # noqa: E402
+from pilc.harness.registry import add_provider as _add_provider
+
+# The composition root: the studies register their cases, signal kinds and stored designs when a lookup
+# first needs them (pilc.harness.registry); nothing below this package's root imports them.
+_add_provider("pilc.studies")
 
 __version__ = "0.2.0"
 

@@ -33,10 +33,12 @@ import numpy as np
 
 from pilc._validation import as_int, as_signal
 from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
+from pilc.laws import DTypeILC, PhaseLeadILC, PredictiveWarmStartILC, QFilterILC, SerialPredictiveILC
 from pilc.laws.base import ILCLaw
 from pilc.lti.models import as_discrete_model
 from pilc.lti.plants import as_plant
 from pilc.engine.simulate import simulate_trials
+from pilc.harness.registry import law_kinds, robust_designs
 
 __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
 
@@ -450,42 +452,24 @@ def _composite(cls):
     return build
 
 
-def _kinds():
-    from pilc.laws.phase_lead import DTypeILC, PhaseLeadILC
-    from pilc.laws.qfilter import QFilterILC
-    from pilc.laws.serial import SerialPredictiveILC
-    from pilc.laws.warm_start import PredictiveWarmStartILC
-
-    return {
-        "predictive": _predictive,
-        "norm_optimal": _norm_optimal,
-        "phase_lead": _phase_lead_kind(PhaseLeadILC),
-        "d_type": _phase_lead_kind(DTypeILC),
-        "q_filter": _phase_lead_kind(QFilterILC),
-        "warm_start": _composite(PredictiveWarmStartILC),
-        "serial": _composite(SerialPredictiveILC),
-        "robust": _robust,
-    }
-
-
 def _robust(experiment, design, **overrides):
-    """A RobustPredictiveILC from a stored design: a JSON file, or the name of a study's ("robot", "chemical")."""
+    """A RobustPredictiveILC from a stored design: a JSON file, or a name of :data:`pilc.harness.registry.robust_designs`."""
     from pilc.robust.design import RobustDesign
 
-    stored = {"robot": "pilc.studies.robot.robust", "chemical": "pilc.studies.chemical.robust"}
     if not isinstance(design, str):
-        raise PilcTypeError(f"robust: design must be a file name or one of {sorted(stored)}, got {design!r}")
-    if design in stored:
-        import importlib
-
-        loaded = importlib.import_module(stored[design]).stored_design()
-    else:
-        loaded = RobustDesign.load(design)
+        raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
+    loaded = robust_designs.lookup(design)() if design in robust_designs else RobustDesign.load(design)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
-LAW_KINDS = ("predictive", "norm_optimal", "phase_lead", "d_type", "q_filter", "warm_start", "serial", "robust")
-"""Law kinds :class:`LawSpec` and experiment files name."""
+for _kind, _build in {"predictive": _predictive, "norm_optimal": _norm_optimal,
+                      "phase_lead": _phase_lead_kind(PhaseLeadILC), "d_type": _phase_lead_kind(DTypeILC),
+                      "q_filter": _phase_lead_kind(QFilterILC), "warm_start": _composite(PredictiveWarmStartILC),
+                      "serial": _composite(SerialPredictiveILC), "robust": _robust}.items():
+    law_kinds.register(_kind, _build)
+
+LAW_KINDS = law_kinds
+"""Law kinds :class:`LawSpec` and experiment files name (:data:`pilc.harness.registry.law_kinds`)."""
 
 
 def build_law(kind, experiment, **parameters):
@@ -500,7 +484,8 @@ def build_law(kind, experiment, **parameters):
     from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
     take a ``feedback`` table of predictive parameters. ``"robust"`` takes
     ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
-    or ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
+    or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
+    ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
     :class:`pilc.robust.RobustPredictiveILC`. The others take their
     class's parameters. With ``weights = "normalised"`` the experiment's
@@ -518,11 +503,9 @@ def build_law(kind, experiment, **parameters):
     -------
     ILCLaw
     """
-    kinds = _kinds()
-    if kind not in kinds:
-        raise PilcValueError(f"law kind must be one of {list(LAW_KINDS)}, got {kind!r}")
+    build = law_kinds.lookup(kind)
     try:
-        return kinds[kind](experiment, **parameters)
+        return build(experiment, **parameters)
     except TypeError as exc:
         if "unexpected keyword" in str(exc) or "got multiple values" in str(exc):
             raise PilcTypeError(f"law kind {kind!r}: {exc}") from exc

@@ -39,10 +39,11 @@ samples ``t = duration`` too):
   seed;
 * ``"file"``: ``path`` to a ``.csv`` (comma-separated, one column per channel,
   optional header row) or ``.npy`` file;
-* ``"pick_and_place"`` (reference only): the robot study's task,
-  :func:`pilc.studies.robot.arm.pick_and_place` with ``arm = [l1, l2]``,
+* any other kind of :data:`pilc.harness.registry.signal_kinds`, with the
+  parameters of its generator; the robot study registers ``"pick_and_place"``
+  (:func:`pilc.studies.robot.arm.pick_and_place_reference`: ``arm = [l1, l2]``,
   ``pick``, ``via1``, ``via2``, ``place``, ``segment_duration``, ``dwell``,
-  ``profile``, ``elbow``, as joint angles relative to the start.
+  ``profile``, ``elbow``, as joint angles relative to the start).
 
 A disturbance table also takes ``between_trials = "reset" | "rest"``:
 every trial sees the same disturbance from the zero state (``"reset"``, the
@@ -74,13 +75,18 @@ from pilc.signals import generators as signals
 from pilc._validation import as_choice, as_int
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.harness.experiment import Experiment, LawSpec
+from pilc.harness.registry import signal_kinds
 from pilc.lti.models import as_discrete_model, zoh
 from pilc.lti.plants import PerturbedPlant
 
 __all__ = ["load_experiment", "read_experiment", "SIGNAL_KINDS"]
 
-SIGNAL_KINDS = ("sine", "piecewise_linear", "step", "filtered_square", "file", "pick_and_place")
-"""``kind`` values of the reference and disturbance tables."""
+for _kind in ("sine", "piecewise_linear", "step", "filtered_square"):
+    signal_kinds.register(_kind, getattr(signals, _kind))
+
+SIGNAL_KINDS = signal_kinds
+"""``kind`` values of the reference and disturbance tables besides ``"file"``
+(:data:`pilc.harness.registry.signal_kinds`)."""
 
 _PLANT_OPTIONS = ("gain_error", "delay", "quantisation", "input_limits")
 
@@ -158,7 +164,7 @@ def read_experiment(path, **overrides):
     dt = float(dt)
     model = _model(_Section(top.require("model"), f"{path} [model]"), dt, folder)
     plant = _plant(top.get("plant"), model, dt, folder, path)
-    reference = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, folder, seeded=False)
+    reference, _ = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, folder, seeded=False)
     disturbance = _Section(top.get("disturbance", {}), f"{path} [disturbance]")
     input_d = _disturbance(disturbance.get("input"), dt, folder, f"{path} [disturbance.input]")
     output_d = _disturbance(disturbance.get("output"), dt, folder, f"{path} [disturbance.output]")
@@ -278,34 +284,29 @@ def _file_signal(path):
 
 
 def _signal(section, dt, folder, seeded):
-    """A function ``seed -> (time, channel) array`` for a reference or disturbance table."""
+    """A function ``seed -> (time, channel) array`` for a reference or disturbance table, and whether it is seeded.
+
+    A generator's parameters without a default are required; a generator with
+    a ``seed`` parameter draws a disturbance (``seeded``) from each run's seed.
+    """
     kind = section.require("kind")
-    if kind not in SIGNAL_KINDS:
-        raise PilcValueError(f"{section.where} kind must be one of {list(SIGNAL_KINDS)}, got {kind!r}")
     if kind == "file":
         array = np.asarray(_file_signal(folder / section.require("path")), dtype=float)
         section.finish()
         array = array[:, None] if array.ndim == 1 else array
-        return lambda seed: array
-    if kind == "pick_and_place":
-        from pilc.studies.robot.arm import TwoLinkArm, pick_and_place
-
-        arm = TwoLinkArm(*section.require("arm"))
-        stops = {name: section.require(name) for name in ("pick", "via1", "via2", "place")}
-        accepted = set(inspect.signature(pick_and_place).parameters) - {"arm", "dt", *stops}
-        options = {key: section.get(key) for key in list(section.table) if key in accepted}
-        section.finish()
-        task = pick_and_place(arm, dt=dt, **stops, **options)
-        angles = np.asarray(task.joint_angles - task.joint_angles[0])
-        return lambda seed: angles
-    generator = getattr(signals, kind)
-    accepted = set(inspect.signature(generator).parameters) - {"dt", "seed"}
-    parameters = {key: section.get(key) for key in list(section.table) if key in accepted}
+        return (lambda seed: array), False
+    if not isinstance(kind, str) or kind not in signal_kinds:
+        raise PilcValueError(f"{section.where} kind must be one of {['file', *signal_kinds]}, got {kind!r}")
+    generator = signal_kinds.lookup(kind)
+    accepted = {name: p for name, p in inspect.signature(generator).parameters.items()
+                if name not in ("dt", "seed") and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+    parameters = {name: (section.require(name) if p.default is p.empty else section.get(name))
+                  for name, p in accepted.items() if p.default is p.empty or name in section.table}
     section.finish()
-    if kind == "filtered_square" and seeded:
-        return lambda seed: generator(dt, **parameters, seed=seed)
+    if seeded and "seed" in inspect.signature(generator).parameters:
+        return (lambda seed: generator(dt, **parameters, seed=seed)), True
     array = generator(dt, **parameters)
-    return lambda seed: array
+    return (lambda seed: array), False
 
 
 def _disturbance(table, dt, folder, where):
@@ -315,11 +316,9 @@ def _disturbance(table, dt, folder, where):
         raise PilcTypeError(f"{where} must be a table, got {type(table).__name__}")
     table = dict(table)
     between = as_choice(table.pop("between_trials", "reset"), f"{where} between_trials", ("reset", "rest"))
-    section = _Section(table, where)
-    kind = section.table.get("kind")
-    make = _signal(section, dt, folder, seeded=True)
+    make, per_seed = _signal(_Section(table, where), dt, folder, seeded=True)
     if between == "rest":
         return lambda seed, n_trials: signals.per_trial_from_rest(make(seed), n_trials)
-    if kind == "filtered_square":
+    if per_seed:
         return make
     return make(0)

@@ -232,11 +232,11 @@ def from_transfer_matrix(num, den, dt, order=None, error_bound=None, *, match_dc
     Examples
     --------
     >>> import pilc.lti.realisation as real
-    >>> from pilc.studies.robot.data import robot_transfer_matrix
-    >>> num, den = robot_transfer_matrix()
-    >>> r = real.from_transfer_matrix(num, den, 0.05, order=18)
+    >>> num = [[[1.0], [0.5]], [[0.2], [2.0]]]                 # 2 x 2, first-order entries
+    >>> den = [[[1.0, 1.0], [1.0, 2.0]], [[1.0, 3.0], [1.0, 1.0]]]
+    >>> r = real.from_transfer_matrix(num, den, 0.05, order=2)
     >>> r.full_order, r.order
-    (44, 18)
+    (4, 2)
     """
     num_entries = _polynomial_matrix(num, "num")
     den_entries = _polynomial_matrix(den, "den")

@@ -17,7 +17,7 @@
 figures.
 """
 
-from pilc.machine.cases import CASES, MAIN_LAWS, Case, load_case
+from pilc.machine.cases import CASES, Case, load_case
 from pilc.machine.faults import ACTIONS, FAULT_BITS, FAULT_KINDS, Fault, FaultPolicy
 from pilc.machine.plant_io import PlantInfo, PlantIO, Reply, SimulatedPlantIO
 from pilc.machine.result import MachineResult, MachineTrial
@@ -50,6 +50,5 @@ __all__ = [
     "LOG_FORMATS",
     "Case",
     "CASES",
-    "MAIN_LAWS",
     "load_case",
 ]

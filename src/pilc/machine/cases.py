@@ -1,16 +1,18 @@
 """The plants and laws ``pilc serve-plant`` and ``pilc machine run`` take by name.
 
-A case is either study (``"chemical"``, ``"robot"``) or an experiment file
-(``.toml``, :mod:`pilc.harness.files`). Both sides build it the same way,
-from the study's own experiment builder (:func:`pilc.studies.chemical.experiment`,
-:func:`pilc.studies.robot.experiment`) or the file, so the served plant has the
-study's disturbance and noise for the seed, and the controller the study's law:
+A case is a name of :data:`pilc.harness.registry.cases` (the studies register
+``"chemical"`` and ``"robot"``) or an experiment file (``.toml``,
+:mod:`pilc.harness.files`). Both sides build it the same way, from the
+registered builder (for the studies, their own experiment builders
+:func:`pilc.studies.chemical.experiment`, :func:`pilc.studies.robot.experiment`)
+or the file, so the served plant has the case's disturbance and noise for the
+seed, and the controller the case's law:
 
 * the plant: :meth:`~pilc.machine.plant_io.SimulatedPlantIO.from_experiment`,
   the experiment's plant with its disturbances and noise for the seed, exactly
   as :func:`pilc.run_experiment` simulates it;
-* the law: the case's main law (:data:`MAIN_LAWS`; a file's first law), or
-  any other of its labels.
+* the law: the case's main law (the one its builder names; a file's first
+  law), or any other of its labels.
 """
 
 from dataclasses import dataclass
@@ -18,14 +20,12 @@ from pathlib import Path
 
 from pilc._validation import as_int
 from pilc.errors import PilcTypeError, PilcValueError
+from pilc.harness.registry import cases
 
-__all__ = ["CASES", "MAIN_LAWS", "Case", "load_case"]
+__all__ = ["CASES", "Case", "load_case"]
 
-CASES = ("chemical", "robot")
-"""The studies served by name."""
-
-MAIN_LAWS = {"chemical": "double_integrator", "robot": "predictive"}
-"""Each study's main law: Sec. 5's design with D = (1 - z^-1)^2, and Table 1's design."""
+CASES = cases
+"""The cases served by name (:data:`pilc.harness.registry.cases`)."""
 
 
 @dataclass(frozen=True)
@@ -76,22 +76,18 @@ def load_case(case, seed=0):
     Parameters
     ----------
     case : str or pathlib.Path
-        ``"chemical"``, ``"robot"`` or the path of a ``.toml`` experiment file.
+        A name of :data:`CASES` (``"chemical"``, ``"robot"``) or the path of
+        a ``.toml`` experiment file.
     seed : int
         The seed of the disturbance and noise (the study's ``--seed``).
     """
     seed = as_int(seed, "seed", 0)
     if not isinstance(case, (str, Path)):
         raise PilcTypeError(f"case must be {list(CASES)} or an experiment file path, got {type(case).__name__}")
-    if str(case) == "chemical":
-        from pilc.studies import chemical
-
-        return Case("chemical", chemical.experiment("paper", seeds=(seed,)), MAIN_LAWS["chemical"], seed)
-    if str(case) == "robot":
-        from pilc.studies import robot
-
-        return Case("robot", robot.experiment(seeds=(seed,)), MAIN_LAWS["robot"], seed)
     path = Path(case)
+    if path.suffix != ".toml" and str(case) in CASES:
+        experiment, main_law = CASES.lookup(str(case))(seed)
+        return Case(str(case), experiment, main_law, seed)
     if path.suffix != ".toml" or not path.is_file():
         raise PilcValueError(f"case must be one of {list(CASES)} or an existing .toml experiment file, got {str(case)!r}")
     from pilc.harness.files import load_experiment

@@ -32,6 +32,7 @@ import numpy as np
 
 from pilc.design.internal_model import InternalModel
 from pilc.errors import PilcValueError
+from pilc.harness import registry
 from pilc.harness.experiment import Experiment, run_experiment
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.phase_lead import PhaseLeadILC
@@ -308,3 +309,18 @@ def beyond_laws(study):
         "predictive_warm_start": PredictiveWarmStartILC(design(study, 2), **BEYOND_TUNING),
         "predictive_serial": SerialPredictiveILC(design(study, 2), **BEYOND_TUNING),
     }
+
+
+def _case(seed):
+    """``pilc serve-plant chemical``: the paper's experiment for ``seed`` and its main law, Sec. 5's D = (1 - z^-1)^2."""
+    return experiment("paper", seeds=(seed,)), "double_integrator"
+
+
+def _stored_robust_design():
+    from pilc.studies.chemical.robust import stored_design
+
+    return stored_design()
+
+
+registry.cases.register("chemical", _case)
+registry.robust_designs.register("chemical", _stored_robust_design)

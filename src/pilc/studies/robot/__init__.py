@@ -44,6 +44,7 @@ from pilc.analysis import convergence_report, trial_operator
 from pilc.design.internal_model import InternalModel
 from pilc.design.observer import KalmanObserver
 from pilc.errors import PoleRadiusWarning
+from pilc.harness import registry
 from pilc.harness.experiment import Experiment, run_experiment
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.phase_lead import PhaseLeadILC
@@ -52,7 +53,7 @@ from pilc.laws.serial import SerialPredictiveILC
 from pilc.laws.warm_start import PredictiveWarmStartILC
 from pilc.lti.plants import PerturbedPlant
 from pilc.lti.realisation import from_transfer_matrix
-from pilc.studies.robot.arm import paper_pick_and_place
+from pilc.studies.robot.arm import paper_pick_and_place, pick_and_place_reference
 from pilc.studies.robot.data import robot_transfer_matrix
 
 __all__ = [
@@ -449,3 +450,19 @@ def mismatch_grid(gain_errors=(0.0, 0.05, 0.3), delays=(0, 1, 2), noise=(0.0, NO
     from pilc.studies.robot.grid import grid_rows, grid_sweep
 
     return grid_rows(grid_sweep(gain_errors, delays, noise, n_trials, seed, **sweep_options))
+
+
+def _case(seed):
+    """``pilc serve-plant robot``: the study's experiment for ``seed`` and its main law, Table 1's design."""
+    return experiment(seeds=(seed,)), "predictive"
+
+
+def _stored_robust_design():
+    from pilc.studies.robot.robust import stored_design
+
+    return stored_design()
+
+
+registry.cases.register("robot", _case)
+registry.signal_kinds.register("pick_and_place", pick_and_place_reference)
+registry.robust_designs.register("robot", _stored_robust_design)

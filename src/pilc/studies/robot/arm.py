@@ -57,6 +57,7 @@ array([0.3, 0.3])
 True
 """
 
+import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,7 @@ from pilc._validation import as_choice, as_finite_array, as_float, as_per_item, 
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.signals.trajectories import PROFILES, _path, sample_durations
 
-__all__ = ["TwoLinkArm", "PickAndPlace", "pick_and_place", "paper_pick_and_place"]
+__all__ = ["TwoLinkArm", "PickAndPlace", "pick_and_place", "paper_pick_and_place", "pick_and_place_reference"]
 
 _ELBOWS = ("down", "up")
 # Relative slack (times the arm's reach) when deciding a point is reachable,
@@ -426,6 +427,39 @@ def paper_pick_and_place(profile="min_acceleration"):
         reverse=True,
         elbow="down",
     )
+
+
+def pick_and_place_reference(dt, arm, **task):
+    """The joint angles of :func:`pick_and_place` relative to the start, ``(time, 2)``.
+
+    The ``"pick_and_place"`` signal kind of experiment files
+    (:data:`pilc.harness.registry.signal_kinds`): the task starts at rest at
+    ``pick``, the plant's zero state.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling interval in seconds.
+    arm : TwoLinkArm or sequence of two floats
+        The arm, or its link lengths ``[l1, l2]``.
+    **task
+        The other parameters of :func:`pick_and_place` (``pick``, ``via1``,
+        ``via2``, ``place`` and the options).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    arm = arm if isinstance(arm, TwoLinkArm) else TwoLinkArm(*arm)
+    angles = pick_and_place(arm, dt=dt, **task).joint_angles
+    return np.asarray(angles - angles[0])
+
+
+# Experiment files read a generator's parameters from its signature: dt first, then pick_and_place's.
+pick_and_place_reference.__signature__ = inspect.signature(pick_and_place).replace(parameters=[
+    inspect.Parameter("dt", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+    *(p for p in inspect.signature(pick_and_place).parameters.values() if p.name != "dt"),
+])
 
 
 def _point(value, name):
