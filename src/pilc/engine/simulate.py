@@ -54,7 +54,7 @@ ENGINES = ("auto", "compiled", "steps")
 """``engine=`` choices of :func:`simulate_trials`: the compiled kernel when possible, always it, or the step loop."""
 
 ON_DIVERGENCE = ("raise", "flag")
-"""``on_divergence=`` choices: raise :class:`~pilc.DivergenceError`, or return the trials so far, flagged."""
+"""``on_divergence=`` choices: raise :class:`~pilc.errors.DivergenceError`, or return the trials so far, flagged."""
 
 
 def _per_trial(signal, name, n_trials, n_samples, n_channels):
@@ -199,7 +199,7 @@ class _Run:
         form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) and law.linear else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
-                "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
+                "engine='compiled' needs a law linear along the trial (pilc.laws.LinearILCLaw) and a plant with "
                 "an engine form (LinearPlant, PerturbedPlant)"
             )
         use_compiled = form is not None and (engine == "compiled" or (engine == "auto" and kernels.FAST))
@@ -210,7 +210,7 @@ class _Run:
 
     def metadata(self, seed):
         """JSON types describing the run, stored with the result."""
-        from pilc import __version__
+        from pilc._version import __version__
 
         return {
             "law": self.law.describe(),
@@ -278,7 +278,7 @@ def simulate_trials(
         step loop; ``"compiled"``: the kernel (plain Python without numba);
         ``"steps"``: the law's step API sample by sample.
     on_divergence : {"raise", "flag"}
-        ``"raise"``: :class:`~pilc.DivergenceError`. ``"flag"``: return the
+        ``"raise"``: :class:`~pilc.errors.DivergenceError`. ``"flag"``: return the
         result, with ``diverged`` set, the stopped trial's samples from the stop
         on and every later trial NaN.
 

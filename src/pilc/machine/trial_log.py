@@ -19,7 +19,7 @@ Each trial file is a :meth:`pilc.TrialResult.save` file of one trial, so
 * ``latency``, ``slack`` (``(trial, time)``, s), ``resends``, ``fault_codes``
   (``(trial, time)``, int), ``reset_resends``, ``learned`` (``(trial,)``);
 * ``state_<attribute>``: the arrays of the law's state after the trial
-  (:meth:`pilc.ILCLaw.state`); its other entries are JSON in the metadata
+  (:meth:`pilc.laws.ILCLaw.state`); its other entries are JSON in the metadata
   (``metadata["law_state"]``), beside ``metadata["faults"]`` and
   ``metadata["trial"]`` (1-based).
 
@@ -210,7 +210,7 @@ class TrialLog:
         cls.check(folder)
         folder.mkdir(parents=True, exist_ok=True)
         cls._remove_partial(folder)
-        from pilc import __version__
+        from pilc._version import __version__
 
         campaign = {"format": "pilc trial log", "format_version": LOG_FORMAT_VERSION, "file_format": file_format,
                     "pilc_version": __version__, **campaign}
@@ -257,7 +257,7 @@ class TrialLog:
             Must be the trial after the last logged one.
         reference : ndarray, shape (time, m_y)
         law_state : dict
-            :meth:`pilc.ILCLaw.state` after the trial.
+            :meth:`pilc.laws.ILCLaw.state` after the trial.
         dt : float, optional
         label : str
         metadata : dict, optional

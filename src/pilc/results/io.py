@@ -35,7 +35,7 @@ _ARRAYS = ("reference", "outputs", "true_outputs", "inputs")
 
 
 def _attributes(result):
-    from pilc import __version__
+    from pilc._version import __version__
 
     dt = float(result.dt) if isinstance(result.dt, (int, float)) and not isinstance(result.dt, bool) else float("nan")
     return {

@@ -269,7 +269,7 @@ class SweepSpec:
 
     def fingerprint(self, description=None):
         """SHA-256 of :meth:`describe` and the pilc version: a store resumes only the same sweep."""
-        from pilc import __version__
+        from pilc._version import __version__
 
         description = self.describe() if description is None else description
         text = json.dumps({"sweep": description, "pilc_version": __version__}, sort_keys=True, default=repr)

@@ -346,7 +346,7 @@ def open_sweep(path):
 
 def sweep_attrs(spec, description, fingerprint):
     """The store's attributes."""
-    from pilc import __version__
+    from pilc._version import __version__
 
     return {
         "format": "pilc-sweep",
