@@ -57,7 +57,7 @@ def step_qp(quick):
     repeats = 1 if quick else 3
     study = robot.build()
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         design = robot.design(study)
     rows = []
     cases = {

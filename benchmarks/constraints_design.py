@@ -33,7 +33,7 @@ import pilc
 from pilc.constrained.predictive import window_matrices
 from pilc.studies import chemical, robot
 
-warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
 
 
 def plan():

@@ -79,7 +79,7 @@ def row(name, pilc_s, reference_s, unit, **extra):
 
 def robot_law(study, **overrides):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         return robot.design(study, **overrides)
 
 
@@ -355,7 +355,7 @@ def literal_design(law, Np=400):
     """K_mpc from (36)-(38) computed literally: the DARE, the sums of (19), the normal equations."""
     aug, bases = law.augmented, law.laguerre
     A, B = aug.A, aug.B
-    _, P = pilc.lqr_equivalent_gain(A, B, law.state_weight, law.R, law.pole_radius)
+    _, P = pilc.design.lqr_equivalent_gain(A, B, law.state_weight, law.R, law.pole_radius)
     ratio = law.pole_radius / law.alpha
     Q_a, R_a = ratio**2 * law.state_weight + (1 - ratio**2) * P, ratio**2 * law.R
     A_a, B_a = A / law.alpha, B / law.alpha

@@ -78,7 +78,7 @@ def design_vs_terms():
     study = robot.build()
     rows = []
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         for N in (4, 8, 16, 24):
             for Np in (100, 400):
                 seconds = median_time(lambda: robot.design(study, N=N, Np=Np), 3)

@@ -13,7 +13,8 @@ import pytest
 
 import pilc
 import pilc.laws.predictive as predictive_module
-from pilc import InternalModel, PilcError, PilcTypeError, PilcUsageError, PilcValueError, PredictiveILC
+from pilc import InternalModel, PilcError, PredictiveILC
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError
 
 DT = 0.25
 GM = pilc.zoh(control.tf([1.2], [18.0, 9.0, 1.0]), DT)  # design model of Sec. 5
@@ -286,7 +287,7 @@ def test_failed_constructions_leave_no_trace():
 # --------------------------------------------------------------------------
 # simulate_trials
 # --------------------------------------------------------------------------
-class SpyLaw(pilc.ILCLaw):
+class SpyLaw(pilc.laws.ILCLaw):
     """An open-loop law that records every call, to prove nothing ran."""
 
     def __init__(self, n_inputs=1, n_outputs=1):

@@ -138,16 +138,16 @@ def test_serial_law_learns_far_below_the_paper_law_on_the_chemical_study(chem):
     ],
 )
 def test_warm_start_rejects_bad_parameters(chem, kwargs, match):
-    with pytest.raises(pilc.PilcValueError, match=match):
+    with pytest.raises(pilc.errors.PilcValueError, match=match):
         pilc.PredictiveWarmStartILC(chemical.design(chem, 2), **kwargs)
 
 
 def test_both_laws_need_a_predictive_feedback():
-    with pytest.raises(pilc.PilcTypeError, match="feedback"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="feedback"):
         pilc.PredictiveWarmStartILC(pilc.PhaseLeadILC(0.5))
-    with pytest.raises(pilc.PilcTypeError, match="feedback"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="feedback"):
         pilc.SerialPredictiveILC(pilc.PhaseLeadILC(0.5))
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
-        with pytest.raises(pilc.PilcValueError, match="injection"):
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
+        with pytest.raises(pilc.errors.PilcValueError, match="injection"):
             pilc.SerialPredictiveILC(chemical.design(chemical.build(0), 2), injection="output")

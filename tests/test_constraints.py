@@ -21,9 +21,10 @@ import scipy.linalg
 import scipy.optimize
 
 import pilc
-from pilc import InputConstraints, PilcTypeError, PilcValueError
+from pilc import InputConstraints
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.constrained.box_lq import BoxLQ, rate_form
-from pilc.constrained.bounds import LimitedActuator
+from pilc.constrained.bounds import ClippedILC, LimitedActuator
 from pilc.errors import InfeasibleError, PilcUsageError
 from pilc.constrained.predictive import ConstrainedPredictiveILC, preview_gain
 from pilc.lti.models import lifted_matrix
@@ -41,7 +42,7 @@ def study():
 @pytest.fixture(scope="module")
 def design(study):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         return robot.design(study)
 
 
@@ -243,7 +244,7 @@ def test_an_infeasible_qp_raises_or_is_clipped_and_counted(study, design, monkey
 def test_the_constructor_route_and_its_options(study, design):
     c = InputConstraints.symmetric(0.7)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         law = robot.design(study, constraints=c, anti_windup="applied")
     assert isinstance(law, ConstrainedPredictiveILC) and isinstance(law, pilc.PredictiveILC)
     assert law.describe()["anti_windup"] == "applied" and law.describe()["constraints"]["upper"] == [0.7, 0.7]
@@ -392,7 +393,7 @@ def test_constrained_warm_start_stays_feasible_and_learns(study, design):
     lambda st, c: chemical.design(st, 2).with_constraints(c),
     lambda st, c: pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference", constraints=c),
     lambda st, c: pilc.PredictiveWarmStartILC(chemical.design(st, 2), Q=1.0, R=0.01, constraints=c),
-    lambda st, c: pilc.ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
+    lambda st, c: ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
 ], ids=["predictive", "norm_optimal", "warm_start", "clipped"])
 def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
     c = InputConstraints.symmetric(1.3)
@@ -477,7 +478,7 @@ def test_a_first_trial_of_zeros_is_made_feasible_when_the_box_excludes_zero(wrap
     if wrap == "constrained":
         law = pilc.NormOptimalILC(model, method="lifted", constraints=c)
     else:
-        law = pilc.ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
+        law = ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
     inputs = np.asarray(pilc.simulate_trials(model, law, np.ones(30), 2).inputs)
     assert c.violation(inputs) == 0.0
     np.testing.assert_array_equal(inputs[0], 0.2)  # the point of the box nearest to zero

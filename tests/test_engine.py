@@ -53,7 +53,7 @@ def arm():
 
 def _quiet(make):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         return make()
 
 
@@ -156,14 +156,14 @@ def test_divergence_is_the_same_error_at_the_same_sample_on_both_paths():
     delayed = robot.build(delay=1)
     messages = []
     for engine in ("compiled", "steps"):
-        with pytest.raises(pilc.DivergenceError) as caught:
+        with pytest.raises(pilc.errors.DivergenceError) as caught:
             pilc.simulate_trials(delayed.plant, _quiet(lambda: robot.design(delayed)), delayed.reference, 2,
                                  noise_std=1e-3, seed=0, engine=engine)
         messages.append(str(caught.value))
     assert messages[0] == messages[1] and "trial 1, sample" in messages[0]
 
 
-class _NaNFeedforward(pilc.LinearILCLaw):
+class _NaNFeedforward(pilc.laws.LinearILCLaw):
     """u = f with a NaN at sample 3 of trial 2."""
 
     def __init__(self):
@@ -187,7 +187,7 @@ def test_a_non_finite_input_stops_both_paths_with_the_same_error(chem):
     messages = []
     for engine in ("compiled", "steps"):
         law = _NaNFeedforward()
-        with pytest.raises(pilc.DivergenceError, match="non-finite input at trial 2, sample 3") as caught:
+        with pytest.raises(pilc.errors.DivergenceError, match="non-finite input at trial 2, sample 3") as caught:
             pilc.simulate_trials(chem.plant, law, chem.reference, 3, engine=engine)
         assert law.trials_completed == 1
         messages.append(str(caught.value))
@@ -298,7 +298,7 @@ def test_a_seed_that_diverges_is_flagged_and_the_others_complete(chem):
 def test_a_refused_trial_length_leaves_the_law_usable(chem):
     law = chemical.design(chem, 2)
     pilc.simulate_trials(chem.plant, law, chem.reference, 1)
-    with pytest.raises(pilc.PilcValueError, match="trial length"):
+    with pytest.raises(pilc.errors.PilcValueError, match="trial length"):
         pilc.simulate_trials(chem.plant, law, chem.reference[:-5], 1, reset=False)
     again = pilc.simulate_trials(chem.plant, law, chem.reference, 1, reset=False)
     assert again.n_trials == 1 and law.trials_completed == 2
@@ -308,7 +308,7 @@ def test_no_law_method_receives_the_plant():
     """A law gets its design model at construction and then only the reference and measured outputs."""
     for name in dir(pilc.laws):
         cls = getattr(pilc.laws, name)
-        if not (inspect.isclass(cls) and issubclass(cls, pilc.ILCLaw)):
+        if not (inspect.isclass(cls) and issubclass(cls, pilc.laws.ILCLaw)):
             continue
         for method_name, method in inspect.getmembers(cls, inspect.isfunction):
             assert "plant" not in inspect.signature(method).parameters, f"{name}.{method_name}"
@@ -317,7 +317,7 @@ def test_no_law_method_receives_the_plant():
 def test_the_step_api_of_a_users_linear_law_equals_the_engine(chem):
     """A law written by a user as a TrialPlan (a PI controller plus a P-type update) runs on both paths."""
 
-    class PIWithLearning(pilc.LinearILCLaw):
+    class PIWithLearning(pilc.laws.LinearILCLaw):
         def __init__(self):
             super().__init__(1, 1)
             # z' = z + (r - y); u = 0.5 (r - y) + 0.05 z + f

@@ -144,11 +144,11 @@ def test_experiment_results_save_every_run(tmp_path):
 
 
 def test_bad_experiments_are_refused():
-    with pytest.raises(pilc.PilcTypeError, match=r"^laws must be a non-empty dict"):
+    with pytest.raises(pilc.errors.PilcTypeError, match=r"^laws must be a non-empty dict"):
         _experiment({})
-    with pytest.raises(pilc.PilcValueError, match=r"^unknown law label"):
+    with pytest.raises(pilc.errors.PilcValueError, match=r"^unknown law label"):
         run_experiment(_experiment({"p": PhaseLeadILC(0.5)}), laws=["q"])
-    with pytest.raises(pilc.PilcValueError, match=r"^law kind must be one of"):
+    with pytest.raises(pilc.errors.PilcValueError, match=r"^law kind must be one of"):
         run_experiment(_experiment({"x": LawSpec("fuzzy")}))
 
 

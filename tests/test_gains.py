@@ -12,7 +12,9 @@ import pytest
 import scipy.linalg
 from scipy.signal import lfilter
 
-from pilc import InternalModel, NotStabilisableError, PoleRadiusWarning, PredictiveILC, lqr_equivalent_gain
+from pilc import InternalModel, PredictiveILC
+from pilc.design import lqr_equivalent_gain
+from pilc.errors import NotStabilisableError, PoleRadiusWarning
 from pilc.errors import PilcValueError
 
 # ----------------------------------------------------------------------------

@@ -7,7 +7,8 @@ import pytest
 import scipy.signal
 
 import pilc
-from pilc import InternalModel, augment
+from pilc import InternalModel
+from pilc.design import augment
 from pilc.errors import PilcValueError
 
 
@@ -314,5 +315,5 @@ def test_augment_accepts_statespace_and_rejects_continuous():
     sys_c = control.ss(-np.eye(2), PRINTED_BM, PRINTED_CM, 0)
     with pytest.raises(PilcValueError, match="continuous-time"):
         augment(sys_c, InternalModel.ramp())
-    with pytest.raises(pilc.PilcTypeError, match="InternalModel"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="InternalModel"):
         augment(sys_d, [1, -1])

@@ -55,7 +55,7 @@ def test_to_xarray_has_named_dimensions(result):
 
 
 def test_bad_paths_are_refused(result, tmp_path):
-    with pytest.raises(pilc.PilcValueError, match=r"^path must end in \.npz or \.nc"):
+    with pytest.raises(pilc.errors.PilcValueError, match=r"^path must end in \.npz or \.nc"):
         result.save(tmp_path / "run.csv")
-    with pytest.raises(pilc.PilcFileError, match=r"^no such file"):
+    with pytest.raises(pilc.errors.PilcFileError, match=r"^no such file"):
         pilc.load(tmp_path / "missing.npz")

@@ -16,7 +16,8 @@ import pytest
 import scipy.signal
 
 import pilc
-from pilc import NormOptimalILC, PilcValueError, simulate_trials
+from pilc import NormOptimalILC, simulate_trials
+from pilc.errors import PilcValueError
 from pilc.analysis import lifted_matrix
 from pilc.laws.norm_optimal import riccati_norm_optimal_step
 

@@ -13,7 +13,8 @@ import scipy.linalg
 import scipy.signal
 
 import pilc
-from pilc import DTypeILC, PhaseLeadILC, PilcValueError, QFilterILC, simulate_trials
+from pilc import DTypeILC, PhaseLeadILC, QFilterILC, simulate_trials
+from pilc.errors import PilcValueError
 from pilc.analysis import convergence_report, frequency_condition, trial_operator
 
 # y(p+1) = 0.5 y(p) + u(p): G(z) = 1 / (z - 0.5)
@@ -118,7 +119,7 @@ def test_modest_gain_converges_and_high_gain_diverges():
     high = PhaseLeadILC(4.0, lead=1)
     E_high = simulate_trials(FIRST_ORDER, high, r, 6).E  # grows ~9x per trial
     assert E_high[-1] > 10 * E_high[0]
-    with pytest.raises(pilc.DivergenceError, match="divergence limit"):
+    with pytest.raises(pilc.errors.DivergenceError, match="divergence limit"):
         simulate_trials(FIRST_ORDER, high, r, 12)  # the output passes 1e6 x max|r|
 
     _, magnitude = frequency_condition(FIRST_ORDER, modest.learning_response, n_points=2049)

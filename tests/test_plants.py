@@ -13,7 +13,7 @@ B = np.array([[1.0, 0.0], [0.5, 1.0]])
 C = np.array([[1.0, 0.0], [0.0, 1.0]])
 
 
-class OpenLoop(pilc.ILCLaw):
+class OpenLoop(pilc.laws.ILCLaw):
     """Applies a fixed input sequence; learns nothing."""
 
     def __init__(self, inputs):
@@ -75,7 +75,7 @@ def test_reset_clears_the_delay_line():
     ],
 )
 def test_bad_mismatch_parameters_are_rejected(kwargs, match):
-    with pytest.raises(pilc.PilcValueError, match=match):
+    with pytest.raises(pilc.errors.PilcValueError, match=match):
         PerturbedPlant((A, B, C, 0.05), **kwargs)
 
 
@@ -95,7 +95,7 @@ def test_harmonic_energy_fraction_of_a_known_signal():
 
 
 def test_harmonics_for_energy_rejects_bad_fraction():
-    with pytest.raises(pilc.PilcValueError, match="energy_fraction"):
+    with pytest.raises(pilc.errors.PilcValueError, match="energy_fraction"):
         harmonics_for_energy(np.ones(10), 1.0)
 
 
@@ -106,5 +106,5 @@ def test_as_linear_reproduces_the_perturbed_plant():
     plant = PerturbedPlant((A, B, C, 0.05), gain_error=[0.2, -0.3], delay=3)
     np.testing.assert_allclose(simulate(plant.as_linear(), u), simulate(plant, u), atol=1e-12)
     assert plant.as_linear().n_states == 2 + 3 * 2
-    with pytest.raises(pilc.PilcValueError, match="quantis"):
+    with pytest.raises(pilc.errors.PilcValueError, match="quantis"):
         PerturbedPlant((A, B, C, 0.05), quantisation=0.1).as_linear()

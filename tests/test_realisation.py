@@ -13,6 +13,7 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 import pilc
+from pilc.lti.models import as_discrete_model
 from pilc.lti.realisation import Realisation, from_transfer_matrix, step_responses
 from pilc.studies.robot.data import robot_transfer_matrix
 
@@ -90,7 +91,7 @@ def test_shared_poles_are_removed_by_the_minimal_realisation():
     assert result.error_bound < 1e-12
     for omega in [0.0, 0.5, 2.0, 20.0]:
         np.testing.assert_allclose(ss_response(result.continuous, omega), tf_response(num, den, omega), rtol=1e-10)
-    with pytest.raises(pilc.PilcValueError, match="order"):
+    with pytest.raises(pilc.errors.PilcValueError, match="order"):
         from_transfer_matrix(num, den, DT, order=3)
 
 
@@ -276,7 +277,7 @@ def test_report_dc_and_poles(robot_reduced):
 
 
 def test_models_plug_into_pilc(robot_reduced):
-    model = pilc.as_discrete_model(robot_reduced[18].model)
+    model = as_discrete_model(robot_reduced[18].model)
     assert model.dt == DT and model.n_inputs == 2 and model.n_outputs == 2
 
 
@@ -304,12 +305,12 @@ def test_models_plug_into_pilc(robot_reduced):
 )
 def test_bad_input_raises_value_error(num, den, kwargs, match):
     kwargs = {"dt": DT, **kwargs}
-    with pytest.raises(pilc.PilcValueError, match=match):
+    with pytest.raises(pilc.errors.PilcValueError, match=match):
         from_transfer_matrix(num, den, **kwargs)
 
 
 def test_order_above_full_order_of_robot_is_rejected(robot):
-    with pytest.raises(pilc.PilcValueError, match="order must be <= the minimal order 44"):
+    with pytest.raises(pilc.errors.PilcValueError, match="order must be <= the minimal order 44"):
         from_transfer_matrix(*robot, DT, order=45)
 
 
@@ -324,7 +325,7 @@ def test_order_above_full_order_of_robot_is_rejected(robot):
 )
 def test_bad_types_raise_type_error(num, kwargs, match):
     kwargs = {"dt": DT, **kwargs}
-    with pytest.raises(pilc.PilcTypeError, match=match):
+    with pytest.raises(pilc.errors.PilcTypeError, match=match):
         from_transfer_matrix(num, [[[1.0, 1.0]]], **kwargs)
 
 
@@ -332,6 +333,6 @@ def test_dc_matching_needs_enough_states():
     # One state cannot hold the DC gains of two independent inputs.
     num = [[[1.0], [1.0]], [[1.0], [-1.0]]]
     den = [[[1.0, 1.0], [1.0, 3.0]], [[1.0, 1.0], [1.0, 3.0]]]
-    with pytest.raises(pilc.PilcValueError, match="cannot match the DC gain"):
+    with pytest.raises(pilc.errors.PilcValueError, match="cannot match the DC gain"):
         from_transfer_matrix(num, den, DT, order=1)
     assert from_transfer_matrix(num, den, DT, order=1, match_dc=False).order == 1

@@ -71,7 +71,7 @@ def test_reference_starts_at_rest_at_the_zero_state_and_repeats(study):
 
 def test_table1_design_misses_the_pole_radius_and_warns(study):
     """Table 1 (N = 8, Np = 100) with two harmonics embedded misses lambda = 0.7 and says so."""
-    with pytest.warns(pilc.PoleRadiusWarning, match="increase N or Np"):
+    with pytest.warns(pilc.errors.PoleRadiusWarning, match="increase N or Np"):
         law = robot.design(study)
     assert law.achieved_pole_radius > 0.7
     assert (law.bases[0].a, law.bases[0].N, law.Np, law.pole_radius, law.alpha) == (0.6, 8, 100, 0.7, 1.1)
@@ -87,7 +87,7 @@ def test_more_laguerre_terms_restore_the_pole_radius(study):
 def test_k_mpc_reaches_the_riccati_gain_on_the_ill_conditioned_robot_design(study):
     """With harmonics, Omega has condition ~1e13; the QR solution still tends to the gain of (36)."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         law = robot.design(study, N=24, Np=100)
     K = law.riccati_gain()
     assert np.max(np.abs(law.K_mpc - K)) / np.max(np.abs(K)) < 1e-4

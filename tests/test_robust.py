@@ -172,7 +172,7 @@ def test_state_round_trip_gives_identical_later_trials():
     after = [pilc.simulate_trials(plant, law, REFERENCE, 2, noise_std=1e-3, seed=5, reset=False)
              for law in (original, restored)]
     np.testing.assert_array_equal(after[0].inputs, after[1].inputs)
-    with pytest.raises(pilc.PilcValueError, match="state holds 2 trial"):
+    with pytest.raises(pilc.errors.PilcValueError, match="state holds 2 trial"):
         _law().load_state({**state, "learned": {k: v[:2] for k, v in state["learned"].items()}})
 
 

@@ -8,7 +8,8 @@ import pilc
 import pilc.robust.design as design_module
 import pilc.robust.identification as identification_module
 import pilc.robust.law as law_module
-from pilc import PilcError, PilcTypeError, PilcValueError
+from pilc import PilcError
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.signals.disturbances import non_repeating, random_steps
 from pilc.robust import (
     DecreasingGain, FeedbackParameters, IdentificationTrial, RobustDesign, RobustPredictiveILC, StructuredEstimator,
@@ -165,7 +166,7 @@ def test_estimator_and_loop_reject(feedback):
             lambda: StructuredEstimator(MODEL, Uncertainty(), max_correlation=1.0))
     _raises(PilcValueError, r"^inputs must be \(time, 1\) and outputs \(time, 1\) of the same length, got \(10, 1\) and \(9, 1\)",
             lambda: StructuredEstimator(MODEL, Uncertainty()).update(np.zeros((10, 1)), np.zeros((9, 1))))
-    _raises(PilcTypeError, r"^controller must be a pilc.LTIController, got PredictiveILC", lambda: closed_loop(feedback, MODEL))
+    _raises(PilcTypeError, r"^controller must be a pilc.laws.LTIController, got PredictiveILC", lambda: closed_loop(feedback, MODEL))
     _raises(PilcValueError, r"^model has 2 input\(s\) / 2 output\(s\), the controller 1 / 1",
             lambda: closed_loop(feedback.controller, MIMO))
 
@@ -247,7 +248,7 @@ def test_uncertainty_parts_take_what_the_constructor_takes_and_name_the_rest(tmp
             lambda: unc.contains((0.1, 0.2, 0.3), 0, 2))
     _raises(PilcValueError, r"^noise_std must be one number or 1 \(one per output of the model\), got 3",
             lambda: unc.noise_for(1))
-    with pytest.raises(pilc.PilcFileError, match=r"^design '.*nope\.json' cannot be read"):
+    with pytest.raises(pilc.errors.PilcFileError, match=r"^design '.*nope\.json' cannot be read"):
         RobustDesign.load(tmp_path / "nope.json")
     (tmp_path / "text.json").write_text("not json")
     _raises(PilcValueError, r"^design '.*text\.json' is not a stored design",

@@ -107,7 +107,7 @@ def test_experiment_files_can_name_a_stored_robust_design(arm):
     experiment = pilc.Experiment("x", arm.model, arm.plant, arm.reference, {"r": pilc.LawSpec("robust", {"design": "robot"})})
     law = experiment.build("r", 0)
     assert isinstance(law, pilc.RobustPredictiveILC) and law.cutoff == robot_robust.stored_design().cutoff
-    with pytest.raises(pilc.PilcTypeError, match=r"^robust: design must be a file name"):
+    with pytest.raises(pilc.errors.PilcTypeError, match=r"^robust: design must be a file name"):
         pilc.harness.experiment.build_law("robust", experiment, design=3)
 
 

@@ -12,7 +12,9 @@ import pytest
 import scipy.signal
 
 import pilc
-from pilc import DivergenceError, InternalModel, PredictiveILC
+from pilc import InternalModel, PredictiveILC
+from pilc.errors import DivergenceError
+from pilc.lti.models import as_discrete_model
 
 DT = 0.25
 GM = pilc.zoh(control.tf([1.2], [18.0, 9.0, 1.0]), DT)
@@ -25,7 +27,7 @@ C2 = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, -0.3]])
 PLANT2 = (A2, B2, C2, 0.1)
 
 
-class OpenLoopLaw(pilc.ILCLaw):
+class OpenLoopLaw(pilc.laws.ILCLaw):
     """Applies a fixed input per trial, ignoring the measurement (records what it saw)."""
 
     def __init__(self, inputs):
@@ -55,7 +57,7 @@ class OpenLoopLaw(pilc.ILCLaw):
         pass
 
 
-class ProportionalLaw(pilc.ILCLaw):
+class ProportionalLaw(pilc.laws.ILCLaw):
     """u(p) = gain (r(p) - y(p)): a same-sample feedback law to check the timing."""
 
     def __init__(self, gain):
@@ -75,7 +77,7 @@ class ProportionalLaw(pilc.ILCLaw):
         pass
 
 
-class NaNLaw(pilc.ILCLaw):
+class NaNLaw(pilc.laws.ILCLaw):
     """Returns ``bad`` at a given (trial, sample), else zero."""
 
     def __init__(self, trial, sample, bad=np.nan):
@@ -99,7 +101,7 @@ class NaNLaw(pilc.ILCLaw):
 
 def _dlsim(model, u):
     """Independent simulation from x(0) = 0: y(p) = C x(p), x(p+1) = A x(p) + B u(p)."""
-    model = pilc.as_discrete_model(model)
+    model = as_discrete_model(model)
     D = np.zeros((model.n_outputs, model.n_inputs))
     dt = model.dt if isinstance(model.dt, float) else 1.0
     _, y, _ = scipy.signal.dlsim((model.A, model.B, model.C, D, dt), u, x0=np.zeros(model.n_states))

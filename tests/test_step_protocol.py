@@ -15,7 +15,9 @@ import scipy.linalg
 import scipy.signal
 
 import pilc
-from pilc import InternalModel, PilcUsageError, PilcValueError, PolePlacementObserver, PredictiveILC
+from pilc import InternalModel, PredictiveILC
+from pilc.design import PolePlacementObserver
+from pilc.errors import PilcUsageError, PilcValueError
 
 DT = 0.25
 GM = pilc.zoh(control.tf([1.2], [18.0, 9.0, 1.0]), DT)

@@ -278,17 +278,17 @@ def test_bad_store_paths_are_refused_before_any_work(toml, tmp_path, capsys, mon
 
     monkeypatch.setattr(run, "executing", no_work)
     experiment = _experiment()
-    with pytest.raises(pilc.PilcValueError, match="folder '.*missing' does not exist"):
+    with pytest.raises(pilc.errors.PilcValueError, match="folder '.*missing' does not exist"):
         sweep(experiment, axes={"delay": [0]}, store=tmp_path / "missing" / "s.nc")
-    with pytest.raises(pilc.PilcValueError, match="ending in .nc"):
+    with pytest.raises(pilc.errors.PilcValueError, match="ending in .nc"):
         sweep(experiment, axes={"delay": [0]}, store=tmp_path / "s.zarr")
     existing = tmp_path / "s.nc"
     existing.write_text("")
-    with pytest.raises(pilc.PilcValueError, match="already exists; resume it"):
+    with pytest.raises(pilc.errors.PilcValueError, match="already exists; resume it"):
         sweep(experiment, axes={"delay": [0]}, store=existing, resume=False)
-    with pytest.raises(pilc.PilcValueError, match="LawSpec"):
+    with pytest.raises(pilc.errors.PilcValueError, match="LawSpec"):
         sweep(experiment.with_changes(laws={"own": lambda ex: None}), axes={"own.gain": [1.0]})
-    with pytest.raises(pilc.PilcTypeError, match="axes must be a dict"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="axes must be a dict"):
         sweep(experiment, axes=[("delay", [0])])
     assert main(["sweep", str(toml), "--axis", "delay=0", "--store", str(existing)]) == 2
     assert "--resume" in capsys.readouterr().err
@@ -297,7 +297,7 @@ def test_bad_store_paths_are_refused_before_any_work(toml, tmp_path, capsys, mon
 def test_a_store_of_another_sweep_is_not_resumed(tmp_path):
     store = tmp_path / "s.nc"
     sweep(_experiment(), axes={"delay": [0, 1]}, store=store, executor="serial", progress=False)
-    with pytest.raises(pilc.PilcValueError, match="holds a different sweep"):
+    with pytest.raises(pilc.errors.PilcValueError, match="holds a different sweep"):
         sweep(_experiment(), axes={"delay": [0, 2]}, store=store, executor="serial", progress=False)
 
 
@@ -306,7 +306,7 @@ def test_axis_text_forms():
     assert parse_axis("noise_std=1e-4:1e-2:3:log") == ("noise_std", pytest.approx([1e-4, 1e-3, 1e-2]))
     assert parse_axis("gain_error=[[0.05,-0.05],[0.3,-0.3]]") == ("gain_error", [[0.05, -0.05], [0.3, -0.3]])
     assert parse_axis("law=a,b") == ("law", ["a", "b"])
-    with pytest.raises(pilc.PilcValueError, match="NAME=V1,V2"):
+    with pytest.raises(pilc.errors.PilcValueError, match="NAME=V1,V2"):
         parse_axis("delay")
 
 
@@ -327,7 +327,7 @@ def test_a_changed_design_file_is_a_different_sweep(tmp_path):
     stored = json.loads(design.read_text())
     stored["beta_fallback"] = 0.5 * stored["beta_fallback"]
     design.write_text(json.dumps(stored))
-    with pytest.raises(pilc.PilcValueError, match="holds a different sweep"):
+    with pytest.raises(pilc.errors.PilcValueError, match="holds a different sweep"):
         sweep(experiment, executor="serial", store=store, progress=False)
 
 
@@ -346,7 +346,7 @@ def test_a_disturbance_of_seed_and_trials_is_taken_as_the_experiment_takes_it():
 @pytest.mark.parametrize("options", [{"executor": "bogus"}, {"executor": "serial", "workers": 2}])
 def test_a_bad_executor_is_refused_before_the_store_is_written(tmp_path, options):
     store = tmp_path / "out.nc"
-    with pytest.raises(pilc.PilcValueError):
+    with pytest.raises(pilc.errors.PilcValueError):
         sweep(_experiment(), store=store, progress=False, **options)
     assert not store.exists()
 
@@ -369,7 +369,7 @@ def test_a_bad_law_parameter_is_refused_before_any_run(tmp_path):
 
     experiment = dataclasses.replace(_experiment(), laws={"bad": pilc.LawSpec("phase_lead", {"gain": -0.5})})
     store = tmp_path / "out.nc"
-    with pytest.raises(pilc.PilcValueError, match="gain"):
+    with pytest.raises(pilc.errors.PilcValueError, match="gain"):
         sweep(experiment, executor="serial", store=store, progress=False)
     assert not store.exists()
 
@@ -377,5 +377,5 @@ def test_a_bad_law_parameter_is_refused_before_any_run(tmp_path):
 def test_a_file_that_is_not_a_store_is_named(tmp_path):
     path = tmp_path / "text.nc"
     path.write_text("hello")
-    with pytest.raises(pilc.PilcValueError, match="text.nc' is not a sweep store pilc can read"):
+    with pytest.raises(pilc.errors.PilcValueError, match="text.nc' is not a sweep store pilc can read"):
         open_sweep(path)

@@ -10,7 +10,7 @@ references from the inverse kinematics of a planar two-link arm.
 import numpy as np
 import pytest
 
-from pilc import PilcTypeError, PilcValueError
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.studies.robot.arm import PickAndPlace, TwoLinkArm, paper_pick_and_place, pick_and_place
 from pilc.signals.trajectories import PROFILES, rest_to_rest, straight_line_path
 

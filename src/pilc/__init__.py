@@ -5,121 +5,84 @@ Validation": an internal model D(z) of the reference embedded in an augmented
 state-space model, Laguerre parameterisation of the filtered control, a
 receding-horizon ILC law with a prescribed closed-loop pole radius, a
 reduced-order observer, and the paper's case studies.
+
+The top level holds what a first script needs (``__all__``); everything else
+lives in its module: exceptions other than :class:`PilcError` in
+:mod:`pilc.errors`, the step protocol and law base classes in :mod:`pilc.laws`,
+the design pieces (augmented model, Laguerre basis, observers) in
+:mod:`pilc.design`. Names are imported on first use (PEP 562), so
+``import pilc`` is quick and loads neither matplotlib, the case studies nor
+the command line.
 """
 
-from pilc.design import (
-    AugmentedModel,
-    InternalModel,
-    KalmanObserver,
-    LaguerreBasis,
-    PolePlacementObserver,
-    PoleRadiusObserver,
-    augment,
-    lqr_equivalent_gain,
-)
-from pilc.errors import (
-    DivergenceError,
-    InfeasibleError,
-    PilcFileError,
-    NotStabilisableError,
-    PilcError,
-    PilcTypeError,
-    PilcUsageError,
-    PilcValueError,
-    PilcWarning,
-    PoleRadiusWarning,
-    LiftedMemoryWarning,
-)
-from pilc.laws import (
-    DTypeILC,
-    ILCLaw,
-    LinearILCLaw,
-    LTIController,
-    TrialPlan,
-    TrialRecord,
-    Watchdog,
-    NormOptimalILC,
-    PhaseLeadILC,
-    PredictiveILC,
-    PredictiveWarmStartILC,
-    QFilterILC,
-    SerialPredictiveILC,
-    TrialInputILC,
-)
-from pilc.constrained.bounds import ClippedILC, InputConstraints, LimitedActuator
-from pilc.harness.experiment import Experiment, LawSpec, run_experiment
-from pilc.harness.files import load_experiment
-from pilc.results.io import load
-from pilc.lti.models import DiscreteModel, as_discrete_model, zoh
-from pilc.results.trial_result import TrialResult
-from pilc.lti.plants import LinearPlant, PerturbedPlant, Plant
-from pilc.engine.simulate import simulate_seeds, simulate_trials
-from pilc.sweeps import open_sweep, sweep
-from pilc.constrained.physical_limit import PhysicalLimit, physical_limit
-from pilc import analysis, machine, robust, studies  # noqa: E402  (after the names they use)
-from pilc.robust import RobustPredictiveILC, Uncertainty  # noqa: E402
+import importlib
+import importlib.util
 
-__version__ = "0.2.0"
+from pilc._version import __version__
 
-__all__ = [
-    "AugmentedModel",
-    "InternalModel",
-    "KalmanObserver",
-    "LaguerreBasis",
-    "PolePlacementObserver",
-    "PoleRadiusObserver",
-    "augment",
-    "lqr_equivalent_gain",
-    "DivergenceError",
-    "InfeasibleError",
-    "PilcFileError",
-    "NotStabilisableError",
-    "PilcError",
-    "PilcTypeError",
-    "PilcUsageError",
-    "PilcValueError",
-    "PilcWarning",
-    "PoleRadiusWarning",
-    "LiftedMemoryWarning",
-    "ILCLaw",
-    "LinearILCLaw",
-    "LTIController",
-    "TrialPlan",
-    "TrialRecord",
-    "Watchdog",
-    "TrialInputILC",
-    "PredictiveILC",
-    "NormOptimalILC",
-    "PhaseLeadILC",
-    "DTypeILC",
-    "QFilterILC",
-    "PredictiveWarmStartILC",
-    "SerialPredictiveILC",
-    "DiscreteModel",
-    "as_discrete_model",
-    "zoh",
-    "TrialResult",
-    "load",
-    "Experiment",
-    "LawSpec",
-    "run_experiment",
-    "load_experiment",
-    "LinearPlant",
-    "PerturbedPlant",
-    "Plant",
-    "InputConstraints",
-    "LimitedActuator",
-    "ClippedILC",
-    "physical_limit",
-    "PhysicalLimit",
-    "simulate_trials",
-    "simulate_seeds",
-    "sweep",
-    "open_sweep",
-    "analysis",
-    "machine",
-    "studies",
-    "robust",
-    "RobustPredictiveILC",
-    "Uncertainty",
-]
+# name -> module that defines it; a name equal to its module's last part is the module itself.
+_NAMES = {
+    # laws
+    "PredictiveILC": "pilc.laws",
+    "NormOptimalILC": "pilc.laws",
+    "PhaseLeadILC": "pilc.laws",
+    "QFilterILC": "pilc.laws",
+    "DTypeILC": "pilc.laws",
+    "SerialPredictiveILC": "pilc.laws",
+    "PredictiveWarmStartILC": "pilc.laws",
+    # models and plants
+    "InternalModel": "pilc.design.internal_model",
+    "DiscreteModel": "pilc.lti.models",
+    "zoh": "pilc.lti.models",
+    "LinearPlant": "pilc.lti.plants",
+    "PerturbedPlant": "pilc.lti.plants",
+    # simulation and results
+    "simulate_trials": "pilc.engine.simulate",
+    "simulate_seeds": "pilc.engine.simulate",
+    "TrialResult": "pilc.results.trial_result",
+    "load": "pilc.results.io",
+    # experiments
+    "Experiment": "pilc.harness.experiment",
+    "LawSpec": "pilc.harness.experiment",
+    "ExperimentResult": "pilc.harness.experiment",
+    "run_experiment": "pilc.harness.experiment",
+    "load_experiment": "pilc.harness.files",
+    # input constraints
+    "InputConstraints": "pilc.constrained.bounds",
+    "physical_limit": "pilc.constrained.physical_limit",
+    # sweeps
+    "sweep": "pilc.sweeps.run",
+    "open_sweep": "pilc.sweeps.store",
+    # robust design
+    "RobustPredictiveILC": "pilc.robust.law",
+    "Uncertainty": "pilc.robust.uncertainty",
+    # errors
+    "PilcError": "pilc.errors",
+    # submodules
+    "analysis": "pilc.analysis",
+    "design": "pilc.design",
+    "errors": "pilc.errors",
+    "laws": "pilc.laws",
+    "machine": "pilc.machine",
+    "robust": "pilc.robust",
+    "studies": "pilc.studies",
+}
+
+__all__ = list(_NAMES)
+
+
+def __getattr__(name):
+    module_name = _NAMES.get(name)
+    if module_name is None:
+        # Any other subpackage (``pilc.lti``, ``pilc.sweeps``...) is imported on first use too.
+        if name.startswith("__") or importlib.util.find_spec(f"{__name__}.{name}") is None:
+            raise AttributeError(f"module 'pilc' has no attribute {name!r}")
+        module_name = f"{__name__}.{name}"
+    module = importlib.import_module(module_name)
+    value = module if module_name.rpartition(".")[2] == name else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_NAMES))

@@ -12,16 +12,8 @@ import numpy as np
 import pytest
 
 import pilc
-from pilc import (
-    DivergenceError,
-    InternalModel,
-    NormOptimalILC,
-    PhaseLeadILC,
-    PilcFileError,
-    PilcTypeError,
-    PilcValueError,
-    PredictiveILC,
-)
+from pilc import InternalModel, NormOptimalILC, PhaseLeadILC, PredictiveILC
+from pilc.errors import DivergenceError, PilcFileError, PilcTypeError, PilcValueError
 from pilc.design.gains import lqr_equivalent_gain
 from pilc.laws.norm_optimal import riccati_norm_optimal_step
 from pilc.lti.models import zoh
@@ -71,8 +63,8 @@ RAW_ERRORS_BEFORE = [
      r"^Q must be finite"),
     (lambda: pilc.load(3), PilcTypeError, r"^path must be a str or os\.PathLike"),
     (lambda: pilc.signals.generators.piecewise_linear(0.1, 1.0, None), PilcTypeError, r"^knots must be \(time, value\) pairs"),
-    (lambda: pilc.KalmanObserver(process_noise="abc"), PilcTypeError, r"^process_noise must be a number"),
-    (lambda: pilc.Watchdog("x"), PilcTypeError, r"^error_limit must be a real number"),
+    (lambda: pilc.design.KalmanObserver(process_noise="abc"), PilcTypeError, r"^process_noise must be a number"),
+    (lambda: pilc.laws.Watchdog("x"), PilcTypeError, r"^error_limit must be a real number"),
 ]
 
 
@@ -211,13 +203,13 @@ def test_lifted_memory_is_refused_before_the_first_trial(n_samples, pattern, mon
 def test_lifted_memory_warns_below_the_budget():
     """Kind 5: between the warning and the refusal the estimate is a LiftedMemoryWarning naming the way out."""
     law = NormOptimalILC(GM, method="lifted")
-    with pytest.warns(pilc.LiftedMemoryWarning, match=r"n_samples=10000 needs about 2\.98 GiB.*method='riccati'"):
+    with pytest.warns(pilc.errors.LiftedMemoryWarning, match=r"n_samples=10000 needs about 2\.98 GiB.*method='riccati'"):
         law.trial_plan(10_000)
 
 
 @pytest.mark.parametrize("build, pattern", [
     (lambda: pilc.lti.models.lifted_matrix(GM, 2**40), r"^the lifted matrix at n_samples=1099511627776 needs about"),
-    (lambda: pilc.LaguerreBasis(0.5, 4).matrix(2**50), r"^the Laguerre functions over n_samples=\d+ needs about"),
+    (lambda: pilc.design.LaguerreBasis(0.5, 4).matrix(2**50), r"^the Laguerre functions over n_samples=\d+ needs about"),
 ])
 def test_other_large_arrays_are_refused_before_allocation(build, pattern):
     """Kind 5: lifted matrices and Laguerre tables also estimate their size first."""
@@ -250,7 +242,7 @@ def test_loading_a_foreign_file_is_a_named_error(tmp_path, content, pattern):
 def test_warnings_do_not_count_as_failures_of_valid_designs():
     """Guard: the valid counterparts of the cases above run without a pilc warning."""
     with warnings.catch_warnings():
-        warnings.simplefilter("error", pilc.PilcWarning)
+        warnings.simplefilter("error", pilc.errors.PilcWarning)
         predictive()
         simulate(seed=3, divergence_limit=None)
 

@@ -4,7 +4,7 @@ For random values of every argument (numbers of any size and sign, NaN and
 infinities, strings, None, complex numbers, lists and arrays of random shape
 and dtype), each call either raises a :class:`pilc.PilcError` whose message
 names the argument that was randomised, or returns a result whose numbers
-are all finite. A :class:`pilc.DivergenceError` from a run is also allowed
+are all finite. A :class:`pilc.errors.DivergenceError` from a run is also allowed
 (an unstable closed loop is a result, and it says where it diverged).
 """
 
@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import pilc
-from pilc import DivergenceError, PilcError
+from pilc import PilcError
+from pilc.errors import DivergenceError
 
 DT = 0.25
 GM = pilc.zoh(control.tf([1.2], [18.0, 9.0, 1.0]), DT)
@@ -115,7 +116,7 @@ def test_zoh_sampling_interval(value):
 @SETTINGS
 @given(name=st.sampled_from(["a", "N"]), value=values)
 def test_laguerre_basis(name, value):
-    _check(lambda: pilc.LaguerreBasis(**{"a": 0.5, "N": 4, name: value}), name)
+    _check(lambda: pilc.design.LaguerreBasis(**{"a": 0.5, "N": 4, name: value}), name)
 
 
 SIMULATE = dict(n_trials=2, noise_std=0.01, seed=0, divergence_limit=1e6, input_disturbance=None,
@@ -141,7 +142,7 @@ def test_simulate_trials_any_finite_reference(reference):
 def test_property_checker_rejects_what_it_should(engine):
     """Guard for the checker itself: a PilcError not naming the parameter, or a non-finite result, fails it."""
     with pytest.raises(AssertionError):
-        _check(lambda: (_ for _ in ()).throw(pilc.PilcValueError("something else is wrong")), "gain")
+        _check(lambda: (_ for _ in ()).throw(pilc.errors.PilcValueError("something else is wrong")), "gain")
     bad = pilc.simulate_trials(GM, pilc.PhaseLeadILC(0.5), REFERENCE, 1, engine=engine)
     bad.outputs[0, 0, 0] = np.nan
     with pytest.raises(AssertionError):

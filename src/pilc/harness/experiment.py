@@ -20,7 +20,7 @@ A law is given as
   what an experiment file holds), or
 * a callable ``experiment -> ILCLaw`` (or ``(experiment, seed) -> ILCLaw``
   when it takes two arguments without defaults), or
-* an :class:`~pilc.ILCLaw` instance, reset before every run.
+* an :class:`~pilc.laws.ILCLaw` instance, reset before every run.
 """
 
 import inspect
@@ -331,7 +331,7 @@ def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergen
         Override the experiment's seeds.
     on_divergence : {"flag", "raise"}
         A run whose loop diverges is flagged in its result (default) or
-        raises :class:`~pilc.DivergenceError`.
+        raises :class:`~pilc.errors.DivergenceError`.
 
     Returns
     -------

@@ -58,7 +58,7 @@ class PredictiveILC(LinearILCLaw):
     model : control.StateSpace or (A, B, C[, dt])
         Discrete, strictly proper design model ``(A_m, B_m, C_m)`` of eq. (2).
     internal_model : InternalModel
-        D(z) of eq. (1), embedded by :func:`pilc.augment` (eq. 4).
+        D(z) of eq. (1), embedded by :func:`pilc.design.augment` (eq. 4).
     a : float or sequence of float, optional
         Laguerre scaling factor(s) ``0 <= a < 1``, one per input or common.
     N : int or sequence of int, optional

@@ -4,7 +4,7 @@
   drift-free deadline, recording per sample the measurement, the input, the
   latency, the deadline slack and any fault (:class:`MachineResult`);
 * :class:`PlantIO` - what the runner needs of a plant, with
-  :class:`SimulatedPlantIO` (any :class:`pilc.Plant`) and :class:`UDPPlantIO`
+  :class:`SimulatedPlantIO` (any :class:`pilc.lti.plants.Plant`) and :class:`UDPPlantIO`
   (a plant over UDP, :mod:`pilc.machine.protocol`);
 * :class:`PlantServer` - a simulated plant served over UDP, with fault
   injection (``pilc serve-plant``);

@@ -9,7 +9,7 @@
 * ``exchange(sample, u)`` - apply ``u(p)``, move to sample ``p + 1``, return
   ``y(p + 1)``.
 
-Two implementations: :class:`SimulatedPlantIO`, any :class:`pilc.Plant` as a
+Two implementations: :class:`SimulatedPlantIO`, any :class:`pilc.lti.plants.Plant` as a
 Python object (so a simulation and a machine run share one code path, and
 :class:`pilc.machine.PlantServer` serves it over UDP), and
 :class:`pilc.machine.UDPPlantIO`, a plant at the other end of a UDP socket.
@@ -108,7 +108,7 @@ def _trial_signal(value, name, n_samples, n_channels):
 
 
 class SimulatedPlantIO(PlantIO):
-    """A :class:`pilc.Plant` with disturbances and measurement noise, behind :class:`PlantIO`.
+    """A :class:`pilc.lti.plants.Plant` with disturbances and measurement noise, behind :class:`PlantIO`.
 
     Parameters
     ----------

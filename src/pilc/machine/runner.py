@@ -161,7 +161,7 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
         every trial is written as it ends, with the law's state.
     resume : bool, default False
         Continue the campaign in ``log``: the law takes the state logged after
-        the last complete trial (:meth:`pilc.ILCLaw.load_state`) and the run
+        the last complete trial (:meth:`pilc.laws.ILCLaw.load_state`) and the run
         goes on with the next trial; the result holds every trial.
     reset : bool, default True
         Call ``law.reset()`` before a campaign that does not resume.

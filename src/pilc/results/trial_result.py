@@ -36,7 +36,7 @@ class TrialResult:
         the stopped trial's samples from the stop on, and every later trial,
         are then NaN, and so is their ``E``.
     metadata : dict
-        JSON types describing the run: the law (:meth:`pilc.ILCLaw.describe`),
+        JSON types describing the run: the law (:meth:`pilc.laws.ILCLaw.describe`),
         the noise seed and level, the engine, the pilc version.
     """
 

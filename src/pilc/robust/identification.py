@@ -4,7 +4,7 @@
    machine with a safe low-gain integral feedback around ``u = r`` (or
    ``u = 0``) and a random binary excitation of bounded amplitude added to
    the input: ``u = r + k_i sum (r - y) + x``, ``|x| <= amplitude``. It is a
-   :class:`~pilc.LinearILCLaw`, so the step API runs it on hardware and the
+   :class:`~pilc.laws.LinearILCLaw`, so the step API runs it on hardware and the
    engine in simulation; ``inputs`` of the result is the record to identify
    from.
 2. **Markov parameters** - the first ``n_lags`` impulse-response matrices

@@ -28,7 +28,7 @@ to the reference it tracks (the serial architecture):
   ``cutoff``, with the decreasing gain ``gamma_k`` of
   :class:`~pilc.robust.DecreasingGain` (:mod:`pilc.robust.learning`).
 
-The law is linear along the trial (:class:`~pilc.LinearILCLaw`): each trial
+The law is linear along the trial (:class:`~pilc.laws.LinearILCLaw`): each trial
 is its feedback controller and the feedforward ``w_k``, so the compiled
 engine runs it; the estimate and the learning happen between trials and use
 only the design model, the reference, the applied inputs and the measured

@@ -1,6 +1,6 @@
 """A feedback controller closed around a model, with every channel the robustness analysis needs.
 
-For an :class:`~pilc.LTIController` ``K`` (inputs ``v = [y; r; f]``) around a
+For an :class:`~pilc.laws.LTIController` ``K`` (inputs ``v = [y; r; f]``) around a
 strictly proper model ``G`` the loop's state is ``[x_G; z_K]`` and it has
 three inputs and two outputs:
 
@@ -79,7 +79,7 @@ def closed_loop(controller, model):
         Strictly proper, ``m_u`` inputs and ``m_y`` outputs.
     """
     if not isinstance(controller, LTIController):
-        raise PilcTypeError(f"controller must be a pilc.LTIController, got {type(controller).__name__}")
+        raise PilcTypeError(f"controller must be a pilc.laws.LTIController, got {type(controller).__name__}")
     model = as_discrete_model(model, name="model")
     m_y = controller.n_outputs
     if (model.n_inputs, model.n_outputs) != (controller.n_inputs, m_y):

@@ -4,12 +4,12 @@ For a law of a study, three versions where they exist:
 
 * ``saturated`` - the law as it is, on an actuator that saturates
   (:class:`pilc.PerturbedPlant` ``input_limits``, or
-  :class:`pilc.LimitedActuator` for a rate limit or an input disturbance
+  :class:`pilc.constrained.bounds.LimitedActuator` for a rate limit or an input disturbance
   that adds after the actuator): the law does not know, and what it
   learns (or integrates) from its own input winds up;
 * ``clipped`` - the law clips its own input and learns from the clipped one:
   predictive ILC with ``enforce="clip"`` and its internal model driven by the
-  applied input, the trial-domain laws by :class:`pilc.ClippedILC`;
+  applied input, the trial-domain laws by :class:`pilc.constrained.bounds.ClippedILC`;
 * ``constrained`` - the constrained law (docs/constraints.md).
 
 :func:`run` returns one :class:`ConstrainedRun` per version and

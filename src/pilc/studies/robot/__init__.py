@@ -230,7 +230,7 @@ class RobotRun:
     pole_radius : float or None
     parameters : dict
     diverged : str or None
-        The :class:`~pilc.DivergenceError` message of a run that blew up.
+        The :class:`~pilc.errors.DivergenceError` message of a run that blew up.
     """
 
     label: str
