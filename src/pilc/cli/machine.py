@@ -14,36 +14,25 @@ import json
 import signal
 import sys
 
-from pilc.machine.faults import FaultPolicy
+from pilc.cli._args import Parser, finite, json_flag, non_negative, port, positive, positive_int, seed
 
 __all__ = ["add_commands"]
 
 _ACTIONS = ("hold", "fallback", "abort")
+"""The actions a fault option can choose (``--on-deadline`` also takes ``ignore``)."""
 
 
 def add_commands(commands):
     """Add ``serve-plant`` and ``machine`` to the ``pilc`` sub-command parsers ``commands``."""
-    from pilc.cli.main import _Parser, _finite, _integer, _non_negative
-
-    port, count, seed = _integer(0), _integer(1), _integer(0)
-
-    def positive(text):
-        value = _finite(text)
-        if value <= 0:
-            import argparse
-
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return value
-
     serve = commands.add_parser("serve-plant", help="serve a simulated plant over UDP (docs/machine.md)")
     serve.add_argument("case", help="chemical, robot or an experiment file (.toml)")
     serve.add_argument("--port", type=port, required=True, help="UDP port (0: any free port, printed)")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--seed", type=seed, default=0, help="seed of the case's disturbance and noise (default 0)")
-    serve.add_argument("--drop", type=_non_negative, default=0.0,
+    serve.add_argument("--drop", type=non_negative, default=0.0,
                        help="probability of dropping each request and each reply (default 0)")
-    serve.add_argument("--delay-ms", type=_non_negative, default=0.0, help="delay of every reply, ms (default 0)")
-    serve.add_argument("--jitter-ms", type=_non_negative, default=0.0,
+    serve.add_argument("--delay-ms", type=non_negative, default=0.0, help="delay of every reply, ms (default 0)")
+    serve.add_argument("--jitter-ms", type=non_negative, default=0.0,
                        help="extra uniform random delay of every reply, 0..J ms (default 0)")
     serve.add_argument("--inject", action="append", default=[], metavar="VALUE@TRIAL:SAMPLE",
                        help="replace measurement y(SAMPLE) of trial TRIAL (1-based) by VALUE (nan or a number); "
@@ -53,16 +42,16 @@ def add_commands(commands):
     serve.set_defaults(handler=_serve_plant)
 
     machine = commands.add_parser("machine", help="run a law against a plant in real time")
-    actions = machine.add_subparsers(dest="machine_command", required=True, parser_class=_Parser)
+    actions = machine.add_subparsers(dest="machine_command", required=True, parser_class=Parser)
     run = actions.add_parser("run", help="run trials against a plant over UDP, logging every trial")
     run.add_argument("case", help="chemical, robot or an experiment file (.toml)")
     run.add_argument("--plant", required=True, help="the plant: udp://HOST:PORT")
-    run.add_argument("--trials", type=count, required=True, help="trials of the campaign (with --resume: in all)")
-    run.add_argument("--dt", type=_non_negative, default=None,
+    run.add_argument("--trials", type=positive_int, required=True, help="trials of the campaign (with --resume: in all)")
+    run.add_argument("--dt", type=non_negative, default=None,
                      help="sample period the loop is paced to, s (default: the case's; 0 runs free)")
     run.add_argument("--log", default=None, help="folder of the crash-safe trial log")
     run.add_argument("--resume", action="store_true", help="continue the campaign in --log")
-    run.add_argument("--json", action="store_true", help="print one JSON object and nothing else on stdout")
+    json_flag(run, "print one JSON object and nothing else on stdout")
     run.add_argument("--law", default=None, help="the case's law to run (default: its main law)")
     run.add_argument("--seed", type=seed, default=0, help="seed the case's law is built for (default 0)")
     run.add_argument("--timeout-ms", type=positive, default=20.0, help="reply timeout per attempt, ms (default 20)")
@@ -75,7 +64,7 @@ def add_commands(commands):
                      help="tracking error beyond --error-limit (default fallback; needs --error-limit)")
     run.add_argument("--fallback", choices=("zeros", "reference"), default=None,
                      help="the fallback input of every 'fallback' action (default zeros)")
-    run.add_argument("--output-range", type=_finite, nargs=2, default=None, metavar=("LOWER", "UPPER"),
+    run.add_argument("--output-range", type=finite, nargs=2, default=None, metavar=("LOWER", "UPPER"),
                      help="declared range of every measurement")
     run.add_argument("--late-ms", type=positive, default=None, help="a measurement later than this is a fault, ms")
     run.add_argument("--error-limit", type=positive, default=None, help="watchdog on max |r - y|")
@@ -131,6 +120,7 @@ def _trial_line(record, result, n_trials):
 
 def _machine_run(args):
     from pilc.machine.cases import load_case
+    from pilc.machine.faults import FaultPolicy
     from pilc.machine.runner import run_trials
     from pilc.machine.udp import UDPPlantIO, parse_udp_url
 

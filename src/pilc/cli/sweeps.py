@@ -17,12 +17,38 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
-import numpy as np
-
+from pilc.cli._args import figure_backend, json_flag, positive_int, seed_range, seeds, sweep_options
 from pilc.errors import PilcValueError
 
-__all__ = ["run_sweep", "run_plot_sweep", "run_mismatch_grid", "summary"]
+__all__ = ["add_commands", "run_sweep", "run_plot_sweep", "run_mismatch_grid", "summary"]
+
+
+def add_commands(commands):
+    """Add ``sweep`` and ``plot-sweep`` to the ``pilc`` sub-command parsers ``commands``."""
+    sweep = commands.add_parser("sweep", help="run an experiment file over a grid of axes and seeds, into a store")
+    sweep.add_argument("file", type=Path, help="the experiment file")
+    sweep.add_argument("--axis", action="append", default=[], metavar="NAME=V1,V2,...",
+                       help="an axis: law, gain_error, delay, quantisation, input_limits, noise_std or LABEL.PARAMETER; "
+                            "values V1,V2,..., START:STOP:COUNT[:log] or a JSON list (repeat for more axes)")
+    sweep.add_argument("--seeds", nargs="+", type=seed_range, default=None,
+                       help="seeds (e.g. 0-99; default: the file's)")
+    sweep.add_argument("--trials", type=positive_int, default=None, help="trials per run (default: the file's)")
+    sweep_options(sweep, "", store_required=True)
+    json_flag(sweep, "print one JSON object at the end and nothing else")
+    sweep.set_defaults(handler=lambda args: run_sweep(args, seeds(args.seeds)))
+
+    plot = commands.add_parser("plot-sweep", help="heat maps and convergence bands of a sweep store (PNG, SVG)")
+    plot.add_argument("store", type=Path, help="the sweep's .nc store")
+    plot.add_argument("--trial", type=positive_int, default=None, help="trial of the heat maps (default: the last)")
+    plot.add_argument("--x", default=None, help="axis along x (default: the first with several values)")
+    plot.add_argument("--y", default=None, help="axis along y (default: the next)")
+    plot.add_argument("--at", action="append", default=[], metavar="NAME=VALUE",
+                      help="value of an axis not drawn (default: its first)")
+    plot.add_argument("--out", type=Path, default=None, help="folder for the figures (default: the store's)")
+    json_flag(plot)
+    plot.set_defaults(handler=run_plot_sweep)
 
 
 def _interrupt(signum, frame):
@@ -55,6 +81,8 @@ def _executor(args):
 
 def summary(dataset, store=None):
     """A sweep's result as JSON types: sizes, counts and E at the last trial per law."""
+    import numpy as np
+
     n_trials = dataset.sizes["trial"]
     laws = []
     for label in dataset["law"].values:
@@ -163,6 +191,7 @@ def run_mismatch_grid(args, print_table):
 
 def run_plot_sweep(args):
     """``pilc plot-sweep`` (module docstring); returns the exit status."""
+    figure_backend()
     from pilc.sweeps.axes import parse_axis
     from pilc.sweeps.maps import write_maps
     from pilc.sweeps.store import open_sweep
