@@ -44,12 +44,6 @@ KNOWN_VIOLATIONS = {
     # they belong below laws (a kernels module of their own) or the callers keep their own.
     ("pilc.laws.norm_optimal", "pilc.engine.kernels"),
     ("pilc.constrained.box_lq", "pilc.engine.kernels"),
-    # start-up branch (a pilc/_version.py leaf): `from pilc import __version__` imports the whole package.
-    ("pilc.engine.simulate", "pilc"),
-    ("pilc.machine.trial_log", "pilc"),
-    ("pilc.results.io", "pilc"),
-    ("pilc.sweeps.plan", "pilc"),
-    ("pilc.sweeps.store", "pilc"),
 }
 """Imports that break the contract today, each with the branch that removes it: delete an entry when it lands."""
 
