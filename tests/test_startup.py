@@ -48,6 +48,17 @@ def test_top_level_names_resolve_lazily():
         pilc.PilcValueError  # noqa: B018  (moved to pilc.errors)
 
 
+@pytest.mark.parametrize("name", list({module: name for name, module in reversed(pilc._NAMES.items())}.values()))
+def test_each_top_level_name_resolves_first_in_a_fresh_interpreter(name):
+    """Whatever name a script touches first resolves (no import cycle hidden by another name's
+    imports), and only a submodule of pilc resolves to a module: one name per defining module
+    (the others import the same modules)."""
+    code = f"import pilc, types\nprint(isinstance(pilc.{name}, types.ModuleType))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr.strip().splitlines()[-1]
+    assert done.stdout.strip() == str(pilc._NAMES[name] == f"pilc.{name}")
+
+
 def test_the_api_page_lists_exactly_the_top_level_names():
     page = (ROOT / "docs" / "api.md").read_text()
     block = page.split("```{eval-rst}", 1)[1].split("```", 1)[0]

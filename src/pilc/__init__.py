@@ -25,7 +25,7 @@ from pilc.harness.registry import add_provider as _add_provider
 # lookup first needs them (pilc.harness.registry); nothing below this package's root imports them.
 _add_provider("pilc.studies")
 
-# name -> module that defines it; a name equal to its module's last part is the module itself.
+# name -> the module that defines it, or for a submodule of pilc, the submodule itself.
 _NAMES = {
     # laws
     "PredictiveILC": "pilc.laws",
@@ -84,7 +84,9 @@ def __getattr__(name):
             raise AttributeError(f"module 'pilc' has no attribute {name!r}")
         module_name = f"{__name__}.{name}"
     module = importlib.import_module(module_name)
-    value = module if module_name.rpartition(".")[2] == name else getattr(module, name)
+    # A submodule is itself the value (``pilc.analysis``); otherwise the name is defined in its module
+    # (``pilc.physical_limit`` is the function of the module ``pilc.constrained.physical_limit``).
+    value = module if module_name == f"{__name__}.{name}" else getattr(module, name)
     globals()[name] = value
     return value
 
