@@ -1,5 +1,7 @@
 """Start-up: ``import pilc`` and the command line's parser load nothing heavy; the top-level names."""
 
+import ast
+import os
 import re
 import subprocess
 import sys
@@ -81,3 +83,50 @@ def test_the_parsers_reading_names_are_the_studys():
 
     assert _args.CHEMICAL_READINGS == tuple(chemical.READINGS)
     assert _args.CHEMICAL_DEFAULT_READING == chemical.DEFAULT_READING
+
+
+def test_the_kernel_cache_folder_follows_the_install(tmp_path):
+    from pilc.engine.kernels import numba_cache_dir
+
+    writable = tmp_path / "site" / "pilc" / "engine"
+    writable.mkdir(parents=True)
+    assert numba_cache_dir(writable, environ={}) is None  # numba's own place, beside the package
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    read_only = blocker / "engine"  # nothing can be created below a regular file
+    assert numba_cache_dir(read_only, environ={"XDG_CACHE_HOME": str(tmp_path / "xdg")}) == str(
+        tmp_path / "xdg" / "pilc" / "numba")
+    assert numba_cache_dir(read_only, environ={"HOME": "unused"}).endswith(str(Path(".cache") / "pilc" / "numba"))
+    assert numba_cache_dir(read_only, environ={"NUMBA_CACHE_DIR": str(tmp_path)}) is None  # the user's choice
+
+
+def test_the_first_compilation_of_a_pilc_kernel_says_so_once(tmp_path):
+    pytest.importorskip("numba")
+    code = """
+import io, sys
+import numba
+from pilc.engine import kernels
+
+def make(module):
+    def twice(x):
+        return 2 * x
+    twice.__module__ = module
+    return numba.njit(twice)
+
+sys.stderr = captured = io.StringIO()
+make("somewhere.else")(1)
+after_foreign = captured.getvalue()
+make("pilc.probe")(1)
+make("pilc.other_probe")(2.0)
+sys.stderr = sys.__stderr__
+print(repr(after_foreign))
+print(repr(captured.getvalue()))
+"""
+    environ = {key: value for key, value in os.environ.items() if key != "PILC_DISABLE_NUMBA"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={**environ, "NUMBA_CACHE_DIR": str(tmp_path)}, check=True)
+    from pilc.engine.kernels import COMPILE_NOTICE
+
+    after_foreign, after_pilc = map(ast.literal_eval, done.stdout.strip().splitlines()[-2:])
+    assert COMPILE_NOTICE not in after_foreign
+    assert after_pilc.count(COMPILE_NOTICE) == 1

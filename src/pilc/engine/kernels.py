@@ -2,7 +2,11 @@
 
 Each loop is written once, in numpy-style Python that numba compiles
 (``numba.njit(cache=True)``: compiled on first use and cached on disk, so
-later processes start fast). Setting the environment variable
+later processes start fast). The first compilation prints one line on
+standard error (:data:`COMPILE_NOTICE`). The cache sits next to this file
+when that folder is writable; otherwise (a read-only install) in
+``$XDG_CACHE_HOME/pilc/numba`` or ``~/.cache/pilc/numba``, unless
+``NUMBA_CACHE_DIR`` is set (:func:`numba_cache_dir`). Setting the environment variable
 ``PILC_DISABLE_NUMBA=1`` before importing pilc turns compilation off: the same
 functions then run as plain Python (correct, slow; the engine itself then
 prefers the step protocol, see :func:`pilc.simulate_trials`). ``FAST`` tells
@@ -18,12 +22,15 @@ over contiguous seeds.
 """
 
 import os
+import sys
+import tempfile
 
 import numpy as np
 
 from pilc.engine.packing import HEADER
 
-__all__ = ["FAST", "closed_loop_trial", "riccati_sweep", "STOP_OUTPUT", "STOP_INPUT"]
+__all__ = ["FAST", "closed_loop_trial", "riccati_sweep", "STOP_OUTPUT", "STOP_INPUT", "numba_cache_dir",
+           "COMPILE_NOTICE"]
 
 PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE = 0, 1, 2, 3
 """The four packed products of one sample (:func:`pilc.engine.packing.pack`): ``C_p`` on ``x``;
@@ -35,15 +42,84 @@ STOP_INPUT = 2
 """Status reason: the controller produced a non-finite input."""
 
 
+COMPILE_NOTICE = ("pilc: compiling the simulation kernels once (about 10 s here, up to a minute on a slow "
+                  "machine; later runs load them from the cache) ...")
+"""Printed on standard error when a pilc kernel is compiled for the first time in a process."""
+
+
+def _writable(folder):
+    """Whether files can be created in ``folder`` (created if missing), as numba itself checks."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError:
+        return False
+    return True
+
+
+def numba_cache_dir(package_folder=None, environ=None):
+    """The folder for numba's cache of pilc's kernels, or ``None`` to leave numba's default.
+
+    ``None`` when the user has set ``NUMBA_CACHE_DIR`` or when the package's
+    ``__pycache__`` folder is writable (numba caches there); otherwise
+    ``$XDG_CACHE_HOME/pilc/numba``, or ``~/.cache/pilc/numba`` without
+    ``XDG_CACHE_HOME``.
+
+    Parameters
+    ----------
+    package_folder : str or pathlib.Path, optional
+        The folder of the compiled modules (default: this file's).
+    environ : mapping, optional
+        The environment (default ``os.environ``).
+    """
+    environ = os.environ if environ is None else environ
+    if environ.get("NUMBA_CACHE_DIR"):
+        return None
+    package_folder = os.path.dirname(os.path.abspath(__file__)) if package_folder is None else package_folder
+    if _writable(os.path.join(package_folder, "__pycache__")):
+        return None
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "pilc", "numba")
+
+
 def _plain(function):
     function.py_func = function
     return function
 
 
+def _notice_first_compilation():
+    """Print :data:`COMPILE_NOTICE` once, when numba starts compiling a function of pilc (not on a cache hit)."""
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - an older numba: no notice
+        return
+
+    class _Notice(event.Listener):
+        printed = False
+
+        def on_start(self, occurrence):
+            function = getattr((occurrence.data or {}).get("dispatcher"), "py_func", None)
+            if not self.printed and getattr(function, "__module__", "").startswith("pilc."):
+                type(self).printed = True
+                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+        def on_end(self, occurrence):
+            pass
+
+    event.register("numba:compile", _Notice())
+
+
 try:  # pragma: no cover - depends on the environment
     if os.environ.get("PILC_DISABLE_NUMBA"):
         raise ImportError("disabled by PILC_DISABLE_NUMBA")
+    # Set before numba is imported (numba reads it then), and only for a read-only install.
+    _cache_dir = None if "numba" in sys.modules else numba_cache_dir()
+    if _cache_dir is not None:
+        os.environ["NUMBA_CACHE_DIR"] = _cache_dir
     import numba
+
+    _notice_first_compilation()
 
     # Reassociation lets the reductions vectorise; NaN and inf keep their meaning so the
     # divergence checks still see them.
@@ -138,7 +214,17 @@ def _mv(out, ints, floats, which, x, x0, S):
     if S == 1:
         _mv_one(out, ints, floats, which, x, x0)
     else:
-        _mv_batch(out, ints, floats, which, x, x0, S)
+        # np.int64: the constant arguments of the call sites would otherwise compile one
+        # specialisation of _mv_batch per literal value (four where one does).
+        _mv_batch(out, ints, floats, np.int64(which), x, np.int64(x0), S)
+
+
+@_compile_inline
+def _copy(out, start, values):
+    """``out[start : start + len(values)] = values``, as a loop: a slice assignment compiles numba's
+    shape-mismatch error message, which costs seconds of the first compilation."""
+    for i in range(values.shape[0]):
+        out[start + i] = values[i]
 
 
 @_compile
@@ -258,7 +344,7 @@ def closed_loop_trial(
                 signals[s, p, i] = outputs[i * S + s]
         z_next[:] = 0.0
         _mv(z_next, ints, floats, CONTROLLER_STATE, work, o_z, S)
-        work[o_z * S : (o_z + n_c) * S] = z_next
+        _copy(work, o_z * S, z_next)
         source = p - delay
         for s in range(S):
             i_s = min(s, d_in.shape[0] - 1)
@@ -269,7 +355,7 @@ def closed_loop_trial(
                 work[(o_drive + i) * S + s] = value
         x_next[:] = 0.0
         _mv(x_next, ints, floats, PLANT_STATE, work, 0, S)
-        work[: n_p * S] = x_next
+        _copy(work, 0, x_next)
         all_stopped = True
         for s in range(S):
             if active[s]:
