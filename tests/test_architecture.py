@@ -19,6 +19,7 @@ LAYERS = (
     ("pilc.errors", "pilc._validation", "pilc._version"),
     ("pilc.results", "pilc.viz"),
     ("pilc.lti", "pilc.signals"),
+    ("pilc.engine.kernels", "pilc.engine.packing"),
     ("pilc.design",),
     ("pilc.laws",),
     ("pilc.constrained",),
@@ -30,7 +31,8 @@ LAYERS = (
     ("pilc.studies",),
     ("pilc.cli",),
 )
-"""Bottom to top; each entry a package (folder) or a top-level module."""
+"""Bottom to top; each entry a package (folder) or a module; a module listed in a lower layer than
+its package (the compiled loops, which laws and constrained call) takes that lower layer."""
 
 KNOWN_VIOLATIONS = {
     # constrained laws by composition (the constrained branch): a law chooses its constrained subclass.
@@ -40,10 +42,6 @@ KNOWN_VIOLATIONS = {
     ("pilc.laws.phase_lead", "pilc.constrained.bounds"),
     ("pilc.laws.qfilter", "pilc.constrained.bounds"),
     ("pilc.laws.serial", "pilc.constrained.bounds"),
-    # engine (the engine branch): compiled kernels that laws and constrained use live in engine/;
-    # they belong below laws (a kernels module of their own) or the callers keep their own.
-    ("pilc.laws.norm_optimal", "pilc.engine.kernels"),
-    ("pilc.constrained.box_lq", "pilc.engine.kernels"),
 }
 """Imports that break the contract today, each with the branch that removes it: delete an entry when it lands."""
 
