@@ -133,7 +133,7 @@ def test_a_plugin_signal_kind_in_an_experiment_file(fresh):
     with pytest.raises(PilcValueError, match=r"\[reference\] needs 'slope'"):
         load_experiment(path)
     path.write_text(text.replace('kind = "ramp_test"', 'kind = "nope"'))
-    with pytest.raises(PilcValueError, match=r"kind must be one of \['file', 'sine', .*'ramp_test', 'noise_test'\], "
+    with pytest.raises(PilcValueError, match=r"kind must be one of \['file', .*'sine', .*'ramp_test', 'noise_test'\], "
                                              r"got 'nope'"):
         load_experiment(path)
 

@@ -227,13 +227,13 @@ def test_raise_names_the_first_diverged_run_in_seed_order_and_bad_input_is_refus
     from pilc.engine.runs import run_laws
 
     laws = {"calm": pilc.PhaseLeadILC(0.5, lead=1), "wild": pilc.PhaseLeadILC(40.0, lead=0)}
-    with pytest.raises(pilc.DivergenceError, match=r"^wild, seed 0: "):
+    with pytest.raises(pilc.errors.DivergenceError, match=r"^wild, seed 0: "):
         run_laws(PLANT, laws, REFERENCE, 12, [0, 1], on_divergence="raise")
-    with pytest.raises(pilc.PilcValueError, match="seeds must hold at least one seed"):
+    with pytest.raises(pilc.errors.PilcValueError, match="seeds must hold at least one seed"):
         run_laws(PLANT, laws, REFERENCE, 2, [])
-    with pytest.raises(pilc.PilcTypeError, match="law 'x' must be an ILCLaw or a callable"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="law 'x' must be an ILCLaw or a callable"):
         run_laws(PLANT, {"x": 3}, REFERENCE, 2)
-    with pytest.raises(pilc.PilcValueError, match="on_divergence must be one of"):
+    with pytest.raises(pilc.errors.PilcValueError, match="on_divergence must be one of"):
         run_laws(PLANT, laws, REFERENCE, 2, on_divergence="ignore")
 
 

@@ -7,7 +7,7 @@ sweep workers (:mod:`pilc.sweeps.worker`), the constrained studies
 equal terms (the same plant, reference, disturbances and noise stream per
 seed) and returns one :class:`~pilc.TrialResult` per seed:
 
-* a law given as one :class:`~pilc.ILCLaw`, with several seeds and
+* a law given as one :class:`~pilc.laws.ILCLaw`, with several seeds and
   disturbances that do not depend on the seed, runs through
   :func:`pilc.simulate_seeds` (in this process), which batches the seeds in
   one compiled kernel call when the law and the plant allow it (equal to the
@@ -65,7 +65,7 @@ def run_laws(plant, laws, reference, n_trials, seeds=(0,), *, input_disturbance=
     divergence_limit : float or None
     on_divergence : {"flag", "raise"}
         ``"flag"``: a diverged run is flagged in its result. ``"raise"``:
-        :class:`~pilc.DivergenceError` naming the label and seed of the first
+        :class:`~pilc.errors.DivergenceError` naming the label and seed of the first
         diverged run in seed-major order (every seed's laws before the next
         seed's).
 

@@ -353,7 +353,7 @@ def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergen
     """Run every law of ``experiment`` on every seed, on equal terms.
 
     The runs go through :func:`pilc.engine.runs.run_laws`: a law that is the
-    same for every seed (a :class:`LawSpec`, an :class:`~pilc.ILCLaw`, a
+    same for every seed (a :class:`LawSpec`, an :class:`~pilc.laws.ILCLaw`, a
     factory of the experiment alone) is built once and its seeds batched
     through :func:`pilc.simulate_seeds` where the law and the plant allow it;
     a factory ``(experiment, seed)`` or a disturbance drawn per seed runs seed
