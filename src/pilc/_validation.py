@@ -261,3 +261,74 @@ def as_per_item(value, name, length):
     if array.shape != (length,):
         raise PilcValueError(f"{name} must be a number or have {length} entries, got shape {array.shape}")
     return array
+
+
+# --------------------------------------------------------------------------
+# Names that become file names, booleans, and the documented size limits
+# --------------------------------------------------------------------------
+FILE_NAME_BYTES = 100
+"""Longest name (UTF-8 bytes) pilc turns into a file name: room for ``_seedS.npz`` within 255 bytes."""
+
+
+def as_file_name(value, name):
+    """Return ``value`` if it can be used as one file name inside an output folder.
+
+    The one check for every name pilc turns into a path (law labels, an
+    experiment's name under ``--out``): a non-empty string of at most
+    :data:`FILE_NAME_BYTES` bytes, without ``/`` or ``\\``, NUL or other
+    control characters, not starting with ``.`` (so never ``..``, a hidden
+    file or a relative step) and without surrounding spaces. A name that
+    passes cannot reach outside its folder.
+    """
+    if not isinstance(value, str):
+        raise PilcTypeError(f"{name} must be a string, got {_describe(value)}")
+    problem = None
+    if not value:
+        problem = "it is empty"
+    elif any(c in value for c in "/\\"):
+        problem = "it holds a path separator ('/' or '\\')"
+    elif any(ord(c) < 32 or ord(c) == 127 for c in value):
+        problem = "it holds a NUL or another control character"
+    elif value.startswith("."):
+        problem = "it starts with '.'"
+    elif value != value.strip():
+        problem = "it starts or ends with a space"
+    elif len(value.encode("utf-8")) > FILE_NAME_BYTES:
+        problem = f"it is {len(value.encode('utf-8'))} bytes long"
+    if problem is not None:
+        shown = value if len(value) <= 60 else value[:57] + "..."
+        raise PilcValueError(
+            f"{name} {shown!r} cannot be a file name: {problem}; allowed: a name of at most {FILE_NAME_BYTES} "
+            "bytes without '/', '\\', control characters or a leading '.'"
+        )
+    return value
+
+
+def as_bool(value, name):
+    """Return ``value`` if it is ``True`` or ``False`` (no strings, numbers or ``None``)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise PilcTypeError(f"{name} must be true or false, got {_describe(value)}")
+
+
+MAX_SEEDS = 100_000
+"""Most seeds of one experiment or sweep: every seed is a full run of every law."""
+
+MAX_AXIS_VALUES = 10_000
+"""Most values of one sweep axis: each value is at least one run per law and seed."""
+
+MAX_CELLS = 1_000_000
+"""Most cells (runs) of one sweep grid: its store keeps every cell's E per trial in memory."""
+
+MAX_DELAYS = 1_000
+"""Most delays in an :class:`~pilc.robust.Uncertainty` range: the analysis checks one plant per delay."""
+
+MAX_DELAY = 10_000
+"""Largest delay (samples) of an :class:`~pilc.robust.Uncertainty`: each analysed plant holds it as states."""
+
+
+def require_count(count, what, limit, reason):
+    """Refuse ``count`` above ``limit`` before any work, saying ``reason`` (docs/errors.md, limits table)."""
+    if count > limit:
+        raise PilcValueError(f"{what} is {count}, above pilc's limit of {limit}: {reason}")
+    return count

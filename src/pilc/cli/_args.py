@@ -18,8 +18,9 @@ __all__ = [
 
 
 def fail(message):
-    """Print ``pilc: error: MESSAGE`` on stderr; returns the exit status 2."""
-    print(f"pilc: error: {message}", file=sys.stderr)
+    """Print ``pilc: error: MESSAGE`` on stderr as one line (line breaks joined by ``;``); returns 2."""
+    text = "; ".join(line.strip() for line in str(message).splitlines() if line.strip())
+    print(f"pilc: error: {text}", file=sys.stderr)
     return 2
 
 
@@ -91,12 +92,19 @@ def positive(text):
     return value
 
 
+MAX_SEEDS = 100_000
+""":data:`pilc._validation.MAX_SEEDS`, here so that parsing imports no numerical package (a test keeps them equal)."""
+
+
 def seed_range(text):
     """argparse type of one ``--seeds`` item: ``"3"`` -> [3], ``"0-9"`` -> [0, ..., 9]."""
     if "-" in text.strip("-"):
         first, last = (seed(part) for part in text.split("-", 1))
         if last < first:
             raise argparse.ArgumentTypeError(f"a seed range A-B needs A <= B, got {text}")
+        if last - first + 1 > MAX_SEEDS:
+            raise argparse.ArgumentTypeError(f"a seed range holds at most {MAX_SEEDS} seeds (each is a full run "
+                                             f"of every law), got {text} ({last - first + 1})")
         return list(range(first, last + 1))
     return [seed(text)]
 

@@ -1,14 +1,14 @@
 """``pilc compare`` (every law on one case study) and ``pilc run`` (experiment files, TOML).
 
 * ``pilc compare chemical|robot [--trials K] [--seeds S ...] [--out DIR] [--json] [--disturbance NAME]``
-* ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--json]``
+* ``pilc run EXPERIMENT.toml [--trials K] [--seeds S ...] [--out DIR] [--format npz|nc] [--overwrite] [--json]``
 """
 
 import json
 from pathlib import Path
 
 from pilc.cli._args import check_files, common, disturbance_option, figure_backend, prepare_folder, seed_range, seeds
-from pilc.errors import PilcError
+from pilc.errors import PilcError, PilcFileError
 
 __all__ = ["add_commands"]
 
@@ -28,6 +28,7 @@ def add_commands(commands):
     common(run, "number of trials (default: the file's)")
     run.add_argument("--seeds", nargs="+", type=seed_range, default=None, help="seeds (e.g. 0 1 2, or 0-9; default: the file's)")
     run.add_argument("--format", choices=["npz", "nc"], default=None, help="result files (default: the file's, npz)")
+    run.add_argument("--overwrite", action="store_true", help="replace result files that already exist (default: refuse)")
     run.set_defaults(handler=_run)
 
 
@@ -69,9 +70,16 @@ def _compare(args):
 
 
 def _run(args):
-    """``pilc run FILE [FILE ...]``: every file is read and every folder checked before the first run."""
+    """``pilc run FILE [FILE ...]``: every file read, every law built and every output checked before the first run.
+
+    Nothing is written outside the output folders (labels and names are file
+    names, :func:`pilc._validation.as_file_name`); no file is written twice in
+    one command, and an existing result is replaced only with ``--overwrite``.
+    """
     check_files(args.files)
-    from pilc.harness.experiment import run_experiment
+    import warnings
+
+    from pilc.harness.experiment import result_files, run_experiment
     from pilc.harness.files import read_experiment
 
     seed_list = seeds(args.seeds)
@@ -80,22 +88,47 @@ def _run(args):
     for path in args.files:
         experiment, output = read_experiment(path, trials=args.trials, seeds=seed_list)
         suffix = "." + (args.format or output.get("format", "npz"))
-        if suffix not in (".npz", ".nc"):
-            raise PilcError(f"{path} [output] format must be 'npz' or 'nc', got {suffix[1:]!r}")
+        if several:  # a single file's laws are built by its run before anything is written
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the run itself reports them
+                for label in experiment.laws:
+                    try:
+                        experiment.build(label, experiment.seeds[0])
+                    except PilcError as exc:
+                        raise type(exc)(f"{path} [laws.{label}]: {exc}") from exc
         folder = output.get("folder") if args.out is None else (Path(args.out) / experiment.name if several else args.out)
-        jobs.append((experiment, prepare_folder(folder), suffix))
-    names = [experiment.name for experiment, _, _ in jobs]
+        jobs.append((path, experiment, folder, suffix))
+    names = [experiment.name for _, experiment, _, _ in jobs]
     if several and args.out is not None and len(set(names)) < len(names):
         raise PilcError(f"--out with several files needs distinct experiment names, got {names}")
+    written, existing = {}, []
+    for path, experiment, folder, suffix in jobs:
+        if folder is None:
+            continue
+        for target in result_files(experiment, folder, suffix).values():
+            key = Path(target).resolve()
+            if key in written:
+                raise PilcError(f"{target} would be written by both {written[key]} and {path}; give the files "
+                                "different [output] folders or names")
+            written[key] = path
+            if target.exists():
+                existing.append(target)
+    if existing and not args.overwrite:
+        shown = ", ".join(str(p) for p in existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
+        raise PilcFileError(f"{shown} already exist(s); pass --overwrite to replace them, or choose another --out")
+    jobs = [(path, experiment, prepare_folder(folder), suffix) for path, experiment, folder, suffix in jobs]
     payloads = []
-    for experiment, folder, suffix in jobs:
-        result = run_experiment(experiment)
+    for path, experiment, folder, suffix in jobs:
+        try:
+            result = run_experiment(experiment)
+        except PilcError as exc:
+            raise type(exc)(f"{path}: {exc}") from exc
         if folder is not None:
             result.save(folder, suffix=suffix)
             figure_backend()
             from pilc.viz.style import save_figure
 
-            save_figure(result.plot().figure, folder / f"{result.name}.png")
+            save_figure(result.plot().figure, result_files(experiment, folder, suffix)["figure"])
         if args.json:
             payloads.append(result.to_dict())
             continue

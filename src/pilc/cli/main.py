@@ -7,14 +7,16 @@
 * ``pilc serve-plant CASE --port P ...`` and ``pilc machine run CASE --plant udp://HOST:PORT --trials K ...``
   (:mod:`pilc.cli.machine`)
 
-Every failure is one line on standard error and exit status 2 (argparse's
-own errors included); output folders are created and checked before any
+Every refused input is one line on standard error and exit status 2
+(argparse's own errors included); an unexpected exception, a bug in pilc,
+prints its traceback and a line asking for a report, with exit status 70; output folders are created and checked before any
 work; with ``--json`` standard output is exactly one JSON object (warnings go
 to standard error). Building the parser imports no numerical package: each
 command imports its implementation when it runs (:mod:`pilc.cli._args`).
 """
 
 import sys
+import traceback
 import warnings
 
 from pilc.cli import experiments, machine, reproduce, sweeps
@@ -22,6 +24,9 @@ from pilc.cli._args import Parser, fail, warn_on_stderr
 from pilc.errors import PilcError
 
 __all__ = ["main"]
+
+INTERNAL_ERROR = 70
+"""Exit status of a bug in pilc (``EX_SOFTWARE``); bad input and refused options exit with 2."""
 
 COMMAND_FAMILIES = (reproduce, experiments, sweeps, machine)
 """The modules that add sub-commands, in the order ``pilc --help`` lists them; each has ``add_commands``."""
@@ -54,6 +59,19 @@ def main(argv=None):
             status = args.handler(args)
     except (PilcError, OSError) as exc:
         return fail(str(exc))
+    except KeyboardInterrupt:
+        print("pilc: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError:
+        return fail("out of memory: the command needs more memory than this machine has (docs/errors.md lists "
+                    "pilc's size limits)")
+    except RecursionError:
+        return fail("input nested too deeply to process")
+    except Exception:  # anything else is a bug in pilc, not bad input: show where, and ask for a report
+        traceback.print_exc()
+        print("pilc: internal error: this is a bug in pilc, not in your input; please report it with the "
+              "command line and the traceback above", file=sys.stderr)
+        return INTERNAL_ERROR
     return status or 0
 
 

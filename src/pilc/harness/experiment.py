@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pilc._validation import as_int, as_signal
+from pilc._validation import MAX_SEEDS, as_file_name, as_int, as_signal, require_count, require_memory
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws import DTypeILC, PhaseLeadILC, PredictiveWarmStartILC, QFilterILC, SerialPredictiveILC
 from pilc.laws.base import ILCLaw
@@ -41,7 +41,7 @@ from pilc.engine.runs import run_laws
 from pilc.harness.registry import law_kinds, robust_designs
 from pilc.results.atomic import atomic_write
 
-__all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
+__all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law", "result_files"]
 
 
 @dataclass(frozen=True)
@@ -110,15 +110,23 @@ class Experiment:
         object.__setattr__(self, "plant", as_plant(self.plant))
         object.__setattr__(self, "reference", as_signal(self.reference, "reference", self.plant.n_outputs))
         object.__setattr__(self, "n_trials", as_int(self.n_trials, "n_trials", 1))
-        seeds = tuple(as_int(seed, "seed", 0) for seed in np.atleast_1d(np.asarray(self.seeds, dtype=object)))
+        as_file_name(self.name, "experiment name")
+        given = np.atleast_1d(np.asarray(self.seeds, dtype=object))
+        require_count(given.size, "the number of seeds", MAX_SEEDS, "every seed is a full run of every law")
+        seeds = tuple(as_int(seed, "seed", 0) for seed in given)
         if not seeds:
             raise PilcValueError("seeds must hold at least one seed")
+        if len(set(seeds)) != len(seeds):
+            repeated = sorted({seed for seed in seeds if seeds.count(seed) > 1})
+            raise PilcValueError(f"seeds must be distinct (a repeated seed repeats its runs), got {repeated} "
+                                 "more than once")
         object.__setattr__(self, "seeds", seeds)
         if not isinstance(self.laws, dict) or not self.laws:
             raise PilcTypeError("laws must be a non-empty dict label -> LawSpec, factory or ILCLaw")
         for label, law in self.laws.items():
             if not isinstance(label, str):
                 raise PilcTypeError(f"law labels must be strings, got {label!r}")
+            as_file_name(label, "law label")  # it names the label's result files
             if not (isinstance(law, (LawSpec, ILCLaw)) or callable(law)):
                 raise PilcTypeError(f"law {label!r} must be a LawSpec, a factory or an ILCLaw, got {type(law).__name__}")
         if (self.model.n_inputs, self.model.n_outputs) != (self.plant.n_inputs, self.plant.n_outputs):
@@ -126,6 +134,11 @@ class Experiment:
                 f"the model has {self.model.n_inputs} input(s) / {self.model.n_outputs} output(s) but the plant "
                 f"{self.plant.n_inputs} / {self.plant.n_outputs}"
             )
+        n_samples, m_y = self.reference.shape
+        per_run = 8.0 * self.n_trials * n_samples * (2 * m_y + self.plant.n_inputs)
+        require_memory(per_run * len(self.seeds) * len(self.laws),
+                       f"{len(self.laws)} law(s) x {len(self.seeds)} seed(s) x {self.n_trials} trial(s) x "
+                       f"{n_samples} samples of results", "run fewer trials, seeds or laws at a time")
 
     @property
     def dt(self):
@@ -338,15 +351,46 @@ class ExperimentResult:
         """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
+        files = result_files(self.experiment, folder, suffix, self.labels)
         paths = []
         for label in self.labels:
             for seed, result in zip(self.seeds, self.runs[label]):
-                path = folder / f"{label}_seed{seed}{suffix}"
+                path = files[(label, seed)]
                 result.save(path)
                 paths.append(path)
-        summary = folder / "summary.json"
+        summary = files["summary"]
         atomic_write(summary, self.to_json())
         return paths + [summary]
+
+
+def result_files(experiment, folder, suffix=".npz", labels=None):
+    """The files :meth:`ExperimentResult.save` (and ``pilc run``) write for ``experiment`` into ``folder``.
+
+    The one place run files are named: ``LABEL_seedS{suffix}`` per law and
+    seed, ``summary.json``, and the figure ``NAME.png`` / ``NAME.svg``. Labels
+    and the name are file names already (:func:`pilc._validation.as_file_name`,
+    checked when the experiment is made), so every path lies in ``folder``.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    folder : pathlib.Path
+    suffix : {".npz", ".nc"}
+    labels : sequence of str, optional
+        Default: every law of the experiment.
+
+    Returns
+    -------
+    dict
+        ``(label, seed) -> Path``, and ``"summary"``, ``"figure"`` (the
+        ``.png``) and ``"figure_svg"``.
+    """
+    folder = Path(folder)
+    labels = list(experiment.laws) if labels is None else labels
+    files = {(label, seed): folder / f"{label}_seed{seed}{suffix}" for label in labels for seed in experiment.seeds}
+    files.update(summary=folder / "summary.json", figure=folder / f"{experiment.name}.png",
+                 figure_svg=folder / f"{experiment.name}.svg")
+    return files
 
 
 def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergence="flag"):

@@ -5,9 +5,18 @@
 
 Top level
 ---------
-``name`` (str), ``description`` (str), ``dt`` (s; required), ``trials``
-(int, default 10), ``seeds`` (list of int, or ``"A-B"``; default ``[0]``),
-``noise_std`` (number or one per output; default none).
+``name`` (str, default the file's stem; it names the result folder under
+``pilc run --out`` with several files, so it must be a file name: no ``/``,
+a backslash, a leading ``.`` or control characters), ``description`` (str), ``dt``
+(s; required), ``trials`` (int, default 10), ``seeds`` (list of distinct
+int, or ``"A-B"``; default ``[0]``), ``noise_std`` (number or one per
+output; default none).
+
+Every value is checked before anything runs and a bad one is a
+:class:`~pilc.errors.PilcError` naming the file, the table and the key:
+booleans must be ``true`` / ``false``, numbers must be finite and real
+(complex data in a signal file is refused), matrices rectangular, and
+python-control or numpy never see a value pilc has not checked.
 
 ``[model]`` - the design model; ``[plant]`` - the "true" plant (default: the model)
 ------------------------------------------------------------------------------------
@@ -53,10 +62,13 @@ after the first starts at rest under it (``"rest"``,
 
 ``[laws.LABEL]`` - one table per law
 ------------------------------------
+``LABEL`` names the law's result files (``LABEL_seedS.npz``), so it must be
+a file name like ``name``.
 ``kind`` (one of :data:`pilc.harness.experiment.LAW_KINDS`) and the parameters of
 :func:`pilc.harness.experiment.build_law`, e.g. ``weights = "normalised"``,
 ``Q``, ``R``, ``settling_time``, ``internal_model = {integrators = 1,
-from_reference = true}``.
+from_reference = true}``. A ``robust`` law's ``design`` file is relative to
+the experiment file's folder, like every other path.
 
 ``[output]``
 ------------
@@ -66,16 +78,18 @@ figure), ``format = "npz" | "nc"``.
 
 import inspect
 import tomllib
+import zipfile
 from pathlib import Path
 
 import control
 import numpy as np
 
 from pilc.signals import generators as signals
-from pilc._validation import as_choice, as_int
-from pilc.errors import PilcTypeError, PilcValueError
+from pilc._validation import (MAX_SEEDS, as_bool, as_choice, as_int, as_positive, as_real_array, as_real_matrix,
+                              require_count, require_finite)
+from pilc.errors import PilcError, PilcTypeError, PilcValueError
 from pilc.harness.experiment import Experiment, LawSpec
-from pilc.harness.registry import signal_kinds
+from pilc.harness.registry import robust_designs, signal_kinds
 from pilc.lti.models import as_discrete_model, zoh
 from pilc.lti.plants import PerturbedPlant
 
@@ -154,14 +168,18 @@ def read_experiment(path, **overrides):
         raise PilcValueError(f"{path}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise PilcValueError(f"{path}: not a TOML file (not UTF-8 text: {exc.reason} at byte {exc.start})") from exc
+    except RecursionError:
+        raise PilcValueError(f"{path}: arrays or tables nested too deeply to read") from None
     data.update({key: value for key, value in overrides.items() if value is not None})
     top = _Section(data, str(path))
     folder = path.parent
-    name = str(top.get("name", path.stem))
+    name = top.get("name", path.stem)
+    if not isinstance(name, str):
+        raise PilcTypeError(f"{path}: name must be a string, got {name!r}")
     dt = top.require("dt")
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
-        raise PilcValueError(f"{path}: dt must be a positive number of seconds, got {dt!r}")
-    dt = float(dt)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+        raise PilcTypeError(f"{path}: dt must be a positive number of seconds, got {dt!r}")
+    dt = as_positive(dt, f"{path}: dt")
     model = _model(_Section(top.require("model"), f"{path} [model]"), dt, folder)
     plant = _plant(top.get("plant"), model, dt, folder, path)
     reference, _ = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, folder, seeded=False)
@@ -171,23 +189,45 @@ def read_experiment(path, **overrides):
     disturbance.finish()
     laws_table = _Section(top.require("laws"), f"{path} [laws]")
     laws = {}
+    if not laws_table.table:
+        raise PilcValueError(f"{path} [laws] needs at least one law table")
     for label, table in laws_table.table.items():
         laws_table.get(label)
         law = _Section(table, f"{path} [laws.{label}]")
         kind = law.require("kind")
-        laws[label] = LawSpec(kind, law.rest())
-    output = top.get("output", {})
-    if not isinstance(output, dict):
-        raise PilcTypeError(f"{path} [output] must be a table")
-    output = {key: (folder / value if key == "folder" else value) for key, value in output.items()}
-    experiment = Experiment(
-        name, model, plant, reference(0), laws, n_trials=as_int(top.get("trials", 10), "trials", 1),
-        seeds=_seeds(top.get("seeds", [0])), noise_std=top.get("noise_std"),
-        input_disturbance=input_d, output_disturbance=output_d, description=str(top.get("description", "")),
-        settings={"file": str(path)},
-    )
+        if not isinstance(kind, str):
+            raise PilcTypeError(f"{law.where} kind must be a string, got {kind!r}")
+        parameters = law.rest()
+        if kind == "robust" and isinstance(parameters.get("design"), str) and parameters["design"] not in robust_designs:
+            parameters["design"] = str(folder / parameters["design"])  # relative to the file, not the working folder
+        laws[label] = LawSpec(kind, parameters)
+    output = _Section(top.get("output", {}), f"{path} [output]")
+    result = {}
+    if "folder" in output.table:
+        given = output.get("folder")
+        if not isinstance(given, str) or not given:
+            raise PilcTypeError(f"{output.where} folder must be a non-empty string, got {given!r}")
+        result["folder"] = folder / given
+    if "format" in output.table:
+        result["format"] = as_choice(output.get("format"), f"{output.where} format", ("npz", "nc"))
+    output.finish()
+    description = top.get("description", "")
+    if not isinstance(description, str):
+        raise PilcTypeError(f"{path}: description must be a string, got {description!r}")
+    trials = top.get("trials", 10)
+    if isinstance(trials, float) and trials.is_integer():
+        raise PilcTypeError(f"{path}: trials must be an integer, got {trials!r}")
+    try:
+        experiment = Experiment(
+            name, model, plant, reference(0), laws, n_trials=as_int(trials, "trials", 1),
+            seeds=_seeds(top.get("seeds", [0])), noise_std=top.get("noise_std"),
+            input_disturbance=input_d, output_disturbance=output_d, description=description,
+            settings={"file": str(path.resolve())},
+        )
+    except PilcError as exc:
+        raise type(exc)(f"{path}: {exc}") from exc
     top.finish()
-    return experiment, output
+    return experiment, result
 
 
 def _seeds(value):
@@ -195,9 +235,11 @@ def _seeds(value):
         try:
             first, last = (int(part) for part in value.split("-"))
         except ValueError as exc:
-            raise PilcValueError(f"seeds as a string must be 'A-B', got {value!r}") from exc
+            raise PilcValueError(f"seeds as a string must be 'A-B' with integers A, B >= 0, got {value!r}") from exc
         if last < first:
             raise PilcValueError(f"seeds 'A-B' needs A <= B, got {value!r}")
+        require_count(last - first + 1, f"seeds {value!r}: the number of seeds", MAX_SEEDS,
+                      "every seed is a full run of every law")
         return tuple(range(first, last + 1))
     if isinstance(value, int) and not isinstance(value, bool):
         return (value,)
@@ -206,20 +248,43 @@ def _seeds(value):
     return tuple(value)
 
 
+def _matrix(value, name):
+    """A TOML array of arrays as a finite float matrix (a ragged or non-numeric one is refused by name)."""
+    if isinstance(value, list) and value and all(isinstance(row, list) for row in value):
+        lengths = {len(row) for row in value}
+        if len(lengths) > 1:
+            raise PilcValueError(f"{name} must be a rectangular matrix (rows of equal length), got rows of "
+                                 f"lengths {sorted(lengths)}")
+    return as_real_matrix(value, name)
+
+
+def _polynomial(value, name):
+    """A TOML list of coefficients (or nested lists of them) as finite floats, checked before python-control."""
+    array = as_real_array(value, name, "a list of real coefficients")
+    if array.size == 0:
+        raise PilcValueError(f"{name} must hold at least one coefficient")
+    require_finite(array, name)
+    return array
+
+
 def _model(section, dt, folder):
-    discrete = bool(section.get("discrete", False))
+    discrete = as_bool(section.get("discrete", False), f"{section.where} discrete")
     kinds = [key for key in ("tf", "ss", "npz") if key in section.table]
     if len(kinds) != 1:
         raise PilcValueError(f"{section.where} needs exactly one of 'tf', 'ss', 'npz', got {kinds or 'none'}")
     kind = kinds[0]
     spec = section.get(kind)
     if kind == "npz":
-        with np.load(folder / spec) as archive:
-            model = as_discrete_model((archive["A"], archive["B"], archive["C"], dt), name=section.where)
+        A, B, C = _npz_model(_data_path(folder, spec, f"{section.where} npz"), section.where)
+        model = as_discrete_model((A, B, C, dt), name=section.where)
     elif kind == "ss":
         table = _Section(spec, f"{section.where} ss")
-        A, B, C = (np.array(table.require(key), dtype=float) for key in ("A", "B", "C"))
+        A, B, C = (_matrix(table.require(key), f"{section.where} ss.{key}") for key in ("A", "B", "C"))
         table.finish()
+        n = A.shape[0]
+        if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
+            raise PilcValueError(f"{section.where} ss: A must be n x n, B n x m and C p x n; got A {A.shape}, "
+                                 f"B {B.shape}, C {C.shape}")
         if discrete:
             model = as_discrete_model((A, B, C, dt), name=section.where)
         else:
@@ -229,20 +294,82 @@ def _model(section, dt, folder):
         num, den = table.require("num"), table.require("den")
         table.finish()
         order = section.get("order")
-        if _depth(num) >= 3:
+        if _depth(num) >= 3 or _depth(den) >= 3:
             from pilc.lti.realisation import from_transfer_matrix
 
             if discrete:
                 raise PilcValueError(f"{section.where}: a transfer matrix must be continuous (it is realised, then ZOH)")
+            for value, key in ((num, "num"), (den, "den")):
+                _polynomial_matrix(value, f"{section.where} tf.{key}")
+            if order is not None:
+                order = as_int(order, f"{section.where} order", 1)
             realised = from_transfer_matrix(num, den, dt, order=order)
             model = realised.full if order is None else realised.model
         else:
             if order is not None:
                 raise PilcValueError(f"{section.where}: order applies to transfer matrices only")
-            system = control.tf(num, den, dt if discrete else 0)
+            num, den = _polynomial(num, f"{section.where} tf.num"), _polynomial(den, f"{section.where} tf.den")
+            if num.ndim != 1 or den.ndim != 1:
+                raise PilcValueError(f"{section.where} tf: num and den must both be lists of coefficients, or both "
+                                     "nested p x m lists of them (a transfer matrix)")
+            if not np.any(den):
+                raise PilcValueError(f"{section.where} tf.den must not be all zeros")
+            den = np.trim_zeros(den, "f")
+            if np.trim_zeros(num, "f").size > den.size:
+                raise PilcValueError(f"{section.where} tf: the transfer function must be proper (num of degree at "
+                                     f"most den's, {den.size - 1})")
+            try:
+                system = control.tf(num, den, dt if discrete else 0)
+            except (ValueError, TypeError) as exc:
+                raise PilcValueError(f"{section.where} tf: python-control refused num / den: {exc}") from exc
             model = as_discrete_model(system, name=section.where) if discrete else zoh(system, dt)
     section.finish()
     return model
+
+
+def _polynomial_matrix(value, name):
+    """Check a nested ``p x m`` list of coefficient lists (a transfer matrix's num or den)."""
+    if not isinstance(value, list) or not value or not all(isinstance(row, list) and row for row in value):
+        raise PilcValueError(f"{name} of a transfer matrix must be p x m nested lists of coefficients")
+    widths = {len(row) for row in value}
+    if len(widths) > 1:
+        raise PilcValueError(f"{name} must have rows of equal length, got lengths {sorted(widths)}")
+    for row in value:
+        for entry in row:
+            _polynomial(entry, name)
+
+
+def _data_path(folder, given, name):
+    """A data file named in the experiment file, relative to its folder, that exists."""
+    if not isinstance(given, str) or not given:
+        raise PilcTypeError(f"{name} must be a file name (a string), got {given!r}")
+    path = folder / given
+    if not path.is_file():
+        raise PilcValueError(f"{name}: no such file: {str(path)!r}")
+    return path
+
+
+def _npz_model(path, where):
+    """Arrays ``A``, ``B``, ``C`` of a discrete model from an ``.npz`` file, every failure by name."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            if not hasattr(archive, "files"):
+                raise PilcValueError(f"{where} npz: {str(path)!r} is not an .npz archive")
+            missing = [key for key in ("A", "B", "C") if key not in archive.files]
+            if missing:
+                raise PilcValueError(f"{where} npz: {str(path)!r} has no array(s) {missing} (it needs A, B, C)")
+            return tuple(_checked_array(archive[key], f"{where} npz {key}") for key in ("A", "B", "C"))
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        if isinstance(exc, PilcError):
+            raise
+        raise PilcValueError(f"{where} npz: {str(path)!r} cannot be read as .npz arrays A, B, C: {exc}") from exc
+
+
+def _checked_array(array, name):
+    """A stored array as finite reals (complex, object or non-finite data refused)."""
+    array = as_real_array(array, name)
+    require_finite(array, name)
+    return array
 
 
 def _depth(value):
@@ -258,7 +385,7 @@ def _plant(table, design, dt, folder, path):
         return design
     section = _Section(table, f"{path} [plant]")
     options = {key: section.get(key) for key in _PLANT_OPTIONS if key in section.table}
-    if any(key in section.table for key in ("tf", "ss", "npz")):
+    if any(key in section.table for key in ("tf", "ss", "npz")) or "discrete" in section.table:
         dynamics = _model(section, dt, folder)
     else:
         section.finish()
@@ -268,19 +395,36 @@ def _plant(table, design, dt, folder, path):
         if not isinstance(limits, list) or len(limits) != 2:
             raise PilcValueError(f"{path} [plant] input_limits must be [lower, upper]")
         options["input_limits"] = tuple(limits)
-    return PerturbedPlant(dynamics, **options) if options else dynamics
+    if not options:
+        return dynamics
+    try:
+        return PerturbedPlant(dynamics, **options)
+    except PilcError as exc:
+        raise type(exc)(f"{path} [plant]: {exc}") from exc
 
 
-def _file_signal(path):
-    if path.suffix == ".npy":
-        return np.load(path)
-    if path.suffix == ".csv":
-        text = path.read_text().splitlines()
-        skip = 0
-        if text and any(c.isalpha() for c in text[0]):
-            skip = 1
-        return np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
-    raise PilcValueError(f"signal file must be .csv or .npy, got {str(path)!r}")
+def _file_signal(path, where):
+    """A signal file's samples as a finite real array; every read or format failure names the file."""
+    if path.suffix not in (".npy", ".csv"):
+        raise PilcValueError(f"{where} path: a signal file must be .csv or .npy, got {str(path)!r}")
+    try:
+        if path.suffix == ".npy":
+            array = np.load(path, allow_pickle=False)
+            if not isinstance(array, np.ndarray):
+                raise PilcValueError(f"{where} path: {str(path)!r} is not a .npy array")
+        else:
+            text = path.read_text(encoding="utf-8").splitlines()
+            skip = 1 if text and any(c.isalpha() for c in text[0]) else 0
+            array = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError, EOFError) as exc:
+        if isinstance(exc, PilcError):
+            raise
+        raise PilcValueError(f"{where} path: {str(path)!r} cannot be read as a signal: {exc}") from exc
+    array = _checked_array(array, f"{where} {path.name}")
+    if array.ndim not in (1, 2) or array.shape[0] == 0:
+        raise PilcValueError(f"{where} path: {str(path)!r} must hold a (time,) or (time, channel) array, got shape "
+                             f"{array.shape}")
+    return array
 
 
 def _signal(section, dt, folder, seeded):
@@ -291,7 +435,7 @@ def _signal(section, dt, folder, seeded):
     """
     kind = section.require("kind")
     if kind == "file":
-        array = np.asarray(_file_signal(folder / section.require("path")), dtype=float)
+        array = _file_signal(_data_path(folder, section.require("path"), f"{section.where} path"), section.where)
         section.finish()
         array = array[:, None] if array.ndim == 1 else array
         return (lambda seed: array), False
@@ -303,9 +447,17 @@ def _signal(section, dt, folder, seeded):
     parameters = {name: (section.require(name) if p.default is p.empty else section.get(name))
                   for name, p in accepted.items() if p.default is p.empty or name in section.table}
     section.finish()
+    for key, value in parameters.items():
+        default = accepted[key].default
+        if isinstance(value, str) and isinstance(default, (int, float)) and not isinstance(default, bool):
+            raise PilcTypeError(f"{section.where} {key} must be a number, got {value!r}")
     if seeded and "seed" in inspect.signature(generator).parameters:
+        generator(dt, **parameters, seed=0)  # a bad parameter is refused now, not in the first run
         return (lambda seed: generator(dt, **parameters, seed=seed)), True
-    array = generator(dt, **parameters)
+    try:
+        array = generator(dt, **parameters)
+    except PilcError as exc:
+        raise type(exc)(f"{section.where}: {exc}") from exc
     return (lambda seed: array), False
 
 

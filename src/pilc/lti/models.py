@@ -119,6 +119,8 @@ def as_discrete_model(model, name="model", dt=None):
         tuple_dt = model[3] if len(model) == 4 else dt
         sampling = True if tuple_dt is None else tuple_dt
         return _checked(A, B, C, sampling, name)
+    if isinstance(model, (control.TransferFunction, control.StateSpace)):
+        _require_finite_system(model)
     if isinstance(model, control.TransferFunction):
         model = control.tf2ss(model)
     if not isinstance(model, control.StateSpace):
@@ -174,6 +176,7 @@ def zoh(system, dt):
     if not isinstance(system, (control.TransferFunction, control.StateSpace)):
         raise PilcTypeError(f"system must be a continuous control.TransferFunction or control.StateSpace, "
                             f"got {type(system).__name__}")
+    _require_finite_system(system)
     if isinstance(system, control.TransferFunction):
         try:
             system = control.tf2ss(system)
@@ -186,6 +189,26 @@ def zoh(system, dt):
     if not all(np.all(np.isfinite(np.asarray(matrix))) for matrix in (discrete.A, discrete.B, discrete.C)):
         raise PilcValueError(f"dt={dt:g} is too long for this system: exp(A dt) of the hold overflows float64")
     return as_discrete_model(discrete, name="system")
+
+
+def _require_finite_system(system):
+    """Refuse NaN or inf in a python-control system before any python-control or slycot call on it.
+
+    slycot's realisation of a transfer function with a NaN coefficient never
+    returns, so this check must come first.
+    """
+    if isinstance(system, control.TransferFunction):
+        for kind in ("num", "den"):
+            coefficients = getattr(system, kind)
+            for row in coefficients:
+                for entry in row:
+                    if not np.all(np.isfinite(np.asarray(entry, dtype=complex))):
+                        raise PilcValueError(f"system {kind} must be finite (no NaN or inf), got {np.asarray(entry).tolist()}")
+        return
+    for matrix in ("A", "B", "C", "D"):
+        value = np.asarray(getattr(system, matrix))
+        if not np.all(np.isfinite(value)):
+            raise PilcValueError(f"system.{matrix} must be finite (no NaN or inf)")
 
 
 def spectral_radius(matrix):

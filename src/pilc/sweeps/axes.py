@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pilc._validation import MAX_AXIS_VALUES, MAX_CELLS, require_count, require_memory
 from pilc.errors import NotStabilisableError, PilcError, PilcTypeError, PilcValueError
 
 __all__ = ["Axis", "PLANT_FIELDS", "EXPERIMENT_FIELDS", "LAW_AXIS", "make_axes", "parse_axis", "allowed_axes"]
@@ -133,6 +134,8 @@ def _value_list(name, values):
         coords = values
     if not values:
         raise PilcValueError(f"axis {name!r} needs at least one value")
+    require_count(len(values), f"sweep axis {name!r}: the number of values", MAX_AXIS_VALUES,
+                  "each value is at least one run of every law and seed")
     return _coords(name, values, coords), tuple(values)
 
 
@@ -202,14 +205,20 @@ def _check_values(axis, experiment):
             raise type(exc)(f"sweep axis {axis.name!r}, value {value!r}: {exc}") from exc
 
 
-def make_axes(experiment, axes):
+def make_axes(experiment, axes, n_seeds=1):
     """Validated axes of a sweep: ``(labels, [Axis, ...])``.
+
+    The number of values per axis and of cells in the grid are checked
+    against :data:`pilc._validation.MAX_AXIS_VALUES` and ``MAX_CELLS`` before
+    any value is tried.
 
     Parameters
     ----------
     experiment : Experiment
     axes : dict or None
         ``name -> values`` (module docstring).
+    n_seeds : int, default 1
+        Seeds of the sweep (for the size of its grid).
 
     Returns
     -------
@@ -256,6 +265,12 @@ def make_axes(experiment, axes):
                 raise PilcValueError(f"sweep axis {name!r}: a parameter path needs non-empty keys and no '/'")
             axis = Axis(name, coords, values, "law_parameter", label, path)
         made.append(axis)
+    cells = len(labels) * n_seeds * math.prod(len(axis) for axis in made)
+    sizes = " x ".join(str(n) for n in (len(labels), *(len(axis) for axis in made), n_seeds))
+    require_count(cells, f"the sweep grid (law x axes x seed = {sizes}) has {cells} cells; that", MAX_CELLS,
+                  "every cell is a run, and the store keeps each cell's E per trial in memory")
+    require_memory(16.0 * cells * experiment.n_trials, f"the sweep store of {cells} cells x {experiment.n_trials} trials",
+                   "sweep fewer values, seeds or trials")
     for axis in made:
         _check_values(axis, experiment)
     return labels, made
@@ -291,6 +306,8 @@ def _spaced(name, text):
         raise PilcValueError(f"axis {name!r}: a range is START:STOP:COUNT with numbers, got {text!r}") from None
     if count < 1 or not (math.isfinite(start) and math.isfinite(stop)):
         raise PilcValueError(f"axis {name!r}: a range needs finite ends and COUNT >= 1, got {text!r}")
+    require_count(count, f"axis {name!r}: the range's COUNT", MAX_AXIS_VALUES,
+                  "each value is at least one run of every law and seed")
     if log:
         if start <= 0 or stop <= 0:
             raise PilcValueError(f"axis {name!r}: a log range needs positive ends, got {text!r}")

@@ -268,12 +268,34 @@ class SweepSpec:
         }
 
     def fingerprint(self, description=None):
-        """SHA-256 of :meth:`describe` and the pilc version: a store resumes only the same sweep."""
+        """SHA-256 of :meth:`describe` and the pilc version: a store resumes only the same sweep.
+
+        Numbers are hashed by value (:func:`_normalised`: ``0`` and ``0.0``
+        are the same axis value), and the experiment file by its resolved
+        path (:func:`pilc.harness.files.read_experiment`), so the same sweep
+        typed differently resumes.
+        """
         from pilc._version import __version__
 
         description = self.describe() if description is None else description
-        text = json.dumps({"sweep": description, "pilc_version": __version__}, sort_keys=True, default=repr)
+        text = json.dumps({"sweep": _normalised(description), "pilc_version": __version__}, sort_keys=True,
+                          default=repr)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _normalised(value):
+    """JSON types with every whole number as an int (``1`` and ``1.0`` hash alike; booleans stay booleans)."""
+    if isinstance(value, dict):
+        return {str(key): _normalised(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_normalised(item) for item in value]
+    if isinstance(value, (bool, np.bool_)) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return int(value) if float(value).is_integer() else float(value)
+    return value
 
 
 def _takes_seed(factory):
@@ -290,6 +312,10 @@ def check_seeds(seeds):
         seeds = [seeds]
     if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__iter__"):
         raise PilcValueError(f"seeds must be a sequence of integers >= 0, got {seeds!r}")
+    if hasattr(seeds, "__len__"):
+        from pilc._validation import MAX_SEEDS, require_count
+
+        require_count(len(seeds), "the number of seeds", MAX_SEEDS, "every seed is a full run of every law")
     seeds = tuple(as_int(seed, "seed", 0) for seed in seeds)
     if not seeds:
         raise PilcValueError("seeds must hold at least one seed")

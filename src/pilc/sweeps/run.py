@@ -205,7 +205,7 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
     check_executor(executor, workers)
     path = None if store is None else check_store_path(store, resume)
     with single_threaded_blas():
-        labels, made = make_axes(experiment, axes)
+        labels, made = make_axes(experiment, axes, n_seeds=len(seeds))
         spec = SweepSpec(experiment, labels, made, seeds, seed_group)
         description = spec.describe()
     fingerprint = spec.fingerprint(description)

@@ -136,7 +136,7 @@ def check_store_path(store, resume):
     if not os.access(folder, os.W_OK):
         raise PilcValueError(f"store {str(path)!r}: folder {str(folder)!r} is not writable")
     parts = _parts_folder(path)
-    if not resume and (path.exists() or parts.exists()):
+    if not resume and (path.exists() or _part_files(parts)):
         raise PilcValueError(f"store {str(path)!r} already exists; resume it (resume=True, --resume) "
                              "or choose another path")
     return path
@@ -285,10 +285,16 @@ class SweepStore:
             pass
 
     def release(self):
-        """Release the lock without consolidating (after an error while opening)."""
+        """Release the lock without consolidating (after an error while opening): the lock file and an
+        empty parts folder go, so a later sweep at this path is not refused for them."""
         if self._lock is not None:
+            (self.parts / ".lock").unlink(missing_ok=True)
             self._lock.close()
             self._lock = None
+            try:
+                self.parts.rmdir()
+            except OSError:
+                pass
 
 
 def open_sweep(path):
