@@ -323,7 +323,7 @@ MAX_CELLS = 1_000_000
 MAX_DELAYS = 1_000
 """Most delays in an :class:`~pilc.robust.Uncertainty` range: the analysis checks one plant per delay."""
 
-MAX_DELAY = 10_000
+MAX_UNCERTAIN_DELAY = 10_000
 """Largest delay (samples) of an :class:`~pilc.robust.Uncertainty`: each analysed plant holds it as states."""
 
 

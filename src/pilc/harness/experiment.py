@@ -135,10 +135,34 @@ class Experiment:
                 f"{self.plant.n_inputs} / {self.plant.n_outputs}"
             )
         n_samples, m_y = self.reference.shape
+        self._check_magnitudes(n_samples, m_y)
         per_run = 8.0 * self.n_trials * n_samples * (2 * m_y + self.plant.n_inputs)
         require_memory(per_run * len(self.seeds) * len(self.laws),
                        f"{len(self.laws)} law(s) x {len(self.seeds)} seed(s) x {self.n_trials} trial(s) x "
                        f"{n_samples} samples of results", "run fewer trials, seeds or laws at a time")
+
+    def _check_magnitudes(self, n_samples, m_y):
+        """Refuse noise or a disturbance array so large that a trial's squared error overflows float64.
+
+        Such a run would stop as "diverged" or "non-finite input", blaming the
+        loop for the size of the input; the limit is the engine's, the largest
+        peak whose squared errors over a trial stay below 1e300.
+        """
+        from pilc.engine.simulate import _noise_std, _safe_peak
+
+        peak = _safe_peak(n_samples * m_y)
+        std = _noise_std(self.noise_std, self.plant.n_outputs)
+        if np.any(std > peak / 8.0):  # noise samples reach about 8 standard deviations in a long run
+            raise PilcValueError(f"noise_std must be at most {peak / 8:.3g} for a trial of {n_samples} samples x "
+                                 f"{m_y} output(s) (its squared errors would overflow float64), got {std.max():.3g}")
+        for name in ("input_disturbance", "output_disturbance"):
+            value = getattr(self, name)
+            if value is None or callable(value):
+                continue
+            array = np.asarray(value)
+            if array.dtype.kind in "fiu" and array.size and np.all(np.isfinite(array)) and np.abs(array).max() > peak:
+                raise PilcValueError(f"{name} must be at most {peak:.3g} in size for a trial of {n_samples} samples "
+                                     f"(its squared errors would overflow float64), got {np.abs(array).max():.3g}")
 
     @property
     def dt(self):

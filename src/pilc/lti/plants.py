@@ -190,8 +190,8 @@ class PerturbedPlant(Plant):
         self.gain_error = gains
         self.delay = as_int(delay, "delay", 0, maximum=MAX_DELAY)
         self.quantisation = as_float(quantisation, "quantisation")
-        if self.quantisation < 0:
-            raise PilcValueError(f"quantisation must be >= 0, got {self.quantisation}")
+        if self.quantisation < 0 or 0 < self.quantisation < 1e-150:  # y / q must stay far inside float64
+            raise PilcValueError(f"quantisation must be 0 (none) or a step of at least 1e-150, got {self.quantisation:g}")
         if input_limits is None:
             lower, upper = None, None
         else:

@@ -56,11 +56,45 @@ def _result(arrays, attributes):
     if version != FORMAT_VERSION:
         raise PilcValueError(f"unsupported result format version {version}; this pilc reads version {FORMAT_VERSION}")
     dt = float(attributes["dt"])
+    if not (np.isnan(dt) or 0.0 < dt < np.inf):
+        raise PilcValueError(f"the stored dt must be a positive number of seconds (or NaN: unknown), got {dt}")
+    diverged = str(attributes["diverged"]) or None
+    arrays = _checked_arrays(arrays, diverged)
+    metadata = json.loads(str(attributes["metadata"]))
+    if not isinstance(metadata, dict):
+        raise PilcValueError(f"the stored metadata must be a JSON object, got {type(metadata).__name__}")
     return TrialResult(
         reference=arrays["reference"], outputs=arrays["outputs"], true_outputs=arrays["true_outputs"],
         inputs=arrays["inputs"], dt=None if np.isnan(dt) else dt, label=str(attributes["label"]),
-        diverged=str(attributes["diverged"]) or None, metadata=json.loads(str(attributes["metadata"])),
+        diverged=diverged, metadata=metadata,
     )
+
+
+def _checked_arrays(arrays, diverged):
+    """The stored arrays as real floats of consistent shapes; NaN or inf only in a run flagged as diverged.
+
+    ``reference (time, m_y)``, ``outputs`` and ``true_outputs (trial, time, m_y)``, ``inputs
+    (trial, time, m_u)``; complex, object or string data is refused rather than converted.
+    """
+    from pilc._validation import as_real_array
+
+    checked = {name: as_real_array(arrays[name], f"stored array {name!r}") for name in _ARRAYS}
+    reference, outputs = checked["reference"], checked["outputs"]
+    if reference.ndim != 2 or outputs.ndim != 3 or checked["inputs"].ndim != 3:
+        raise PilcValueError("stored arrays must be reference (time, output) and outputs, true_outputs, inputs "
+                             f"(trial, time, channel); got {[checked[n].shape for n in _ARRAYS]}")
+    n_trials, n_samples, m_y = outputs.shape
+    if reference.shape != (n_samples, m_y) or checked["true_outputs"].shape != outputs.shape \
+            or checked["inputs"].shape[:2] != (n_trials, n_samples):
+        raise PilcValueError("stored arrays have mismatched shapes: "
+                             + ", ".join(f"{n} {checked[n].shape}" for n in _ARRAYS))
+    if not np.all(np.isfinite(reference)):
+        raise PilcValueError("stored array 'reference' holds NaN or inf")
+    if diverged is None:
+        for name in _ARRAYS[1:]:
+            if not np.all(np.isfinite(checked[name])):
+                raise PilcValueError(f"stored array {name!r} holds NaN or inf, but the run is not flagged as diverged")
+    return checked
 
 
 def _suffix(path):
@@ -173,15 +207,13 @@ def load(path):
             return _result(arrays, attributes)
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             if isinstance(exc, PilcError):
-                raise
+                raise PilcValueError(f"{not_ours}: {exc}") from exc
             raise PilcValueError(f"{not_ours}: its attributes are incomplete or malformed ({exc})") from exc
     xarray = _xarray()
     try:
         with xarray.open_dataset(path, engine="h5netcdf") as dataset:
             return from_xarray(dataset.load())
-    except (OSError, ValueError, KeyError) as exc:
-        if isinstance(exc, PilcError):
-            raise
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # pilc's own checks (PilcError) included
         raise PilcValueError(f"{not_ours} (netCDF): {exc}") from exc
 
 

@@ -131,6 +131,38 @@ class IdentificationTrial(LinearILCLaw):
         pass
 
 
+def require_excitation(inputs, n_lags):
+    """Refuse an input that is not persistently exciting of order ``n_lags`` (every channel).
+
+    An input is persistently exciting of order ``n`` when the matrix of its
+    windows ``[u(t-1), ..., u(t-n)]`` over the whole windows of the record
+    (``t >= n``, so the start from rest does not count) has full rank: full
+    column rank ``n m_u`` when there are that many windows, otherwise full
+    row rank (a short record whose lags the regularised estimate still
+    resolves). Rank is numerical rank (singular values above ``max(shape)
+    eps`` times the largest), so a constant, a zero or a repeated channel is
+    refused while any input with random or broadband content passes.
+
+    Parameters
+    ----------
+    inputs : ndarray, shape (time, m_u)
+    n_lags : int
+    """
+    n_samples, m_u = inputs.shape
+    rows = n_samples - n_lags
+    if rows < 1:
+        raise PilcValueError(f"inputs: {n_samples} samples hold no whole window of n_lags={n_lags} lags")
+    windows = np.hstack([inputs[n_lags - k : n_samples - k] for k in range(1, n_lags + 1)])
+    needed = min(rows, n_lags * m_u)
+    rank = int(np.linalg.matrix_rank(windows))
+    if rank < needed:
+        raise PilcValueError(
+            f"inputs are not persistently exciting of order n_lags={n_lags}: their {rows} windows have rank {rank}, "
+            f"need {needed} (a constant, zero or repeated input identifies nothing); excite the plant with a "
+            "varying input, e.g. pilc.robust.IdentificationExcitation, or use fewer lags"
+        )
+
+
 def _regressor(inputs, n_lags):
     """Rows ``t``: ``[u(t-1), ..., u(t-n_lags)]`` (zero before the trial), shape ``(T, n_lags m_u)``."""
     n_samples, m_u = inputs.shape
@@ -334,6 +366,10 @@ def identify(inputs, outputs, dt=True, *, fit_fraction=0.724, n_lags=60, orders=
             "validate; need more than n_lags to fit and at least 8 held out"
         )
     fit, held_out = slice(0, n_fit), slice(n_fit, n_samples)
+    require_excitation(inputs[fit], n_lags)
+    if not np.any(outputs[held_out]):
+        raise PilcValueError("outputs are zero over the held-out part of the trial: there is no response to "
+                             "validate a model on")
     h_fit, _ = markov_estimate(inputs[fit], outputs[fit], n_lags, method, noise_std)
     errors, best = {}, None
     for order in orders:

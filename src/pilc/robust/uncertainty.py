@@ -29,7 +29,7 @@ import itertools
 
 import numpy as np
 
-from pilc._validation import as_finite_array, as_float, as_int, as_real_array
+from pilc._validation import MAX_UNCERTAIN_DELAY, MAX_DELAYS, as_finite_array, as_float, as_int, as_real_array, require_count
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model, frequency_response
 from pilc.lti.plants import PerturbedPlant
@@ -84,6 +84,10 @@ def _delay_range(delay):
         low = high = as_int(delay, "delay", 0)
     if low > high:
         raise PilcValueError(f"delay must be (min, max) with min <= max, got {delay!r}")
+    require_count(high, "the largest delay (samples)", MAX_UNCERTAIN_DELAY,
+                  "every plant of the set is analysed with its delay as states")
+    require_count(high - low + 1, f"delay range {(low, high)}: the number of delays", MAX_DELAYS,
+                  "the analysis checks one plant per delay and gain point")
     return low, high
 
 
