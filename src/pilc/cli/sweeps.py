@@ -198,7 +198,10 @@ def run_plot_sweep(args):
 
     at = {}
     for text in args.at or []:
-        name, values = parse_axis(text)
+        try:
+            name, values = parse_axis(text)
+        except PilcValueError as exc:
+            raise PilcValueError(f"--at {text!r}: {exc} (give NAME=VALUE)") from exc
         if len(values) != 1:
             raise PilcValueError(f"--at {text!r} needs one value (NAME=VALUE)")
         at[name] = values[0]

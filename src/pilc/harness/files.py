@@ -298,7 +298,8 @@ def _model(section, dt, folder):
             from pilc.lti.realisation import from_transfer_matrix
 
             if discrete:
-                raise PilcValueError(f"{section.where}: a transfer matrix must be continuous (it is realised, then ZOH)")
+                raise PilcValueError(f"{section.where}: a transfer matrix must be continuous, not discrete = true (it is "
+                                     "realised, then ZOH)")
             for value, key in ((num, "num"), (den, "den")):
                 _polynomial_matrix(value, f"{section.where} tf.{key}")
             if order is not None:

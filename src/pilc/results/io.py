@@ -55,12 +55,18 @@ def _result(arrays, attributes):
     version = int(attributes.get("format_version", -1))
     if version != FORMAT_VERSION:
         raise PilcValueError(f"unsupported result format version {version}; this pilc reads version {FORMAT_VERSION}")
-    dt = float(attributes["dt"])
+    try:
+        dt = float(attributes["dt"])
+    except (TypeError, ValueError):
+        raise PilcValueError(f"the stored dt must be a number of seconds (NaN: unknown), got {attributes['dt']!r}") from None
     if not (np.isnan(dt) or 0.0 < dt < np.inf):
         raise PilcValueError(f"the stored dt must be a positive number of seconds (or NaN: unknown), got {dt}")
     diverged = str(attributes["diverged"]) or None
     arrays = _checked_arrays(arrays, diverged)
-    metadata = json.loads(str(attributes["metadata"]))
+    try:
+        metadata = json.loads(str(attributes["metadata"]))
+    except json.JSONDecodeError as exc:
+        raise PilcValueError(f"the stored metadata is not JSON ({exc})") from None
     if not isinstance(metadata, dict):
         raise PilcValueError(f"the stored metadata must be a JSON object, got {type(metadata).__name__}")
     return TrialResult(
@@ -195,14 +201,17 @@ def load(path):
         raise PilcFileError(f"no such file: {str(path)!r}" + (" (it is a folder)" if path.is_dir() else ""))
     not_ours = f"{str(path)!r} is not a result written by pilc"
     if suffix == ".npz":
+        reading = "the archive"
         try:
             with np.load(path, allow_pickle=False) as archive:
-                arrays = {name: archive[name] for name in _ARRAYS}
-                attributes = json.loads(str(archive["attributes"]))
+                arrays = {}
+                for reading in (*_ARRAYS, "attributes"):
+                    arrays[reading] = archive[reading]
+                attributes = json.loads(str(arrays.pop("attributes")))
+        except (ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+            raise PilcValueError(f"{not_ours}: stored {reading!r} cannot be read ({exc})") from exc
         except OSError as exc:
             raise PilcFileError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
-        except (ValueError, KeyError, zipfile.BadZipFile) as exc:
-            raise PilcValueError(f"{not_ours}: {exc}") from exc
         try:
             return _result(arrays, attributes)
         except (ValueError, KeyError, TypeError, AttributeError) as exc:

@@ -194,6 +194,7 @@ def _check_values(axis, experiment):
                 _perturbed(experiment.plant, {axis.name: value})
             elif axis.kind == "experiment":
                 _noise_std(value, experiment.plant.n_outputs)
+                experiment.with_changes(**{axis.name: value})  # the experiment's own checks (size of the noise)
             else:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
@@ -276,8 +277,8 @@ def make_axes(experiment, axes, n_seeds=1):
     return labels, made
 
 
-def _scalar(text):
-    """A number, a boolean or a string from one token of the command line."""
+def _scalar(text, name="axis"):
+    """A number, a boolean or a string from one token of the command line (``name``: the axis, for messages)."""
     lowered = text.strip().lower()
     if lowered in ("true", "false"):
         return lowered == "true"
@@ -290,7 +291,7 @@ def _scalar(text):
     except ValueError:
         return text.strip()
     if not math.isfinite(value):
-        raise PilcValueError(f"axis values must be finite, got {text!r}")
+        raise PilcValueError(f"axis {name!r}: values must be finite, got {text!r}")
     return value
 
 
@@ -340,12 +341,12 @@ def parse_axis(text):
             values = json.loads(rest)
         except json.JSONDecodeError as exc:
             raise PilcValueError(f"axis {name!r}: not a valid JSON list: {exc}") from None
-        if not isinstance(values, list):
-            raise PilcValueError(f"axis {name!r}: a JSON value must be a list, got {rest!r}")
+        if not isinstance(values, list) or not values:
+            raise PilcValueError(f"axis {name!r}: a JSON value must be a non-empty list, got {rest!r}")
         return name, values
     if ":" in rest and "," not in rest:
         return name, _spaced(name, rest)
     tokens = rest.split(",")
     if any(not token.strip() for token in tokens):
         raise PilcValueError(f"axis {name!r}: empty value in {rest!r}")
-    return name, [_scalar(token) for token in tokens]
+    return name, [_scalar(token, name) for token in tokens]
