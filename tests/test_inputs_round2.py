@@ -425,3 +425,53 @@ def test_the_fingerprint_treats_whole_floats_as_integers():
 
     assert _normalised({"a": [0, 1.0, 2.5, True], "b": {"c": np.int64(3)}}) == {"a": [0, 1, 2.5, True], "b": {"c": 3}}
     assert json.dumps(_normalised([0.0])) == json.dumps(_normalised([0]))
+
+
+# ------------------------------------------------------------------ what the survey found
+def test_sweep_axes_are_checked_like_the_fields_they_change():
+    from pilc.sweeps.axes import make_axes, parse_axis
+
+    with pytest.raises(PilcValueError, match="axis 'delay': a JSON value must be a non-empty list"):
+        parse_axis("delay=[]")
+    with pytest.raises(PilcValueError, match="axis 'delay': values must be finite, got 'nan'"):
+        parse_axis("delay=1,nan")
+    experiment = pilc.Experiment("x", _model(), _model(), np.ones(10),
+                                 {"pl": pilc.LawSpec("phase_lead", {"gain": 0.5, "lead": 1})})
+    with pytest.raises(PilcValueError, match="sweep axis 'noise_std', value 1e\\+308: noise_std must be at most"):
+        make_axes(experiment, {"noise_std": [0.1, 1e308]})
+
+
+def test_plot_sweep_names_a_bad_at(tmp_path, capsys):
+    pytest.importorskip("xarray")
+    line = _one_line_error(capsys, ["plot-sweep", tmp_path / "none.nc", "--at", "x"])
+    assert line.startswith("pilc: error: --at 'x':")
+
+
+@pytest.mark.parametrize("attributes, message", [
+    ({"dt": "x"}, "stored dt must be a number of seconds"),
+    ({"dt": -1.0}, "stored dt must be a positive number"),
+    ({"metadata": "{"}, "stored metadata is not JSON"),
+    ({"metadata": "[1]"}, "stored metadata must be a JSON object"),
+])
+def test_load_names_the_attribute_it_cannot_use(tmp_path, attributes, message):
+    path = _tampered(tmp_path, lambda arrays: {})
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    stored = json.loads(str(arrays["attributes"]))
+    arrays["attributes"] = np.array(json.dumps({**stored, **attributes}))
+    np.savez(path, **arrays)
+    with pytest.raises(PilcValueError, match=message):
+        pilc.load(path)
+
+
+def test_load_names_an_array_it_cannot_read(tmp_path):
+    path = _tampered(tmp_path, lambda arrays: {})
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    arrays["outputs"] = np.array([None, {"a": 1}], dtype=object)
+    np.savez(path, **arrays)
+    with pytest.raises(PilcValueError, match="stored 'outputs' cannot be read"):
+        pilc.load(path)
+    path.write_bytes(b"")
+    with pytest.raises(PilcValueError, match="not a result written by pilc"):
+        pilc.load(path)
