@@ -882,9 +882,21 @@ def all_cases():
     return cases
 
 
+def _warm_up():
+    """Import and compile what the cases use, so a case's time limit measures the case, not numba."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _valid_experiment("warm")
+        _sweep({"gain_error": [0.0]})
+
+
 def _worker(connection):
     cases = all_cases()
     _data_root = Path(tempfile.mkdtemp(prefix="pilc-survey-"))
+    _warm_up()
+    connection.send("ready")
     while True:
         index = connection.recv()
         if index is None:
@@ -905,23 +917,39 @@ class Worker:
     def __init__(self):
         context = multiprocessing.get_context("spawn")
         self.connection, child = context.Pipe()
-        self.process = context.Process(target=_worker, args=(child,), daemon=True)
+        # not a daemon: a case may start a process pool (pilc sweep's default executor)
+        self.process = context.Process(target=_worker, args=(child,), daemon=False)
         self.process.start()
+        if self.connection.recv() != "ready":  # no time limit on the start-up and warm-up
+            raise RuntimeError("the survey worker did not start")
 
     def run(self, index, timeout):
         self.connection.send(index)
         if self.connection.poll(timeout):
             return self.connection.recv()
+        self._kill()
+        return None
+
+    def _kill(self):
+        """Kill the worker and any process pool it started (their ids, children first)."""
+        import signal
+
+        children = []
+        with contextlib.suppress(Exception):
+            children = [int(line.split()[0]) for line in
+                        os.popen(f"ps -o pid= --ppid {self.process.pid}").read().splitlines() if line.strip()]
+        for pid in children:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
         self.process.kill()
         self.process.join()
-        return None
 
     def close(self):
         with contextlib.suppress(Exception):
             self.connection.send(None)
         self.process.join(5)
         if self.process.is_alive():
-            self.process.kill()
+            self._kill()
 
 
 def main(argv=None):

@@ -475,3 +475,17 @@ def test_load_names_an_array_it_cannot_read(tmp_path):
     path.write_bytes(b"")
     with pytest.raises(PilcValueError, match="not a result written by pilc"):
         pilc.load(path)
+
+
+def test_a_phase_lead_law_is_checked_against_the_experiment_when_built():
+    model = _model()
+
+    def build(**parameters):
+        spec = pilc.LawSpec("phase_lead", {"gain": 0.5, "lead": 1, **parameters})
+        return pilc.Experiment("x", model, model, np.ones(10), {"pl": spec}).build("pl", 0)
+
+    with pytest.raises(PilcValueError, match="lead must be less than the trial's 10 samples.*got 100000000"):
+        build(lead=100_000_000)
+    with pytest.raises(PilcValueError, match="gain as a matrix must be m_u x m_y = 1 x 1.*got shape \\(1, 2\\)"):
+        build(gain=[[1.0, 2.0]])
+    assert build(lead=9).lead == 9

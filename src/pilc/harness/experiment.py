@@ -537,6 +537,15 @@ def _norm_optimal(experiment, **parameters):
 
 def _phase_lead_kind(cls):
     def build(experiment, **parameters):
+        model, n_samples = experiment.model, experiment.reference.shape[0]
+        gain = parameters.get("gain", 1.0)
+        if np.ndim(gain) == 2 and np.shape(gain) != (model.n_inputs, model.n_outputs):
+            raise PilcValueError(f"gain as a matrix must be m_u x m_y = {model.n_inputs} x {model.n_outputs} for "
+                                 f"the experiment's model, got shape {np.shape(gain)}")
+        lead = parameters.get("lead")
+        if isinstance(lead, int) and not isinstance(lead, bool) and lead >= n_samples:
+            raise PilcValueError(f"lead must be less than the trial's {n_samples} samples (a lead past the end "
+                                 f"never sees an error, so the law would not learn), got {lead}")
         parameters = _with_reference(parameters, experiment)
         if parameters.get("weights") == "normalised":
             parameters.setdefault("model", experiment.model)
