@@ -102,6 +102,8 @@ def _resolve_alias(app, env, node, contnode):
     candidates = [target] if target.startswith("pilc") else [f"{package}.{target}" for package in packages] + [
         f"pilc.{target}"]
     for candidate in candidates:
+        if "." not in candidate:  # the package itself: documented under its own name, nothing to alias
+            continue
         parent_path, short = candidate.rsplit(".", 1)
         parent = _object(parent_path)
         obj = _object(candidate)

@@ -63,7 +63,8 @@ def test_each_top_level_name_resolves_first_in_a_fresh_interpreter(name):
 
 def test_the_api_page_lists_exactly_the_top_level_names():
     page = (ROOT / "docs" / "api.md").read_text()
-    block = page.split("```{eval-rst}", 1)[1].split("```", 1)[0]
+    blocks = [part.split("```", 1)[0] for part in page.split("```{eval-rst}")[1:]]
+    (block,) = [block for block in blocks if ".. currentmodule:: pilc" in block]
     listed = re.findall(r"^   (\w+)$", block, flags=re.MULTILINE)
     assert sorted(listed) == sorted(pilc.__all__)
     assert len(pilc.__all__) == len(set(pilc.__all__))

@@ -1,1 +1,1 @@
-"""The ``pilc`` command line: one module per command family, shared argument types in :mod:`pilc.cli._args`."""
+"""The ``pilc`` command line: one module per command family, shared argument types in ``pilc.cli._args``."""

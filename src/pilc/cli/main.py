@@ -11,7 +11,7 @@ Every failure is one line on standard error and exit status 2 (argparse's
 own errors included); output folders are created and checked before any
 work; with ``--json`` standard output is exactly one JSON object (warnings go
 to standard error). Building the parser imports no numerical package: each
-command imports its implementation when it runs (:mod:`pilc.cli._args`).
+command imports its implementation when it runs (``pilc.cli._args``).
 """
 
 import sys

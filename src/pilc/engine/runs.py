@@ -1,4 +1,4 @@
-"""The one run function for laws x seeds x trials: :func:`run_laws`.
+"""The one run function for laws x seeds x trials: :func:`~pilc.engine.runs.run_laws`.
 
 Every comparison of laws runs through it: :func:`pilc.run_experiment`, the
 sweep workers (:mod:`pilc.sweeps.worker`), the constrained studies

@@ -46,7 +46,7 @@ __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_K
 
 @dataclass(frozen=True)
 class LawSpec:
-    """A law to build for an experiment: a kind of :data:`LAW_KINDS` and its parameters.
+    """A law to build for an experiment: a kind of :data:`~pilc.harness.experiment.LAW_KINDS` and its parameters.
 
     Attributes
     ----------

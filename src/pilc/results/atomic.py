@@ -1,4 +1,4 @@
-"""The one way pilc writes a file that must survive a crash: :func:`atomic_write`.
+"""The one way pilc writes a file that must survive a crash: :func:`~pilc.results.atomic.atomic_write`.
 
 The content goes to a temporary file in the target's folder (named
 ``.tmp-<pid>-<name>``, so it keeps the target's suffix and no reader that

@@ -146,7 +146,7 @@ def load_extra(path, names):
 
 
 def load(path):
-    """Read a result written by :func:`save` (or :meth:`pilc.TrialResult.save`).
+    """Read a result written by :func:`~pilc.results.io.save` (or :meth:`pilc.TrialResult.save`).
 
     Parameters
     ----------
