@@ -26,6 +26,7 @@ Prentice Hall, 1996, chapters 8-9 (uncertainty models, small-gain theorem).
 """
 
 import itertools
+import math
 
 import numpy as np
 
@@ -34,10 +35,41 @@ from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model, frequency_response
 from pilc.lti.plants import PerturbedPlant
 
-__all__ = ["Uncertainty", "DEFAULT_FREQUENCIES", "relative_error"]
+__all__ = ["Uncertainty", "DEFAULT_FREQUENCIES", "relative_error", "DEFAULT_GAIN", "DEFAULT_DELAY",
+           "default_weight"]
 
 DEFAULT_FREQUENCIES = 200
 """Number of frequencies (rad/sample, from 1e-3 to pi) on which a weight is stored by default."""
+
+
+DEFAULT_GAIN = (0.7, 1.3)
+"""Gain range of :meth:`Uncertainty.default`: the model's gain may be off by 30% on every input."""
+
+DEFAULT_DELAY = (0, 1)
+"""Delay range of :meth:`Uncertainty.default`: up to one sample the model does not have."""
+
+
+def default_weight(omega, low=0.1, crossing=0.3, high=2.0):
+    """The unstructured bound of :meth:`Uncertainty.default`: ``min(high, low sqrt(1 + (w / w_0)^2))``.
+
+    ``low`` (10%) relative error at low frequencies, growing at 20 dB per
+    decade (one unmodelled pole) through 100% at ``crossing`` (a fraction of
+    Nyquist; ``w_0`` is chosen so), capped at ``high``. A model sampled with
+    a few samples per rise time is rarely trusted above a third of Nyquist.
+
+    Parameters
+    ----------
+    omega : array_like
+        Frequencies in rad/sample.
+    low, crossing, high : float
+
+    Returns
+    -------
+    ndarray
+    """
+    omega = np.asarray(omega, dtype=float)
+    w0 = crossing * np.pi / math.sqrt(1.0 / low**2 - 1.0)
+    return np.minimum(high, low * np.sqrt(1.0 + (omega / w0) ** 2))
 
 
 def _frequencies(omega):
@@ -256,6 +288,130 @@ class Uncertainty:
         if monotone:
             error = np.maximum.accumulate(error)
         return cls(weight=np.maximum(factor * error, floor), omega=omega, **options)
+
+    # In the user's own words ----------------------------------------------
+    @classmethod
+    def default(cls, noise_std=None, omega=None):
+        """The set :func:`pilc.robust.tune` uses when none is given: for a model of unknown quality.
+
+        Every input's gain within :data:`DEFAULT_GAIN` (+-30%), up to
+        :data:`DEFAULT_DELAY` (one sample) of unmodelled delay, and an
+        unstructured bound :func:`default_weight`: 10% at low frequencies,
+        100% at 0.3 Nyquist, 200% above 0.6 Nyquist.
+
+        Examples
+        --------
+        >>> unc = Uncertainty.default()
+        >>> unc.delay, [round(float(unc.weight_at(w)), 2) for w in (0.01, 0.3 * np.pi, np.pi)]
+        ((0, 1), [0.1, 1.0, 2.0])
+        """
+        omega = _frequencies(omega)
+        return cls(gain=DEFAULT_GAIN, delay=DEFAULT_DELAY, weight=default_weight(omega), omega=omega,
+                   noise_std=noise_std)
+
+    @classmethod
+    def gain_error(cls, error, **options):
+        """"The gain may be off by ``error``" (a fraction, e.g. 0.2 for +-20%): ``gain = (1 - error, 1 + error)``.
+
+        ``error`` may be one number or one per input; ``**options`` go to the constructor.
+
+        Examples
+        --------
+        >>> Uncertainty.gain_error(0.2).gain.tolist()
+        [[0.8, 1.2]]
+        """
+        errors = np.atleast_1d(as_finite_array(error, "error"))
+        if errors.ndim != 1 or np.any(errors < 0) or np.any(errors >= 1):
+            raise PilcValueError(f"error must be a fraction in [0, 1) (0.2 for +-20%) or one per input, got {error!r}")
+        return cls(gain=[(1.0 - e, 1.0 + e) for e in errors], **options)
+
+    @classmethod
+    def delay_up_to(cls, samples, **options):
+        """"Up to ``samples`` samples of delay the model does not have": ``delay = (0, samples)``."""
+        return cls(delay=(0, as_int(samples, "samples", 0)), **options)
+
+    @classmethod
+    def from_data(cls, model, inputs, outputs, factor=2.0, floor=0.01, smoothing=3, omega=None, **options):
+        """A bound from recorded data: the model's relative output error per frequency, times ``factor``.
+
+        ``|Y - Y_hat| / |Y_hat|`` per DFT bin of the record (``Y_hat`` the
+        model's response to ``inputs``), the largest over ``smoothing``
+        neighbouring bins, times ``factor``, non-decreasing, at least
+        ``floor`` - the rule of :func:`pilc.robust.identify`. An estimate, not
+        a guarantee.
+
+        Parameters
+        ----------
+        model : model
+        inputs : array_like, shape (time, m_u)
+        outputs : array_like, shape (time, m_y)
+        factor, floor : float
+        smoothing : int
+        omega : array_like, optional
+        **options
+            ``gain``, ``delay``, ``noise_std`` of the constructor.
+        """
+        from pilc.robust.identification import _error_bound
+
+        model = as_discrete_model(model, name="model")
+        inputs = as_finite_array(inputs, "inputs", (None, model.n_inputs),
+                                 text=f"(time, {model.n_inputs}) inputs applied to the plant")
+        outputs = as_finite_array(outputs, "outputs", (inputs.shape[0], model.n_outputs),
+                                  text=f"({inputs.shape[0]}, {model.n_outputs}) outputs measured")
+        if inputs.shape[0] < 8:
+            raise PilcValueError(f"inputs and outputs need at least 8 samples for a bound, got {inputs.shape[0]}")
+        factor, floor = as_float(factor, "factor"), as_float(floor, "floor")
+        if factor <= 0 or floor < 0:
+            raise PilcValueError(f"factor must be positive and floor non-negative, got {factor}, {floor}")
+        omega = _frequencies(omega)
+        weight = _error_bound(model, inputs, outputs, np.arange(inputs.shape[0]), omega, factor, floor,
+                              as_int(smoothing, "smoothing", 1), options.get("noise_std"))
+        return cls(weight=weight, omega=omega, **options)
+
+    def union(self, *others):
+        """The smallest set of this form that contains this set and ``others``.
+
+        Gain ranges and delay ranges are joined; the bound is the largest of
+        the bounds (on this set's frequencies); the noise is the largest.
+        State each thing you know on its own and join them::
+
+            Uncertainty.gain_error(0.2).union(Uncertainty.delay_up_to(2),
+                                              Uncertainty.from_models(G, G_heavy_load, factor=1.5))
+        """
+        sets = (self,) + others
+        for other in others:
+            if not isinstance(other, Uncertainty):
+                raise PilcTypeError(f"union takes pilc.robust.Uncertainty sets, got {type(other).__name__}")
+        rows = {s.gain.shape[0] for s in sets}
+        if len(rows) > 2 or (len(rows) == 2 and 1 not in rows):
+            raise PilcValueError(f"the sets have gain ranges for different numbers of inputs: {sorted(rows)}")
+        n = max(rows)
+        gains = np.stack([np.repeat(s.gain, n, axis=0) if s.gain.shape[0] == 1 else s.gain for s in sets])
+        gain = np.column_stack([gains[:, :, 0].min(axis=0), gains[:, :, 1].max(axis=0)])
+        delay = (min(s.delay[0] for s in sets), max(s.delay[1] for s in sets))
+        weight = np.max([s.weight_at(self.omega) for s in sets], axis=0)
+        noises = [s.noise_std for s in sets if s.noise_std is not None]
+        noise = None if not noises else np.max(np.broadcast_arrays(*[np.asarray(v, dtype=float) for v in noises]),
+                                                axis=0)
+        if noise is not None and noise.ndim == 0:
+            noise = float(noise)
+        return Uncertainty(gain=gain, delay=delay, weight=weight, omega=self.omega, noise_std=noise)
+
+    def scaled(self, gain_factor=1.0, delay_factor=1):
+        """This set with its gain range ``gain_factor`` times as wide about its centre (low end kept above 0.05)
+        and its largest delay ``delay_factor`` times as large (the bound and noise kept).
+
+        :func:`pilc.robust.tune` checks that trial 1 stays stable on ``scaled(1.5, 2)``.
+        """
+        gain_factor = as_float(gain_factor, "gain_factor")
+        if gain_factor < 1:
+            raise PilcValueError(f"gain_factor must be at least 1, got {gain_factor}")
+        delay_factor = as_int(delay_factor, "delay_factor", 1)
+        centre = self.gain.mean(axis=1, keepdims=True)
+        gain = centre + gain_factor * (self.gain - centre)
+        gain[:, 0] = np.maximum(gain[:, 0], 0.05)
+        return Uncertainty(gain=gain, delay=(self.delay[0], delay_factor * self.delay[1]), weight=self.weight,
+                           omega=self.omega, noise_std=self.noise_std)
 
     # Data -----------------------------------------------------------------
     def to_dict(self):
