@@ -102,13 +102,19 @@ class _Learner:
 
     def __init__(self, law):
         self.law = law
-        self.estimator = StructuredEstimator(law.model, law.uncertainty) if law.refine else None
+        self.estimator = (StructuredEstimator(law.model, law.uncertainty, bounds=law.estimate) if law.refine
+                          else None)
         self.gain = None
         self.learning = None
         self.base = None
         self.v = None
         self.previous = None
         self.log = []
+        # The safeguard's memory: E of every trial, the best learning trial's v, the learning gain's factor.
+        self.energies = []
+        self.best = None
+        self.scale = 1.0
+        self.since_revert = 0
 
     def learn(self, inputs, outputs, first):
         law = self.law
@@ -122,6 +128,8 @@ class _Learner:
                 # Quantised: the learning model must not depend on the rounding of the data (engine vs steps).
                 gains = tuple(round(g / GAIN_QUANTUM) * GAIN_QUANTUM for g in estimate.gain_error)
                 hypothesis, fallback = (gains, estimate.delay), False
+        self.energies.append(float(errors @ errors))
+        self.since_revert += 1
         if first:
             self.learning = law.learning_model(hypothesis, fallback)
             self.base = law.base_feedforward(self.learning).reshape(-1)
@@ -129,6 +137,24 @@ class _Learner:
             self.gain = law.new_gain(self.learning)
             self.previous = None
         else:
+            applied = self.v
+            energy = float(errors @ errors)
+            if self.best is None or energy < self.best[0]:
+                self.best = (energy, applied.copy())
+            if law.safeguard and self._growing(energy):
+                # E grew on two trials in a row: back to the best input so far, with half the learning gain.
+                self.scale *= 0.5
+                self.v = self.best[1].copy()
+                self.previous = None
+                self.since_revert = 0
+                if isinstance(self.gain, DecreasingGain):
+                    self.gain.reset()
+                    self.gain.prior_floor = self.learning.floor
+                entry.update(safeguard=True, scale=self.scale, energy=energy)
+                entry.update(hypothesis=[list(self.learning.hypothesis[0]), self.learning.hypothesis[1]],
+                             fallback=self.learning.fallback)
+                self.log.append(entry)
+                return (self.base + self.v).reshape(law.reference.shape)
             if self._changed(hypothesis, fallback):
                 self.learning = law.learning_model(hypothesis, fallback)
                 if isinstance(self.gain, DecreasingGain):
@@ -141,6 +167,7 @@ class _Learner:
                 prediction_error = float(np.sum((model.band @ (errors - predicted)) ** 2))
             band = float(np.sum((model.band @ errors) ** 2))
             gamma = self.gain(band, prediction_error) if callable(self.gain) else self.gain
+            gamma *= self.scale
             v_next = model.Q @ (self.v + gamma * (model.L @ errors))
             self.previous = (errors, v_next - self.v)
             self.v = v_next
@@ -149,6 +176,14 @@ class _Learner:
                      fallback=self.learning.fallback)
         self.log.append(entry)
         return (self.base + self.v).reshape(law.reference.shape)
+
+    def _growing(self, energy):
+        """Whether ``E`` grew on the last two trials since the last return to the best input.
+
+        Grew: by more than the law's ``growth_tolerance`` (a noisy ``E`` at its floor fluctuates).
+        """
+        e, factor = self.energies, 1.0 + self.law.growth_tolerance
+        return self.since_revert >= 3 and e[-1] > factor * e[-2] and e[-2] > factor * e[-3]
 
     def _changed(self, hypothesis, fallback):
         old_gains, old_delay = self.learning.hypothesis
@@ -195,6 +230,20 @@ class RobustPredictiveILC(LinearILCLaw):
         A new estimate replaces the learning model when a gain moves by more than this.
     learning_gain : "decreasing" or float
         :class:`DecreasingGain` (default), or a constant gain in (0, 1].
+    estimate : {"set", "wide"}
+        Where the gain/delay estimate may land (:class:`~pilc.robust.StructuredEstimator`'s
+        ``bounds``): inside the set (default, the stored designs), or
+        ``"wide"``: gains in :data:`pilc.robust.refinement.PLAUSIBLE_GAINS`
+        and delays up to twice the set's largest plus two, so that the
+        learning model can follow a plant that left the set.
+    safeguard : bool
+        When ``E`` grows on two trials in a row, return to the input of the
+        best learning trial so far (``v = 0`` if trial 1 was best) and halve
+        the learning gain (every later step is scaled by ``0.5`` per return).
+        Grew means by more than ``3 sqrt(2 / (T m_y))`` of the previous ``E``
+        when the set expects noise (its chi-square spread at the floor), 1%
+        without.
+        Off by default (the stored designs); :func:`pilc.robust.tune` turns it on.
 
     Attributes
     ----------
@@ -208,7 +257,7 @@ class RobustPredictiveILC(LinearILCLaw):
     """
 
     _described = ("first_feedback", "feedback", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho",
-                  "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain")
+                  "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain", "estimate", "safeguard")
     _learned = ("_seen_inputs", "_seen_outputs")
     """What :meth:`state` saves: the applied inputs and measured outputs of every trial so far,
     ``(trial, [seed,] time, channel)``. The learning (estimate, hypothesis, ``v``, gain) is a deterministic
@@ -216,7 +265,8 @@ class RobustPredictiveILC(LinearILCLaw):
 
     def __init__(self, first_feedback, feedback, reference, uncertainty, cutoff=0.35, cutoff_fallback=0.3,
                  beta_fallback=0.5, rho=1e-2, rho0=1e-8, refine=True, residual_gain=0.05,
-                 evidence_min=EVIDENCE_MIN, refine_tol=0.01, learning_gain="decreasing"):
+                 evidence_min=EVIDENCE_MIN, refine_tol=0.01, learning_gain="decreasing", estimate="set",
+                 safeguard=False):
         for name, value in (("first_feedback", first_feedback), ("feedback", feedback)):
             if not isinstance(value, PredictiveILC):
                 raise PilcTypeError(f"{name} must be a pilc.PredictiveILC, got {type(value).__name__}")
@@ -252,12 +302,19 @@ class RobustPredictiveILC(LinearILCLaw):
                 raise PilcValueError(f"learning_gain must be 'decreasing' or a number in (0, 1], got {learning_gain!r}")
             learning_gain = gain
         self.learning_gain = learning_gain
+        self.estimate = as_choice(estimate, "estimate", ("set", "wide"))
+        if not isinstance(safeguard, bool):
+            raise PilcTypeError(f"safeguard must be True or False, got {safeguard!r}")
+        self.safeguard = safeguard
         self.first_feedback, self.feedback, self.uncertainty = first_feedback, feedback, uncertainty
         self.model = model
         super().__init__(model.n_inputs, model.n_outputs)
         n_samples, m_y = self.reference.shape
         self.n_samples = n_samples
         self._noise_std = uncertainty.noise_for(m_y)
+        # What "E grew" means for the safeguard: three standard deviations of a chi-square energy of the
+        # trial's T m_y noise samples when noise is expected, else 1%.
+        self.growth_tolerance = (3.0 * math.sqrt(2.0 / (n_samples * m_y)) if np.any(self._noise_std > 0) else 0.01)
         self._controllers = (_reference_feedforward(first_feedback.controller),
                              _reference_feedforward(feedback.controller))
         nominal = closed_loop(first_feedback.controller, model).lifted("r", n_samples)

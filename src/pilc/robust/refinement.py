@@ -42,7 +42,16 @@ from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model, forced_response
 from pilc.robust.uncertainty import Uncertainty
 
-__all__ = ["StructuredEstimator", "StructuredEstimate"]
+__all__ = ["StructuredEstimator", "StructuredEstimate", "PLAUSIBLE_GAINS", "wide_delays"]
+
+PLAUSIBLE_GAINS = (0.1, 10.0)
+"""Gain factors a wide estimate (``bounds="wide"``) may take: a plant up to ten times weaker or stronger
+than its model on each input. Beyond it a gain estimate says more about the data than about the plant."""
+
+
+def wide_delays(uncertainty):
+    """The delays a wide estimate considers: 0 to twice the set's largest delay plus two samples."""
+    return list(range(0, 2 * uncertainty.delay[1] + 3))
 
 
 class StructuredEstimate:
@@ -81,14 +90,26 @@ class StructuredEstimator:
         Its gain box and delay range bound the estimate.
     max_correlation : float
         Cap on the residual's lag-1 correlation used for ``n_eff``, in [0, 1).
+    bounds : {"set", "wide"}
+        ``"set"`` (default): gains clipped into the set's box, delays of the
+        set only. ``"wide"``: gains clipped into :data:`PLAUSIBLE_GAINS`,
+        delays :func:`wide_delays` - the estimate can follow a plant that
+        left the set.
     """
 
-    def __init__(self, model, uncertainty, max_correlation=0.95):
+    def __init__(self, model, uncertainty, max_correlation=0.95, bounds="set"):
         self.model = as_discrete_model(model, name="model")
         if not isinstance(uncertainty, Uncertainty):
             raise PilcTypeError(f"uncertainty must be a pilc.robust.Uncertainty, got {type(uncertainty).__name__}")
         self.uncertainty = uncertainty
+        if bounds not in ("set", "wide"):
+            raise PilcValueError(f"bounds must be 'set' or 'wide', got {bounds!r}")
+        self.bounds = bounds
         self._ranges = uncertainty.gain_ranges(self.model.n_inputs)
+        self._delays = uncertainty.delays
+        if bounds == "wide":
+            self._ranges = np.tile(np.array(PLAUSIBLE_GAINS, dtype=float), (self.model.n_inputs, 1))
+            self._delays = wide_delays(uncertainty)
         max_correlation = as_float(max_correlation, "max_correlation")
         if not 0.0 <= max_correlation < 1.0:
             raise PilcValueError(f"max_correlation must lie in [0, 1), got {max_correlation}")
@@ -98,7 +119,7 @@ class StructuredEstimator:
     def reset(self):
         """Forget every trial."""
         m = self.model.n_inputs
-        self._normal = {d: [np.zeros((m, m)), np.zeros(m), 0.0, 0] for d in self.uncertainty.delays}
+        self._normal = {d: [np.zeros((m, m)), np.zeros(m), 0.0, 0] for d in self._delays}
         self.estimate = None
 
     @staticmethod
