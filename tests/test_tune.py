@@ -1,0 +1,195 @@
+"""pilc.robust.tune: the tuner's contract checked by the exact analysis, determinism, the record, the safeguard,
+the estimator beyond the set, the user's-words uncertainty helpers, the suggest warning and bad input.
+
+The plant ``1 / (s + 1)^2`` at dt = 0.05 s with a (co)sine-plus-ramp reference from rest over 101 samples (short, so
+the file stays fast); the set +-10% gain and up to one sample of delay.
+"""
+
+import control
+import numpy as np
+import pytest
+
+import pilc
+from pilc.errors import PilcTypeError, PilcValueError, PilcWarning
+from pilc.robust import RobustPredictiveILC, StructuredEstimator, Uncertainty, analyse
+from pilc.robust.analysis import loop_conditions
+from pilc.robust.refinement import PLAUSIBLE_GAINS, wide_delays
+from pilc.robust.tune import TUNE_CONSTRAINTS, TuneRecord, tune
+
+DT = 0.05
+MODEL = pilc.zoh(control.tf([1.0], [1.0, 2.0, 1.0]), DT)
+T = 101
+_t = np.arange(T) * DT
+REFERENCE = (1.0 - np.cos(2 * np.pi * _t / 2.5) + 0.2 * _t)[:, None]  # from rest: delays leave little unreachable
+SET = Uncertainty(gain=(0.9, 1.1), delay=(0, 1))
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    return tune(MODEL, REFERENCE, SET, seed=0)
+
+
+def _without_timing(data):
+    data = dict(data)
+    data["log"] = {k: v for k, v in data["log"].items() if k not in ("cpu_seconds", "wall_seconds")}
+    data["design"] = dict(data["design"], log={})
+    return data
+
+
+# ---------------------------------------------------------------------------------------------
+# The contract
+# ---------------------------------------------------------------------------------------------
+def test_the_margins_it_claims_are_the_exact_analysis(tuned):
+    """Trial-1 radius <= 0.97 on every grid plant of the set, stable on 1.5x the gains and twice the delays,
+    each number as pilc.robust.analysis computes it, and the whole law robust by analyse()."""
+    law, record = tuned
+    assert record.met, str(record)
+    for where, unc, bound in (("set", SET, 0.97), ("enlarged set", SET.scaled(1.5, 2), 0.995)):
+        exact = loop_conditions("trial-1 loop", law.first_feedback.controller, MODEL, unc, 3)[0]
+        claimed = record.margins[f"trial-1 loop: spectral radius ({where})"]
+        assert exact.value == pytest.approx(claimed["value"], rel=1e-12)
+        assert exact.value <= bound
+    assert SET.scaled(1.5, 2).delay == (0, 2)
+    report = analyse(law, points=3)
+    assert report.robust, str(report)
+    assert report.condition("trial-1 loop: spectral radius").value <= TUNE_CONSTRAINTS["radius_max"]
+
+
+def test_the_tuned_law_learns_on_plants_of_the_set_and_beyond(tuned):
+    law, _ = tuned
+    for gain, delay in ((0.1, 0), (-0.1, 1), (0.15, 2)):
+        result = pilc.simulate_trials(pilc.PerturbedPlant(MODEL, gain_error=gain, delay=delay), law, REFERENCE, 10)
+        assert result.diverged is None
+        assert result.E[9] <= 0.05 * result.E[0], (gain, delay, result.E)
+
+
+def test_default_uncertainty_is_used_and_recorded():
+    law, record = tune(MODEL, REFERENCE)
+    assert law.uncertainty.delay == (0, 1)
+    np.testing.assert_allclose(law.uncertainty.gain, [[0.7, 1.3]])
+    assert record.met, str(record)
+
+
+def test_tune_is_deterministic_and_the_record_round_trips(tuned, tmp_path):
+    law, record = tuned
+    again_law, again = tune(MODEL, REFERENCE, SET, seed=0)
+    assert _without_timing(again.to_dict()) == _without_timing(record.to_dict())
+    np.testing.assert_array_equal(again_law.first_feedforward, law.first_feedforward)
+    loaded = TuneRecord.load(record.save(tmp_path / "design.json"))
+    assert _without_timing(loaded.to_dict()) == _without_timing(record.to_dict())
+    rebuilt = loaded.law(MODEL, REFERENCE)
+    assert rebuilt.estimate == "wide" and rebuilt.safeguard
+    np.testing.assert_allclose(rebuilt.first_feedforward, law.first_feedforward, rtol=0, atol=1e-12)
+
+
+def test_a_margin_it_cannot_reach_is_recorded_and_warned():
+    with pytest.warns(PilcWarning, match="margins not reached"):
+        _, record = tune(MODEL, REFERENCE, SET, constraints={"radius_max": 0.3, "enlarged_radius_max": 0.35})
+    assert not record.met and "trial-1 loop: spectral radius (set)" in record.missed
+
+
+# ---------------------------------------------------------------------------------------------
+# The safeguard and the estimator
+# ---------------------------------------------------------------------------------------------
+def _divergent_learning(**options):
+    """Unfiltered, full-gain learning on the centre of a +-30%, 0-2 delay set: diverges on 2 samples of delay."""
+    from pilc.robust import FeedbackParameters
+
+    gentle = FeedbackParameters(a=0.6, N=8, Np=60, pole_radius=0.95, R=(1.0,), q_rate=1.0, obs_input=1e-2,
+                                obs_state=1e-4).build(MODEL)
+    unc = Uncertainty(gain=(0.7, 1.3), delay=(0, 2))
+    return RobustPredictiveILC(gentle, gentle, REFERENCE, unc, refine=False, cutoff_fallback=None, beta_fallback=1.0,
+                               rho=1e-6, learning_gain=1.0, **options)
+
+
+def test_the_safeguard_returns_to_the_best_input_and_halves_the_gain():
+    plant = pilc.PerturbedPlant(MODEL, gain_error=0.3, delay=2)
+    without = pilc.simulate_trials(plant, _divergent_learning(), REFERENCE, 30, on_divergence="flag")
+    law = _divergent_learning(safeguard=True)
+    with_guard = pilc.simulate_trials(plant, law, REFERENCE, 30, on_divergence="flag")
+    E_without = without.E[np.isfinite(without.E)]
+    assert without.diverged is not None or E_without[-1] > 1e3 * E_without.min()
+    assert with_guard.diverged is None
+    assert with_guard.E.max() <= 1.5 * with_guard.E[0]
+    reverts = [entry for entry in law.log if entry.get("safeguard")]
+    assert reverts and reverts[0]["scale"] == 0.5
+    # right after a return the trial runs the best input so far: its E is (up to noise-free identity) that best E
+    k = law.log.index(reverts[0])  # log entry k is written after trial k + 1
+    assert with_guard.E[k + 1] == pytest.approx(min(with_guard.E[1:k]), rel=1e-9)
+
+
+def test_the_safeguard_is_off_for_the_stored_designs():
+    assert RobustPredictiveILC.__init__.__defaults__[-2:] == ("set", False)
+
+
+def test_the_wide_estimate_follows_a_plant_that_left_the_set():
+    """Data from G (1.8) z^-3; the set says +-10% and at most one sample. Bound to the set the estimate
+    cannot get there; the wide estimate finds gain 1.8 and delay 3."""
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal((T, 1))
+    y = pilc.lti.models.forced_response(Uncertainty.plant(MODEL, [0.8], 3), u) + 1e-3 * rng.standard_normal((T, 1))
+    bound = StructuredEstimator(MODEL, SET).update(u, y)
+    assert bound.delay <= 1 and bound.gain_error[0] <= 0.1 + 1e-12
+    wide = StructuredEstimator(MODEL, SET, bounds="wide").update(u, y)
+    assert wide.delay == 3 and abs(wide.gain_error[0] - 0.8) < 0.02
+    assert wide_delays(SET) == [0, 1, 2, 3, 4] and PLAUSIBLE_GAINS == (0.1, 10.0)
+
+
+def test_the_tuned_law_learns_on_the_estimate_beyond_the_set(tuned):
+    law, _ = tuned
+    law = law.__class__(law.first_feedback, law.feedback, REFERENCE, law.uncertainty, cutoff=law.cutoff,
+                        cutoff_fallback=law.cutoff_fallback, estimate="wide", safeguard=True)
+    pilc.simulate_trials(pilc.PerturbedPlant(MODEL, gain_error=0.4, delay=3), law, REFERENCE, 4, noise_std=1e-3)
+    gains, delay = law.log[-1]["hypothesis"]
+    assert delay == 3 and abs(gains[0] - 0.4) < 0.05 and not law.log[-1]["fallback"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The set in the user's words
+# ---------------------------------------------------------------------------------------------
+def test_uncertainty_helpers_say_what_they_are_called():
+    assert Uncertainty.gain_error(0.2).gain.tolist() == [[0.8, 1.2]]
+    assert Uncertainty.gain_error([0.1, 0.3]).gain.tolist() == [[0.9, 1.1], [0.7, 1.3]]
+    assert Uncertainty.delay_up_to(3).delay == (0, 3)
+    joined = Uncertainty.gain_error(0.2).union(Uncertainty.delay_up_to(2), Uncertainty(weight=0.05, noise_std=1e-3))
+    assert joined.gain.tolist() == [[0.8, 1.2]] and joined.delay == (0, 2) and joined.noise_std == 1e-3
+    np.testing.assert_allclose(joined.weight, 0.05)
+    wider = Uncertainty(gain=(0.7, 1.3), delay=(0, 2)).scaled(1.5, 2)
+    np.testing.assert_allclose(wider.gain, [[0.55, 1.45]])
+    assert wider.delay == (0, 4)
+    default = Uncertainty.default()
+    np.testing.assert_allclose(default.weight_at([1e-3, 0.3 * np.pi, np.pi]), [0.1, 1.0, 2.0], atol=1e-3)
+
+
+def test_a_heavier_load_as_a_second_model_and_a_bound_from_data():
+    """"The load may be 50% heavier": the second model's relative error is the bound; from data of that plant
+    the bound from data covers the same error where the input excites it."""
+    heavy = pilc.zoh(control.tf([1.0], [1.5, 2.0, 1.0]), DT)
+    second = Uncertainty.from_models(MODEL, heavy, monotone=True)
+    assert second.weight.max() > 0.3
+    u = np.random.default_rng(0).standard_normal((400, 1))
+    y = pilc.lti.models.forced_response(heavy, u)
+    from_data = Uncertainty.from_data(MODEL, u, y, factor=1.0, smoothing=1)
+    low = second.omega < 0.5
+    assert np.all(from_data.weight_at(second.omega[low]) >= 0.5 * second.weight[low])
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad input
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("call, error, match", [
+    (lambda: tune(MODEL, np.zeros((T, 2))), PilcValueError, "reference"),
+    (lambda: tune(MODEL, REFERENCE, uncertainty={"gain": (0.9, 1.1)}), PilcTypeError, "uncertainty must be"),
+    (lambda: tune(MODEL, REFERENCE, constraints={"radius": 0.9}), PilcValueError, "unknown constraint"),
+    (lambda: tune(MODEL, REFERENCE, constraints={"radius_max": 1.2}), PilcValueError, "radius_max must lie"),
+    (lambda: tune(MODEL, REFERENCE, noise_std=-1.0), PilcValueError, "noise_std"),
+    (lambda: tune(MODEL, REFERENCE, seed=-1), PilcValueError, "seed"),
+    (lambda: tune(MODEL, REFERENCE[:3]), PilcValueError, "at least 4 samples"),
+    (lambda: Uncertainty.gain_error(1.5), PilcValueError, "fraction"),
+    (lambda: StructuredEstimator(MODEL, SET, bounds="any"), PilcValueError, "bounds"),
+    (lambda: _divergent_learning(estimate="free"), PilcValueError, "estimate"),
+    (lambda: _divergent_learning(safeguard=1), PilcTypeError, "safeguard"),
+])
+def test_bad_input_is_refused_with_a_clear_message(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
