@@ -102,9 +102,14 @@ peak also tolerates what the set leaves out); ``contraction_max``: the learning'
 ``noise_excess``: allowed excess over the noise floor (a third to ``K_2``'s
 noise amplification)."""
 
-SEARCH_BOX = {"log10_R": (-4.0, 4.0), "pole_radius": (0.5, 0.99), "log10_obs_input": (-8.0, 1.0),
+SEARCH_BOX = {"log10_R": (-5.0, 5.0), "pole_radius": (0.5, 0.99), "log10_obs_input": (-6.0, 6.0),
               "log10_q_rate": (-4.0, 4.0)}
-"""The four searched parameters and their ranges (``obs_state`` stays at 1e-6, the rest as ``DEFAULT_BASE``)."""
+"""The four searched parameters and their ranges (``obs_state`` stays at 1e-6, the rest as ``DEFAULT_BASE``).
+
+``R`` and ``obs_input`` are relative to the model's own scale, the energy of its impulse response over the
+trial per input, ``g2 = sum_k ||C A^k B||_F^2 / m_u``: ``R = 10^log10_R g2`` weighs the input by what it
+does to the output, and ``obs_input = 10^log10_obs_input / g2`` is the observer's signal-to-noise ratio.
+So the same box fits a DC motor (``g2 = 1e-4``) and a robot (``g2 = 0.18``)."""
 
 CANDIDATES = (64, 32, 32)
 """Sobol sample sizes: the whole box, then boxes of 1/4 and 1/16 of its width around the best ``K_1`` and the
@@ -310,13 +315,19 @@ def _toeplitz(h):
     return blocks.transpose(0, 2, 1, 3).reshape(n_samples * m_y, n_samples * m)
 
 
-def _unpack(x, n_inputs):
+def _model_scale(model, n_samples):
+    """``g2``: energy of the model's impulse response over the trial, per input (:data:`SEARCH_BOX`)."""
+    h = _markov(model.A, model.B, model.C, n_samples)
+    return max(float(np.sum(h**2)) / model.n_inputs, 1e-300)
+
+
+def _unpack(x, n_inputs, scale=1.0):
     log_R, radius, log_obs, log_rate = x
-    return DEFAULT_BASE.replace(R=(10.0 ** log_R,) * n_inputs, pole_radius=float(radius),
-                                obs_input=10.0 ** log_obs, obs_state=1e-6, q_rate=10.0 ** log_rate)
+    return DEFAULT_BASE.replace(R=(10.0 ** log_R * scale,) * n_inputs, pole_radius=float(radius),
+                                obs_input=10.0 ** log_obs / scale, obs_state=1e-6, q_rate=10.0 ** log_rate)
 
 
-def _search(scorer, n_inputs, seed, log):
+def _search(scorer, n_inputs, scale, seed, log):
     """Step 1-3 of the module docstring: ``(first, learning)`` parameters and their scores."""
     names = list(SEARCH_BOX)
     low = np.array([SEARCH_BOX[n][0] for n in names])
@@ -345,7 +356,7 @@ def _search(scorer, n_inputs, seed, log):
                 lo, hi = np.maximum(low, centre - half), np.minimum(high, centre + half)
             for u in unit if centre is None else unit[: count // 2]:
                 x = lo + u * (hi - lo)
-                result = scorer.evaluate(_unpack(x, n_inputs))
+                result = scorer.evaluate(_unpack(x, n_inputs, scale))
                 result["x"] = x
                 evaluated.append(result)
         centre_first = min(evaluated, key=key_first)["x"]
@@ -492,10 +503,16 @@ def tune(model, reference, uncertainty=None, *, noise_std=0.0, constraints=None,
     enlarged = uncertainty.scaled(limits["enlarged_gain"], limits["enlarged_delay"])
     log = {"seed": seed, "enlarged": enlarged.describe(), "constraints": limits}
     scorer = _Scorer(model, reference, uncertainty, enlarged, limits, float(rho0))
-    first, learning = _search(scorer, model.n_inputs, seed, log)
-    first_parameters, learning_parameters = _unpack(first["x"], model.n_inputs), _unpack(learning["x"], model.n_inputs)
-    feedback = learning["feedback"]
     n_samples, m_y = reference.shape
+    scale = _model_scale(model, n_samples)
+    log["model_scale"] = scale
+    first, learning = _search(scorer, model.n_inputs, scale, seed, log)
+    first_parameters = _unpack(first["x"], model.n_inputs, scale)
+    learning_parameters = _unpack(learning["x"], model.n_inputs, scale)
+    if "feedback" not in learning:
+        raise PilcValueError("no candidate feedback could be built for this model (every predictive design failed); "
+                             "check that the model is stabilisable and detectable")
+    feedback = learning["feedback"]
 
     grid = uncertainty.grid(model.n_inputs, 3)
     corners = uncertainty.grid(model.n_inputs, 2)
@@ -555,8 +572,9 @@ def tune(model, reference, uncertainty=None, *, noise_std=0.0, constraints=None,
     margins["fallback learning: contraction"] = {"value": fallback_value, "bound": bound,
                                                  "met": bool(fallback_value <= bound), "where": None}
     if scorer.h2_max is not None:
-        margins["learning loop: noise amplification"] = {"value": learning["h2"], "bound": scorer.h2_max,
-                                                         "met": bool(learning["h2"] <= scorer.h2_max), "where": None}
+        h2 = learning.get("h2", np.inf)
+        margins["learning loop: noise amplification"] = {"value": h2, "bound": scorer.h2_max,
+                                                         "met": bool(h2 <= scorer.h2_max), "where": None}
     met = {name: m["met"] for name, m in margins.items()}
     constraints_record = {"radius_max": limits["radius_max"], "small_gain_max": limits["small_gain_max"],
                           "contraction_max": bound, "noise_excess": limits["noise_excess"], "met": met}
