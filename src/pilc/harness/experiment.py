@@ -20,7 +20,7 @@ A law is given as
   what an experiment file holds), or
 * a callable ``experiment -> ILCLaw`` (or ``(experiment, seed) -> ILCLaw``
   when it takes two arguments without defaults), or
-* an :class:`~pilc.ILCLaw` instance, reset before every run.
+* an :class:`~pilc.laws.ILCLaw` instance, reset before every run.
 """
 
 import inspect
@@ -32,11 +32,14 @@ from pathlib import Path
 import numpy as np
 
 from pilc._validation import as_int, as_signal
-from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws import DTypeILC, PhaseLeadILC, PredictiveWarmStartILC, QFilterILC, SerialPredictiveILC
 from pilc.laws.base import ILCLaw
 from pilc.lti.models import as_discrete_model
 from pilc.lti.plants import as_plant
-from pilc.engine.simulate import simulate_trials
+from pilc.engine.runs import run_laws
+from pilc.harness.registry import law_kinds, robust_designs
+from pilc.results.atomic import atomic_write
 
 __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_KINDS", "build_law"]
 
@@ -170,6 +173,16 @@ class Experiment:
         return tuple(_disturbance(value, seed, self.n_trials)
                      for value in (self.input_disturbance, self.output_disturbance))
 
+    def disturbances_per_seed(self):
+        """``(input_disturbance, output_disturbance)``, each an array, ``None`` or ``seed -> array``.
+
+        What :func:`pilc.engine.runs.run_laws` takes: a disturbance of the
+        experiment given as ``(seed, n_trials) -> array`` is bound to its
+        number of trials.
+        """
+        return tuple((lambda seed, value=value: _disturbance(value, seed, self.n_trials)) if callable(value) else value
+                     for value in (self.input_disturbance, self.output_disturbance))
+
 
 def _required_positional(function):
     return [p for p in inspect.signature(function).parameters.values()
@@ -215,21 +228,28 @@ class ExperimentResult:
         """The seeds."""
         return self.experiment.seeds
 
-    def E_per_seed(self, label):
-        """E_k of ``label`` for every seed, shape ``(seed, trial)`` (NaN after a divergence)."""
-        return np.array([result.E for result in self.runs[label]])
+    @property
+    def E_per_seed(self):
+        """``label -> E_k`` of every seed, shape ``(seed, trial)`` (NaN after a divergence).
 
-    def E(self, label):
-        """E_k of ``label`` averaged over the seeds, shape ``(trial,)`` (NaN where any seed diverged)."""
-        return self.E_per_seed(label).mean(axis=0)
+        ``E`` is a property here as on :class:`~pilc.TrialResult`: each row
+        is the ``E`` of one of the law's TrialResults (``runs``).
+        """
+        return {label: np.array([result.E for result in results]) for label, results in self.runs.items()}
 
-    def diverged(self, label):
-        """Divergence messages of ``label`` per seed (``None`` for a run that completed)."""
-        return [result.diverged for result in self.runs[label]]
+    @property
+    def E(self):
+        """``label -> E_k`` averaged over the seeds, shape ``(trial,)`` (NaN where any seed diverged)."""
+        return {label: E.mean(axis=0) for label, E in self.E_per_seed.items()}
+
+    @property
+    def diverged(self):
+        """``label ->`` divergence message per seed (``None`` for a run that completed)."""
+        return {label: [result.diverged for result in results] for label, results in self.runs.items()}
 
     def trials_to_within(self, label, fraction=0.02):
         """First trial (1-based) with E_k within ``fraction`` of the law's own best E (``None`` if diverged)."""
-        E = self.E(label)
+        E = self.E[label]
         if not np.all(np.isfinite(E)):
             return None
         return int(np.argmax(E <= (1.0 + fraction) * E.min())) + 1
@@ -248,7 +268,7 @@ class ExperimentResult:
             Relative tolerance of a tie: laws that run the same trial by
             different arithmetic agree to about 1e-12, not exactly.
         """
-        values = {label: self.E(label)[trial - 1] for label in self.labels}
+        values = {label: E[trial - 1] for label, E in self.E.items()}
         finite = {label: value for label, value in values.items() if np.isfinite(value)}
         if not finite:
             return []
@@ -268,14 +288,14 @@ class ExperimentResult:
         diverged).
         """
         laws = []
+        E_mean, E_per_seed, diverged = self.E, self.E_per_seed, self.diverged
         for label in self.labels:
-            E = self.E(label)
             laws.append({
                 "label": label,
                 "law": self.runs[label][0].metadata.get("law"),
-                "E": [None if not np.isfinite(e) else float(e) for e in E],
-                "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in self.E_per_seed(label)],
-                "diverged": self.diverged(label),
+                "E": [None if not np.isfinite(e) else float(e) for e in E_mean[label]],
+                "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in E_per_seed[label]],
+                "diverged": diverged[label],
                 "seconds": self.seconds[label],
             })
         return {"case": self.name, "seeds": list(self.seeds), "n_trials": self.experiment.n_trials,
@@ -285,11 +305,23 @@ class ExperimentResult:
         """:meth:`to_dict` as a JSON string."""
         return json.dumps(self.to_dict())
 
-    def plot(self, ax=None):
-        """E_k against trial for every law on one axes (log scale). Returns the axes."""
+    def plot(self, ax=None, **kwargs):
+        """E_k against trial for every law on one axes (log scale, :func:`pilc.viz.plots.plot_experiment`).
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+        **kwargs
+            ``units``, ``title``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            As every result's ``.plot()``.
+        """
         from pilc.viz.plots import plot_experiment
 
-        return plot_experiment(self, ax=ax)
+        return plot_experiment(self, ax=ax, **kwargs)
 
     def save(self, folder, suffix=".npz"):
         """Write every run (``LABEL_seedS.npz`` or ``.nc``) and ``summary.json`` into ``folder``.
@@ -313,12 +345,19 @@ class ExperimentResult:
                 result.save(path)
                 paths.append(path)
         summary = folder / "summary.json"
-        summary.write_text(self.to_json())
+        atomic_write(summary, self.to_json())
         return paths + [summary]
 
 
 def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergence="flag"):
     """Run every law of ``experiment`` on every seed, on equal terms.
+
+    The runs go through :func:`pilc.engine.runs.run_laws`: a law that is the
+    same for every seed (a :class:`LawSpec`, an :class:`~pilc.ILCLaw`, a
+    factory of the experiment alone) is built once and its seeds batched
+    through :func:`pilc.simulate_seeds` where the law and the plant allow it;
+    a factory ``(experiment, seed)`` or a disturbance drawn per seed runs seed
+    by seed.
 
     Parameters
     ----------
@@ -331,7 +370,7 @@ def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergen
         Override the experiment's seeds.
     on_divergence : {"flag", "raise"}
         A run whose loop diverges is flagged in its result (default) or
-        raises :class:`~pilc.DivergenceError`.
+        raises :class:`~pilc.errors.DivergenceError`.
 
     Returns
     -------
@@ -349,23 +388,21 @@ def run_experiment(experiment, laws=None, n_trials=None, seeds=None, on_divergen
     unknown = [label for label in labels if label not in experiment.laws]
     if unknown:
         raise PilcValueError(f"unknown law label(s) {unknown}; the experiment has {list(experiment.laws)}")
-    runs = {label: [] for label in labels}
-    seconds = dict.fromkeys(labels, 0.0)
-    for seed in experiment.seeds:
-        input_disturbance, output_disturbance = experiment.disturbances(seed)
-        for label in labels:
-            start = time.perf_counter()
-            law = experiment.build(label, seed)
-            try:
-                result = simulate_trials(
-                    experiment.plant, law, experiment.reference, experiment.n_trials,
-                    input_disturbance=input_disturbance, output_disturbance=output_disturbance,
-                    noise_std=experiment.noise_std, seed=seed, label=label, on_divergence=on_divergence,
-                )
-            except DivergenceError as exc:
-                raise DivergenceError(f"{label}, seed {seed}: {exc}") from exc
-            seconds[label] += time.perf_counter() - start
-            runs[label].append(result)
+    built, seconds = {}, {}
+    for label in labels:
+        start = time.perf_counter()
+        given = experiment.laws[label]
+        if isinstance(given, (LawSpec, ILCLaw)) or len(_required_positional(given)) < 2:
+            built[label] = experiment.build(label, experiment.seeds[0])  # the same law for every seed
+        else:
+            built[label] = lambda seed, label=label: experiment.build(label, seed)
+        seconds[label] = time.perf_counter() - start
+    input_disturbance, output_disturbance = experiment.disturbances_per_seed()
+    runs, run_seconds = run_laws(experiment.plant, built, experiment.reference, experiment.n_trials,
+                                 experiment.seeds, input_disturbance=input_disturbance,
+                                 output_disturbance=output_disturbance, noise_std=experiment.noise_std,
+                                 on_divergence=on_divergence)
+    seconds = {label: seconds[label] + run_seconds[label] for label in labels}
     return ExperimentResult(experiment, runs, seconds)
 
 
@@ -450,42 +487,24 @@ def _composite(cls):
     return build
 
 
-def _kinds():
-    from pilc.laws.phase_lead import DTypeILC, PhaseLeadILC
-    from pilc.laws.qfilter import QFilterILC
-    from pilc.laws.serial import SerialPredictiveILC
-    from pilc.laws.warm_start import PredictiveWarmStartILC
-
-    return {
-        "predictive": _predictive,
-        "norm_optimal": _norm_optimal,
-        "phase_lead": _phase_lead_kind(PhaseLeadILC),
-        "d_type": _phase_lead_kind(DTypeILC),
-        "q_filter": _phase_lead_kind(QFilterILC),
-        "warm_start": _composite(PredictiveWarmStartILC),
-        "serial": _composite(SerialPredictiveILC),
-        "robust": _robust,
-    }
-
-
 def _robust(experiment, design, **overrides):
-    """A RobustPredictiveILC from a stored design: a JSON file, or the name of a study's ("robot", "chemical")."""
+    """A RobustPredictiveILC from a stored design: a JSON file, or a name of :data:`pilc.harness.registry.robust_designs`."""
     from pilc.robust.design import RobustDesign
 
-    stored = {"robot": "pilc.studies.robot.robust", "chemical": "pilc.studies.chemical.robust"}
     if not isinstance(design, str):
-        raise PilcTypeError(f"robust: design must be a file name or one of {sorted(stored)}, got {design!r}")
-    if design in stored:
-        import importlib
-
-        loaded = importlib.import_module(stored[design]).stored_design()
-    else:
-        loaded = RobustDesign.load(design)
+        raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
+    loaded = robust_designs.lookup(design)() if design in robust_designs else RobustDesign.load(design)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
-LAW_KINDS = ("predictive", "norm_optimal", "phase_lead", "d_type", "q_filter", "warm_start", "serial", "robust")
-"""Law kinds :class:`LawSpec` and experiment files name."""
+for _kind, _build in {"predictive": _predictive, "norm_optimal": _norm_optimal,
+                      "phase_lead": _phase_lead_kind(PhaseLeadILC), "d_type": _phase_lead_kind(DTypeILC),
+                      "q_filter": _phase_lead_kind(QFilterILC), "warm_start": _composite(PredictiveWarmStartILC),
+                      "serial": _composite(SerialPredictiveILC), "robust": _robust}.items():
+    law_kinds.register(_kind, _build)
+
+LAW_KINDS = law_kinds
+"""Law kinds :class:`LawSpec` and experiment files name (:data:`pilc.harness.registry.law_kinds`)."""
 
 
 def build_law(kind, experiment, **parameters):
@@ -500,7 +519,8 @@ def build_law(kind, experiment, **parameters):
     from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
     take a ``feedback`` table of predictive parameters. ``"robust"`` takes
     ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
-    or ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
+    or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
+    ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
     :class:`pilc.robust.RobustPredictiveILC`. The others take their
     class's parameters. With ``weights = "normalised"`` the experiment's
@@ -518,11 +538,9 @@ def build_law(kind, experiment, **parameters):
     -------
     ILCLaw
     """
-    kinds = _kinds()
-    if kind not in kinds:
-        raise PilcValueError(f"law kind must be one of {list(LAW_KINDS)}, got {kind!r}")
+    build = law_kinds.lookup(kind)
     try:
-        return kinds[kind](experiment, **parameters)
+        return build(experiment, **parameters)
     except TypeError as exc:
         if "unexpected keyword" in str(exc) or "got multiple values" in str(exc):
             raise PilcTypeError(f"law kind {kind!r}: {exc}") from exc

@@ -4,7 +4,7 @@
   drift-free deadline, recording per sample the measurement, the input, the
   latency, the deadline slack and any fault (:class:`MachineResult`);
 * :class:`PlantIO` - what the runner needs of a plant, with
-  :class:`SimulatedPlantIO` (any :class:`pilc.Plant`) and :class:`UDPPlantIO`
+  :class:`SimulatedPlantIO` (any :class:`pilc.lti.plants.Plant`) and :class:`UDPPlantIO`
   (a plant over UDP, :mod:`pilc.machine.protocol`);
 * :class:`PlantServer` - a simulated plant served over UDP, with fault
   injection (``pilc serve-plant``);
@@ -17,7 +17,7 @@
 figures.
 """
 
-from pilc.machine.cases import CASES, MAIN_LAWS, Case, load_case
+from pilc.machine.cases import CASES, Case, load_case
 from pilc.machine.faults import ACTIONS, FAULT_BITS, FAULT_KINDS, Fault, FaultPolicy
 from pilc.machine.plant_io import PlantInfo, PlantIO, Reply, SimulatedPlantIO
 from pilc.machine.result import MachineResult, MachineTrial
@@ -50,6 +50,5 @@ __all__ = [
     "LOG_FORMATS",
     "Case",
     "CASES",
-    "MAIN_LAWS",
     "load_case",
 ]
