@@ -25,7 +25,8 @@ from pilc.harness.registry import add_provider as _add_provider
 # lookup first needs them (pilc.harness.registry); nothing below this package's root imports them.
 _add_provider("pilc.studies")
 
-# name -> module that defines it; a name equal to its module's last part is the module itself.
+# name -> module that defines it; a name equal to its module's last part is the module itself
+# ("module:name" for a name that is not).
 _NAMES = {
     # laws
     "PredictiveILC": "pilc.laws",
@@ -61,6 +62,7 @@ _NAMES = {
     # robust design
     "RobustPredictiveILC": "pilc.robust.law",
     "Uncertainty": "pilc.robust.uncertainty",
+    "tune": "pilc.robust.tune:tune",  # the function, not the module of the same name
     # errors
     "PilcError": "pilc.errors",
     # submodules
@@ -83,8 +85,12 @@ def __getattr__(name):
         if name.startswith("__") or importlib.util.find_spec(f"{__name__}.{name}") is None:
             raise AttributeError(f"module 'pilc' has no attribute {name!r}")
         module_name = f"{__name__}.{name}"
+    module_name, _, attribute = module_name.partition(":")
     module = importlib.import_module(module_name)
-    value = module if module_name.rpartition(".")[2] == name else getattr(module, name)
+    if attribute:
+        value = getattr(module, attribute)
+    else:
+        value = module if module_name.rpartition(".")[2] == name else getattr(module, name)
     globals()[name] = value
     return value
 

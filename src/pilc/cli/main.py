@@ -2,6 +2,7 @@
 
 * ``pilc reproduce chemical|robot ...`` (:mod:`pilc.cli.reproduce`)
 * ``pilc compare chemical|robot ...`` and ``pilc run EXPERIMENT.toml ...`` (:mod:`pilc.cli.experiments`)
+* ``pilc tune EXPERIMENT.toml [--out design.json]`` (:mod:`pilc.cli.tune`)
 * ``pilc sweep EXPERIMENT.toml --axis NAME=V1,V2,... --store OUT.nc ...`` and ``pilc plot-sweep OUT.nc ...``
   (:mod:`pilc.cli.sweeps`)
 * ``pilc serve-plant CASE --port P ...`` and ``pilc machine run CASE --plant udp://HOST:PORT --trials K ...``
@@ -17,13 +18,13 @@ command imports its implementation when it runs (:mod:`pilc.cli._args`).
 import sys
 import warnings
 
-from pilc.cli import experiments, machine, reproduce, sweeps
+from pilc.cli import experiments, machine, reproduce, sweeps, tune
 from pilc.cli._args import Parser, fail, warn_on_stderr
 from pilc.errors import PilcError
 
 __all__ = ["main"]
 
-COMMAND_FAMILIES = (reproduce, experiments, sweeps, machine)
+COMMAND_FAMILIES = (reproduce, experiments, tune, sweeps, machine)
 """The modules that add sub-commands, in the order ``pilc --help`` lists them; each has ``add_commands``."""
 
 

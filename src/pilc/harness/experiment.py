@@ -497,10 +497,35 @@ def _robust(experiment, design, **overrides):
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
+def _tuned(experiment, uncertainty=None, seed=0, constraints=None):
+    """:func:`pilc.robust.tune.tune` on the experiment's model and reference; ``uncertainty`` an
+    :class:`~pilc.robust.Uncertainty`, a table in the user's words (:meth:`~pilc.robust.Uncertainty.from_words`)
+    or ``None`` (the default set); the experiment's ``noise_std`` is the expected noise."""
+    from pilc.robust.tune import tune
+    from pilc.robust.uncertainty import Uncertainty
+
+    if uncertainty is None or isinstance(uncertainty, dict):
+        from pathlib import Path
+
+        from pilc.harness.files import read_uncertainty
+
+        file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
+        folder = Path(file).parent if file else Path.cwd()
+        uncertainty = read_uncertainty(uncertainty or {}, experiment.model, experiment.dt, folder,
+                                       "tuned: uncertainty")
+    elif not isinstance(uncertainty, Uncertainty):
+        raise PilcTypeError(f"tuned: uncertainty must be a pilc.robust.Uncertainty, a table or None, "
+                            f"got {type(uncertainty).__name__}")
+    noise = 0.0 if experiment.noise_std is None else experiment.noise_std
+    law, _ = tune(experiment.model, experiment.reference, uncertainty, noise_std=noise, constraints=constraints,
+                  seed=seed)
+    return law
+
+
 for _kind, _build in {"predictive": _predictive, "norm_optimal": _norm_optimal,
                       "phase_lead": _phase_lead_kind(PhaseLeadILC), "d_type": _phase_lead_kind(DTypeILC),
                       "q_filter": _phase_lead_kind(QFilterILC), "warm_start": _composite(PredictiveWarmStartILC),
-                      "serial": _composite(SerialPredictiveILC), "robust": _robust}.items():
+                      "serial": _composite(SerialPredictiveILC), "robust": _robust, "tuned": _tuned}.items():
     law_kinds.register(_kind, _build)
 
 LAW_KINDS = law_kinds
@@ -522,7 +547,11 @@ def build_law(kind, experiment, **parameters):
     or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
     ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
-    :class:`pilc.robust.RobustPredictiveILC`. The others take their
+    :class:`pilc.robust.RobustPredictiveILC`. ``"tuned"`` runs
+    :func:`pilc.robust.tune.tune` on the experiment's model and reference:
+    ``uncertainty`` (a table in the user's words, see
+    :meth:`pilc.robust.Uncertainty.from_words`; default: the file's
+    ``[uncertainty]``, else the default set), ``seed``, ``constraints``. The others take their
     class's parameters. With ``weights = "normalised"`` the experiment's
     reference (and model) are passed on.
 

@@ -58,6 +58,17 @@ after the first starts at rest under it (``"rest"``,
 ``Q``, ``R``, ``settling_time``, ``internal_model = {integrators = 1,
 from_reference = true}``.
 
+``[uncertainty]`` - what you know about the model's error (optional)
+-------------------------------------------------------------------
+The set a ``"tuned"`` law and ``pilc tune`` design for, in your own words
+(:meth:`pilc.robust.Uncertainty.from_words`): ``gain_error = 0.2`` or
+``gain = [0.8, 1.2]``, ``delay_up_to = 2`` or ``delay = [0, 2]``,
+``weight = 0.05``, ``noise_std``, ``second_model = {tf = {...}}`` (as
+``[model]``: "the load may be 50% heavier") with ``second_model_factor``,
+``default = true``. Without it the default set is used
+(:meth:`pilc.robust.Uncertainty.default`). A ``"tuned"`` law's own
+``uncertainty = {...}`` replaces it.
+
 ``[output]``
 ------------
 ``folder`` (where ``pilc run`` writes the runs, ``summary.json`` and the
@@ -79,7 +90,7 @@ from pilc.harness.registry import signal_kinds
 from pilc.lti.models import as_discrete_model, zoh
 from pilc.lti.plants import PerturbedPlant
 
-__all__ = ["load_experiment", "read_experiment", "SIGNAL_KINDS"]
+__all__ = ["load_experiment", "read_experiment", "read_uncertainty", "SIGNAL_KINDS"]
 
 for _kind in ("sine", "piecewise_linear", "step", "filtered_square"):
     signal_kinds.register(_kind, getattr(signals, _kind))
@@ -169,13 +180,20 @@ def read_experiment(path, **overrides):
     input_d = _disturbance(disturbance.get("input"), dt, folder, f"{path} [disturbance.input]")
     output_d = _disturbance(disturbance.get("output"), dt, folder, f"{path} [disturbance.output]")
     disturbance.finish()
+    uncertainty = top.get("uncertainty")
+    if uncertainty is not None:
+        # checked here, so that a wrong key is reported before any law is built
+        read_uncertainty(uncertainty, model, dt, folder, f"{path} [uncertainty]")
     laws_table = _Section(top.require("laws"), f"{path} [laws]")
     laws = {}
     for label, table in laws_table.table.items():
         laws_table.get(label)
         law = _Section(table, f"{path} [laws.{label}]")
         kind = law.require("kind")
-        laws[label] = LawSpec(kind, law.rest())
+        parameters = law.rest()
+        if kind == "tuned" and "uncertainty" not in parameters and uncertainty is not None:
+            parameters["uncertainty"] = uncertainty
+        laws[label] = LawSpec(kind, parameters)
     output = top.get("output", {})
     if not isinstance(output, dict):
         raise PilcTypeError(f"{path} [output] must be a table")
@@ -188,6 +206,15 @@ def read_experiment(path, **overrides):
     )
     top.finish()
     return experiment, output
+
+
+def read_uncertainty(table, model, dt, folder, where="[uncertainty]"):
+    """An :class:`~pilc.robust.Uncertainty` from a file's table in the user's words
+    (:meth:`pilc.robust.Uncertainty.from_words`; ``second_model`` is a table like ``[model]``)."""
+    from pilc.robust.uncertainty import Uncertainty
+
+    return Uncertainty.from_words(table, model, build_model=lambda spec, name: _model(_Section(spec, name), dt, folder),
+                                  where=where)
 
 
 def _seeds(value):

@@ -368,6 +368,89 @@ class Uncertainty:
                               as_int(smoothing, "smoothing", 1), options.get("noise_std"))
         return cls(weight=weight, omega=omega, **options)
 
+    WORDS = ("default", "gain", "gain_error", "delay", "delay_up_to", "weight", "noise_std", "second_model",
+             "second_model_factor")
+    """Keys of :meth:`from_words`."""
+
+    @classmethod
+    def from_words(cls, words, model=None, build_model=None, where="uncertainty"):
+        """The set a table in the user's words describes (experiment files' ``[uncertainty]``, ``pilc tune``).
+
+        Each key adds a set and the result is their :meth:`union`:
+
+        * ``gain = [low, high]`` (or one pair per input), or ``gain_error = 0.2``
+          (+-20%, or one per input; :meth:`gain_error`);
+        * ``delay = [min, max]``, or ``delay_up_to = 2`` (samples; :meth:`delay_up_to`);
+        * ``weight = 0.05``: a constant unstructured bound;
+        * ``noise_std``: the measurement noise (number or one per output);
+        * ``second_model``: "the load may be 50% heavier" as a second model; the bound covers its
+          relative error to ``model`` (:meth:`from_models`, non-decreasing), times
+          ``second_model_factor`` (default 1);
+        * ``default = true``: start from :meth:`default` and add the rest.
+
+        An empty table is :meth:`default`.
+
+        Parameters
+        ----------
+        words : dict
+            The table.
+        model : model, optional
+            The design model (needed for ``second_model``).
+        build_model : callable, optional
+            ``build_model(table, where) -> model`` for a ``second_model`` given as a table (a file's
+            ``{tf = ...}``); without it ``second_model`` must be a model.
+        where : str
+            Names the table in error messages.
+
+        Examples
+        --------
+        >>> unc = Uncertainty.from_words({"gain_error": 0.2, "delay_up_to": 2})
+        >>> unc.gain.tolist(), unc.delay
+        ([[0.8, 1.2]], (0, 2))
+        """
+        if not isinstance(words, dict):
+            raise PilcTypeError(f"{where} must be a table (dict) with keys among {list(cls.WORDS)}, "
+                                f"got {type(words).__name__}")
+        unknown = sorted(set(words) - set(cls.WORDS))
+        if unknown:
+            raise PilcValueError(f"{where} has unknown key(s) {unknown}; allowed: {list(cls.WORDS)}")
+        for one, other in (("gain", "gain_error"), ("delay", "delay_up_to")):
+            if one in words and other in words:
+                raise PilcValueError(f"{where}: give {one!r} or {other!r}, not both")
+        if "second_model_factor" in words and "second_model" not in words:
+            raise PilcValueError(f"{where}: second_model_factor needs second_model")
+        default = words.get("default", False)
+        if not isinstance(default, bool):
+            raise PilcTypeError(f"{where}: default must be true or false, got {default!r}")
+        if not words or (default and set(words) <= {"default", "noise_std"}):
+            return cls.default(noise_std=words.get("noise_std"))
+        parts = [cls.default()] if default else []
+        if "gain_error" in words:
+            parts.append(cls.gain_error(words["gain_error"]))
+        if "gain" in words:
+            parts.append(cls(gain=words["gain"]))
+        if "delay_up_to" in words:
+            parts.append(cls.delay_up_to(words["delay_up_to"]))
+        if "delay" in words:
+            parts.append(cls(delay=words["delay"]))
+        if "weight" in words:
+            parts.append(cls(weight=words["weight"]))
+        if "noise_std" in words:
+            parts.append(cls(noise_std=words["noise_std"]))
+        if "second_model" in words:
+            if model is None:
+                raise PilcValueError(f"{where}: second_model needs the design model")
+            second = words["second_model"]
+            if isinstance(second, dict):
+                if build_model is None:
+                    raise PilcTypeError(f"{where}: second_model must be a model here, got a table")
+                second = build_model(second, f"{where} second_model")
+            parts.append(cls.from_models(model, second, factor=words.get("second_model_factor", 1.0),
+                                         monotone=True))
+        if not parts:
+            raise PilcValueError(f"{where} states no set; give at least one of {list(cls.WORDS)}")
+        return parts[0].union(*parts[1:])
+
     def union(self, *others):
         """The smallest set of this form that contains this set and ``others``.
 
