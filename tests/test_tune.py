@@ -193,3 +193,126 @@ def test_a_heavier_load_as_a_second_model_and_a_bound_from_data():
 def test_bad_input_is_refused_with_a_clear_message(call, error, match):
     with pytest.raises(error, match=match):
         call()
+
+
+def test_from_words_reads_a_users_table():
+    unc = Uncertainty.from_words({"gain_error": 0.2, "delay_up_to": 2, "weight": 0.05, "noise_std": 1e-3})
+    assert unc.gain.tolist() == [[0.8, 1.2]] and unc.delay == (0, 2) and unc.noise_std == 1e-3
+    np.testing.assert_allclose(unc.weight, 0.05)
+    assert Uncertainty.from_words({}).to_dict() == Uncertainty.default().to_dict()
+    wider = Uncertainty.from_words({"default": True, "gain": [0.5, 1.2]})
+    np.testing.assert_allclose(wider.gain, [[0.5, 1.3]])  # joined with the default's +-30%
+    heavy = pilc.zoh(control.tf([1.0], [1.5, 2.0, 1.0]), DT)
+    second = Uncertainty.from_words({"second_model": heavy, "second_model_factor": 2.0}, MODEL)
+    np.testing.assert_allclose(second.weight, 2.0 * Uncertainty.from_models(MODEL, heavy, monotone=True).weight)
+    for words, match in (({"gain_eror": 0.1}, "unknown key"), ({"gain": [0.9, 1.1], "gain_error": 0.1}, "not both"),
+                         ({"second_model_factor": 2.0}, "needs second_model"), ({"default": 1}, "true or false")):
+        with pytest.raises((PilcValueError, PilcTypeError), match=match):
+            Uncertainty.from_words(words)
+
+
+# ---------------------------------------------------------------------------------------------
+# The command, the law kind, the top level
+# ---------------------------------------------------------------------------------------------
+_FILE = """
+name = "tiny"
+dt = 0.05
+[model]
+tf = {{ num = [1.0], den = [1.0, 2.0, 1.0] }}
+[plant]
+tf = {{ num = [1.1], den = [1.0, 2.0, 1.0] }}
+delay = 1
+[reference]
+kind = "sine"
+frequency = 0.4
+amplitude = 1.0
+phase = -1.5707963267948966
+offset = 1.0
+duration = 5.0
+{uncertainty}
+[laws.tuned]
+kind = "tuned"
+"""
+
+
+def test_pilc_tune_writes_the_record_of_pilc_dot_tune(tmp_path, capsys):
+    import json
+
+    from pilc.cli.main import main
+
+    path = tmp_path / "tiny.toml"
+    path.write_text(_FILE.format(uncertainty="[uncertainty]\ngain_error = 0.1\ndelay_up_to = 1\n"))
+    assert main(["tune", str(path), "--out", str(tmp_path / "design.json"), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["name"] == "tiny" and printed["out"] == str(tmp_path / "design.json")
+    experiment = pilc.load_experiment(path)
+    law, record = pilc.tune(experiment.model, experiment.reference, Uncertainty(gain=(0.9, 1.1), delay=(0, 1)))
+    stored = TuneRecord.load(tmp_path / "design.json")
+    assert _without_timing(stored.to_dict()) == _without_timing(record.to_dict())
+    path.write_text(_FILE.format(uncertainty="[uncertainty]\ngain_eror = 0.1\n"))
+    assert main(["tune", str(path)]) == 2
+    assert "unknown key(s) ['gain_eror']" in capsys.readouterr().err
+
+
+def test_law_kind_tuned_uses_the_files_uncertainty_and_learns(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(_FILE.format(uncertainty="[uncertainty]\ngain_error = 0.15\ndelay_up_to = 1\n"))
+    experiment = pilc.load_experiment(path)
+    law = experiment.build("tuned", 0)
+    assert isinstance(law, RobustPredictiveILC)
+    np.testing.assert_allclose(law.uncertainty.gain, [[0.85, 1.15]])
+    assert law.uncertainty.delay == (0, 1) and law.safeguard and law.estimate == "wide"
+    result = pilc.run_experiment(experiment.with_changes(n_trials=10))
+    E = result.E["tuned"]
+    assert result.diverged["tuned"] == [None] and E[9] <= 0.05 * E[0]
+
+
+def test_suggest_says_on_stderr_that_it_will_not_learn_and_it_does_not(capsys):
+    """The note is true on the case it cites: 1/(s+1)^2 with +10% gain, sine + ramp, E_10 > 0.5 E_1."""
+    from pilc.laws.predictive import SUGGEST_NOTE
+
+    internal_model = pilc.InternalModel.constant()
+    suggestion = pilc.PredictiveILC.suggest(MODEL, internal_model)
+    err = capsys.readouterr().err
+    assert SUGGEST_NOTE in err and "pilc.tune" in err
+    t = np.arange(201) * DT
+    reference = (np.sin(2 * np.pi * t / 5.0) + 0.1 * t)[:, None]
+    law = pilc.PredictiveILC(MODEL, internal_model, **suggestion.parameters)
+    E = pilc.simulate_trials(pilc.PerturbedPlant(MODEL, gain_error=0.1), law, reference, 10).E
+    assert E[9] > 0.5 * E[0]
+    assert E[9] / E[0] == pytest.approx(0.99, abs=0.005)  # the number the note states
+
+
+# ---------------------------------------------------------------------------------------------
+# The divergence rule
+# ---------------------------------------------------------------------------------------------
+def test_the_divergence_rule():
+    from pilc.results.trial_result import divergence
+
+    r = np.ones((10, 1))  # sum r^2 = 10
+    assert divergence([100.0, 900.0, 999.0], r) is None  # 99.9x sum r^2, growing 9x: not yet
+    assert "above 100x" in divergence([100.0, 900.0, 1001.0], r)
+    assert "above 100x" in divergence([1001.0], r)
+    assert divergence([1.0, 9.9], r) is None  # 9.9x
+    assert "is 10.1x E_1" in divergence([1.0, 10.1], r)
+    assert divergence([1e-28, 1e-26, 1e-25], r) is None  # rounding-level growth of a converged loop
+    assert divergence([1e-3, 0.5], r) is not None  # growth past 1% of sum r^2
+    assert "not finite" in divergence([1.0, np.nan], r)
+
+
+def test_a_run_that_breaks_the_rule_is_flagged_in_results_and_tables():
+    """E_2 = 200x sum r^2 with every output finite and far inside the old stop (1e6 max|r|): diverged by the rule."""
+    from pilc.results.trial_result import TrialResult
+
+    r = np.ones((10, 1))
+    errors = np.sqrt(np.array([0.5, 2000.0]) / 10)[:, None, None] * np.ones((2, 10, 1))
+    outputs = r[None] - errors
+    result = TrialResult(r, outputs, outputs, np.zeros((2, 10, 1)))
+    assert result.diverged is None and "above 100x" in result.divergence
+    np.testing.assert_allclose(result.E, [0.5, 2000.0])
+    experiment = pilc.Experiment("blows-up", MODEL, MODEL, r, {"x": _divergent_learning()}, n_trials=2)
+    outcome = pilc.ExperimentResult(experiment, {"x": [result]}, {"x": 0.0})
+    assert "above 100x" in outcome.diverged["x"][0]
+    assert "DIVERGED" in outcome.table() and "above 100x" in outcome.to_dict()["laws"][0]["diverged"][0]
+    fine = TrialResult(r, r[None] - 0.1 * errors[::-1], r[None] - 0.1 * errors[::-1], np.zeros((2, 10, 1)))
+    assert fine.divergence is None

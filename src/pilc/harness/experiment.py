@@ -244,8 +244,9 @@ class ExperimentResult:
 
     @property
     def diverged(self):
-        """``label ->`` divergence message per seed (``None`` for a run that completed)."""
-        return {label: [result.diverged for result in results] for label, results in self.runs.items()}
+        """``label ->`` divergence message per seed: ``None`` for a run that completed within the divergence rule
+        (:attr:`pilc.TrialResult.divergence`: stopped, or E above 100x ``sum r^2`` or 10x the previous trial)."""
+        return {label: [result.divergence for result in results] for label, results in self.runs.items()}
 
     def trials_to_within(self, label, fraction=0.02):
         """First trial (1-based) with E_k within ``fraction`` of the law's own best E (``None`` if diverged)."""

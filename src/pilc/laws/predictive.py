@@ -12,6 +12,7 @@ Error convention: inside this law the augmented state holds the paper's
 report ``r - y``. Both give the same ``E_k``.
 """
 
+import sys
 import warnings
 
 import numpy as np
@@ -28,7 +29,13 @@ from pilc.lti.models import as_discrete_model, modal_form, spectral_radius
 from pilc.laws.base import LinearILCLaw
 from pilc.laws.description import LTIController, TrialPlan
 
-__all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS"]
+__all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS", "SUGGEST_NOTE"]
+
+SUGGEST_NOTE = ("pilc: note: PredictiveILC.suggest sets the loop along the trial only; this law will not learn "
+                "the error away when the model is wrong (1/(s+1)^2 with +10% gain: E_10/E_1 = 0.99). "
+                "For a law that learns on a set of plants use pilc.tune(model, reference, uncertainty) "
+                "or `pilc tune FILE.toml`.")
+"""What :meth:`PredictiveILC.suggest` prints on standard error."""
 
 
 MAX_HORIZON = 1_000_000
@@ -298,8 +305,19 @@ class PredictiveILC(LinearILCLaw):
         DesignSuggestion
             ``.parameters`` are keyword arguments of this class; printing it
             says why each was chosen.
+
+        Notes
+        -----
+        The suggestion sets the along-the-trial loop only; nothing in it
+        makes the law learn when the model is wrong, and it usually does not:
+        on ``1/(s+1)^2`` (dt 0.05 s) with +10% gain and a sine-plus-ramp
+        reference, E_10 / E_1 = 0.99. It says so on standard error
+        (:data:`SUGGEST_NOTE`), pointing to :func:`pilc.tune`, which designs
+        a law that learns on a whole set of plants.
         """
-        return suggest_design(model, internal_model, settling_time=settling_time, dt=dt, Q=Q, R=R)
+        suggestion = suggest_design(model, internal_model, settling_time=settling_time, dt=dt, Q=Q, R=R)
+        print(SUGGEST_NOTE, file=sys.stderr)
+        return suggestion
 
     # Design quantities -------------------------------------------------
     @property

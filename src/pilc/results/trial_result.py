@@ -18,7 +18,46 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TrialResult"]
+__all__ = ["TrialResult", "divergence", "DIVERGENCE_ENERGY", "DIVERGENCE_GROWTH", "DIVERGENCE_FLOOR"]
+
+DIVERGENCE_ENERGY = 100.0
+"""A trial whose ``E`` is above this many times the uncontrolled error ``sum_p ||r(p)||^2`` counts as diverged."""
+DIVERGENCE_GROWTH = 10.0
+"""So does a trial whose ``E`` is this many times the previous trial's ..."""
+DIVERGENCE_FLOOR = 0.01
+"""... once that ``E`` is above this fraction of ``sum_p ||r(p)||^2`` (growth among rounding-level errors of a
+converged loop, 1e-28 to 1e-26, is not divergence)."""
+
+
+def divergence(E, reference):
+    """The divergence rule on a run's ``E_k``: ``None``, or why the run counts as diverged.
+
+    A trial diverges when its ``E_k`` is above :data:`DIVERGENCE_ENERGY` times
+    the uncontrolled error ``sum_p ||r(p)||^2`` (what ``u = 0`` leaves on a
+    plant at rest), or :data:`DIVERGENCE_GROWTH` times ``E_(k-1)`` while above
+    :data:`DIVERGENCE_FLOOR` of it, or is not finite (a stopped run).
+
+    Parameters
+    ----------
+    E : array_like, shape (trial,)
+    reference : array_like, shape (time, m_y)
+
+    Returns
+    -------
+    str or None
+    """
+    E = np.asarray(E, dtype=float)
+    with np.errstate(over="ignore"):
+        scale = float(np.sum(np.asarray(reference, dtype=float) ** 2))
+    for k, value in enumerate(E):
+        if not np.isfinite(value):
+            return f"E_{k + 1} is not finite"
+        if value > DIVERGENCE_ENERGY * scale:
+            return (f"E_{k + 1} = {value:.3g} is above {DIVERGENCE_ENERGY:g}x the uncontrolled error "
+                    f"sum r^2 = {scale:.3g}")
+        if k and value > DIVERGENCE_GROWTH * E[k - 1] and value > DIVERGENCE_FLOOR * scale:
+            return f"E_{k + 1} = {value:.3g} is {value / E[k - 1]:.3g}x E_{k} = {E[k - 1]:.3g}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -73,6 +112,12 @@ class TrialResult:
         """``E_k = sum_p ||r(p) - y_k(p)||^2`` on the measured output, shape ``(trial,)``."""
         with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial's E is inf or NaN, flagged by diverged
             return np.sum(self.errors**2, axis=(1, 2))
+
+    @property
+    def divergence(self):
+        """``None``, or why the run counts as diverged: it was stopped (:attr:`diverged`), or its ``E`` broke
+        the divergence rule (:func:`divergence`: above 100x ``sum r^2``, or 10x the previous trial)."""
+        return self.diverged if self.diverged is not None else divergence(self.E, self.reference)
 
     @property
     def E_true(self):

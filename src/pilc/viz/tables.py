@@ -245,7 +245,7 @@ def experiment_table(result):
     lines.append("")
     lines.append("2%: trials to within 2% of the law's own best E; effort: sum ||u||^2 on the last trial")
     if any(flags):
-        lines.append("flag: GROWS = E rises over the last trials; DIVERGED = the loop blew up")
+        lines.append("flag: GROWS = E rises over the last trials; DIVERGED = the loop blew up (stopped, or E above 100x sum r^2 or 10x the previous trial)")
     lines += legend
     for trial in sorted({1, min(3, n_trials), n_trials}):
         best = result.best_at(trial)

@@ -1,0 +1,162 @@
+"""Issue 21's target table for pilc.tune: each row measured, beside its target, met or not.
+
+Usage::
+
+    python benchmarks/tune_targets.py [siso] [dc_motor] [mimo] [robot] [chemical] [--json]
+
+(no case: all). Noise off, the file's or study's disturbance kept; the tuned
+law is what ``pilc.tune`` returns for the set named in each row:
+
+* ``siso`` - ``zoh(1/(s+1)^2, 0.05)``, ``sin(2 pi t / 5) + 0.1 t`` over 201
+  samples, the plant with +10% gain, 20 trials; default set.
+* ``dc_motor``, ``mimo`` - ``examples/dc_motor.toml`` and
+  ``examples/mimo_2x2.toml``: their model, reference and mismatched plant;
+  default set.
+* ``robot`` - the study's model and set (``pilc.studies.robot.robust``),
+  the issue's four plants beyond the set: +50% gain both joints and 2
+  samples delay; +30% and 3 samples; 4 samples; an unmodelled resonance
+  (1.5 rad/sample, damping 0.05, unit DC gain) on each input. 20 trials.
+* ``chemical`` - the study's model, set and disturbance; the plant with
+  -30% gain, and with +30% gain and one sample delay; tuned E_10 beside
+  norm-optimal ILC (Q = 1, R = 0.01) on the same plant.
+
+Tune times are ``time.process_time()`` inside :func:`pilc.tune` with
+single-threaded BLAS (one core).
+"""
+
+import _single_thread_blas  # noqa: F401  (before numpy)
+
+import argparse
+import json
+import warnings
+from pathlib import Path
+
+import control
+import numpy as np
+
+import pilc
+from pilc.errors import PilcWarning
+from pilc.lti.models import as_discrete_model
+from pilc.robust.tune import tune
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS = []
+
+
+def row(case, measured, target, met):
+    ROWS.append({"case": case, "measured": measured, "target": target, "met": bool(met)})
+    print(f"[{'met ' if met else 'MISS'}] {case}: {measured}  (target {target})", flush=True)
+
+
+def tuned(model, reference, uncertainty=None, label=""):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PilcWarning)
+        law, record = tune(model, reference, uncertainty)
+    seconds = record.log["cpu_seconds"]
+    print(f"  tune {label}: {seconds:.1f} s CPU, margins met: {record.met} {record.missed or ''}", flush=True)
+    for warning in caught:
+        print(f"  warning: {warning.message}", flush=True)
+    return law, seconds
+
+
+def _learns(case, plant, law, reference, n_trials=20, **kwargs):
+    result = pilc.simulate_trials(plant, law, reference, n_trials, on_divergence="flag", **kwargs)
+    E = result.E
+    row(case, f"E_1 {E[0]:.3g}, E_10 {E[9]:.3g}, E_10/E_1 {E[9] / E[0]:.3g}, diverged {result.diverged}",
+        "E_10 <= 0.05 E_1, no divergence", E[9] <= 0.05 * E[0] and result.diverged is None)
+    return result
+
+
+def siso():
+    model = pilc.zoh(control.tf([1.0], [1.0, 2.0, 1.0]), 0.05)
+    t = np.arange(201) * 0.05
+    reference = (np.sin(2 * np.pi * t / 5.0) + 0.1 * t)[:, None]
+    law, seconds = tuned(model, reference, label="SISO order 2, default set")
+    row("tune time, SISO order 2 (default set)", f"{seconds:.1f} s CPU", "<= 10 s", seconds <= 10)
+    _learns("1/(s+1)^2 +10% gain, sine + ramp", pilc.PerturbedPlant(model, gain_error=0.1), law, reference)
+
+
+def example(name, label):
+    experiment = pilc.load_experiment(ROOT / "examples" / name)
+    law, seconds = tuned(experiment.model, experiment.reference, label=f"{label}, default set")
+    if experiment.model.n_inputs == 1 and experiment.model.n_states <= 6:
+        row(f"tune time, {label} (order {experiment.model.n_states})", f"{seconds:.1f} s CPU", "<= 10 s",
+            seconds <= 10)
+    else:
+        print(f"  tune time {label}: {seconds:.1f} s CPU (order {experiment.model.n_states})")
+    _learns(label, experiment.plant, law, experiment.reference, input_disturbance=experiment.input_disturbance,
+            output_disturbance=experiment.output_disturbance)
+
+
+def _with_resonance(model, omega=1.5, damping=0.05):
+    """``model`` after a unit-DC-gain resonance at ``omega`` rad/sample on each input."""
+    radius = np.exp(-damping * omega)
+    den = [1.0, -2.0 * radius * np.cos(omega), radius**2]
+    resonance = control.tf([sum(den)], den, model.dt)
+    inputs = control.append(*[control.ss(resonance)] * model.n_inputs)
+    system = control.series(inputs, control.ss(model.A, model.B, model.C, np.zeros((model.n_outputs,
+                                                                                    model.n_inputs)), model.dt))
+    return as_discrete_model(system, name="robot with resonance")
+
+
+def robot():
+    from pilc.studies import robot as robot_study
+    from pilc.studies.robot import robust
+
+    study = robot_study.build(noise_std=0.0)
+    law, seconds = tuned(study.model, study.reference, robust.uncertainty(study), "robot, the study's set")
+    row("tune time, robot", f"{seconds:.1f} s CPU", "<= 60 s", seconds <= 60)
+    full = study.realisation.full
+    plants = {"+50% gain both joints, 2 samples delay": pilc.PerturbedPlant(full, gain_error=0.5, delay=2),
+              "+30% both, 3 samples delay": pilc.PerturbedPlant(full, gain_error=0.3, delay=3),
+              "4 samples delay": pilc.PerturbedPlant(full, delay=4),
+              "resonance 1.5 rad/sample, damping 0.05": pilc.LinearPlant(_with_resonance(full))}
+    for name, plant in plants.items():
+        law.reset()
+        result = pilc.simulate_trials(plant, law, study.reference, 20, on_divergence="flag")
+        E = result.E
+        row(f"robot: {name}", f"E_1 {E[0]:.3g}, E_5 {E[4]:.3g}, E_20 {E[19]:.3g}", "E_1 <= 1.0, E_20 <= E_5",
+            E[0] <= 1.0 and E[19] <= E[4])
+
+
+def chemical():
+    from pilc.studies import chemical as chemical_study
+    from pilc.studies.chemical import robust
+
+    study = chemical_study.build(0)
+    law, seconds = tuned(study.model, study.reference, robust.uncertainty(), "chemical, the study's set")
+    print(f"  tune time chemical: {seconds:.1f} s CPU (order {study.model.n_states})")
+    for name, gain, delay in (("-30% gain", -0.3, 0), ("+30% gain, 1 sample delay", 0.3, 1)):
+        plant = pilc.PerturbedPlant(study.plant, gain_error=gain, delay=delay)
+        disturbance = study.simulation_inputs(10)
+        tuned_E = pilc.simulate_trials(plant, law, study.reference, 10, on_divergence="flag", **disturbance).E
+        baseline = pilc.NormOptimalILC(study.model, Q=1.0, R=0.01)
+        base_E = pilc.simulate_trials(plant, baseline, study.reference, 10, on_divergence="flag", **disturbance).E
+        row(f"chemical: {name}", f"tuned E_10 {tuned_E[9]:.3g}, norm-optimal R=0.01 E_10 {base_E[9]:.3g}",
+            "tuned E_10 <= norm-optimal's", tuned_E[9] <= base_E[9])
+
+
+CASES = {"siso": siso, "dc_motor": lambda: example("dc_motor.toml", "DC motor (examples/dc_motor.toml)"),
+         "mimo": lambda: example("mimo_2x2.toml", "2x2 example (examples/mimo_2x2.toml)"),
+         "robot": robot, "chemical": chemical}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("cases", nargs="*", metavar="CASE", help=f"any of {list(CASES)} (default: all)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.cases) - set(CASES))
+    if unknown:
+        parser.error(f"unknown case(s) {unknown}; choose from {list(CASES)}")
+    for name in args.cases or list(CASES):
+        print(f"== {name}", flush=True)
+        CASES[name]()
+    print(f"{sum(r['met'] for r in ROWS)} of {len(ROWS)} rows met; not measured here: the robot mismatch grid "
+          "(pilc reproduce robot --mismatch-grid) and the held-back servo and process plants")
+    if args.json:
+        print(json.dumps(ROWS))
+
+
+if __name__ == "__main__":
+    main()
