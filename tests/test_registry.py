@@ -62,7 +62,7 @@ def test_a_declared_provider_is_imported_on_the_first_miss_only(fresh):
 
 
 def test_a_miss_names_the_known_names_and_how_to_register(fresh):
-    with pytest.raises(PilcValueError, match=r"^law kind must be one of \['predictive', .*'robust'\], got 'nope' "
+    with pytest.raises(PilcValueError, match=r"^law kind must be one of \['predictive', .*'robust', 'tuned'\], got 'nope' "
                                              r"\(a package adds one with pilc.harness.registry.law_kinds.register\(\)"):
         registry.law_kinds.lookup("nope")
     with pytest.raises(PilcValueError, match=r"^case must be one of \['chemical', 'robot'\], got 3"):
