@@ -46,7 +46,9 @@ def test_the_mimo_example_runs_every_law_on_both_seeds(capsys):
     payload = _run(capsys, "mimo_2x2.toml", "--trials", "4")
     assert payload["seeds"] == [0, 1]
     laws = {law["label"]: law for law in payload["laws"]}
-    assert set(laws) == {"predictive", "norm_optimal", "serial"}
+    assert set(laws) == {"predictive", "norm_optimal", "serial", "tuned"}
+    assert laws["tuned"]["diverged"] == [None, None]
+    assert laws["tuned"]["E"][3] <= 0.05 * laws["tuned"]["E"][0]  # issue 21's target for this example
     assert laws["norm_optimal"]["E"][3] < laws["norm_optimal"]["E"][0]
     assert all(len(row) == 4 for law in laws.values() for row in law["E_per_seed"])
 
