@@ -25,8 +25,7 @@ from pilc.harness.registry import add_provider as _add_provider
 # lookup first needs them (pilc.harness.registry); nothing below this package's root imports them.
 _add_provider("pilc.studies")
 
-# name -> module that defines it; a name equal to its module's last part is the module itself
-# ("module:name" for a name that is not).
+# name -> the module that defines it, or for a submodule of pilc, the submodule itself.
 _NAMES = {
     # laws
     "PredictiveILC": "pilc.laws",
@@ -62,7 +61,7 @@ _NAMES = {
     # robust design
     "RobustPredictiveILC": "pilc.robust.law",
     "Uncertainty": "pilc.robust.uncertainty",
-    "tune": "pilc.robust.tune:tune",  # the function, not the module of the same name
+    "tune": "pilc.robust.tune",
     # errors
     "PilcError": "pilc.errors",
     # submodules
@@ -85,12 +84,10 @@ def __getattr__(name):
         if name.startswith("__") or importlib.util.find_spec(f"{__name__}.{name}") is None:
             raise AttributeError(f"module 'pilc' has no attribute {name!r}")
         module_name = f"{__name__}.{name}"
-    module_name, _, attribute = module_name.partition(":")
     module = importlib.import_module(module_name)
-    if attribute:
-        value = getattr(module, attribute)
-    else:
-        value = module if module_name.rpartition(".")[2] == name else getattr(module, name)
+    # A submodule is itself the value (``pilc.analysis``); otherwise the name is defined in its module
+    # (``pilc.physical_limit`` is the function of the module ``pilc.constrained.physical_limit``).
+    value = module if module_name == f"{__name__}.{name}" else getattr(module, name)
     globals()[name] = value
     return value
 
