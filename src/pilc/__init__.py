@@ -61,6 +61,7 @@ _NAMES = {
     # robust design
     "RobustPredictiveILC": "pilc.robust.law",
     "Uncertainty": "pilc.robust.uncertainty",
+    "tune": "pilc.robust.tune",
     # errors
     "PilcError": "pilc.errors",
     # submodules
