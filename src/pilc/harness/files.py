@@ -70,6 +70,17 @@ a file name like ``name``.
 from_reference = true}``. A ``robust`` law's ``design`` file is relative to
 the experiment file's folder, like every other path.
 
+``[uncertainty]`` - what you know about the model's error (optional)
+-------------------------------------------------------------------
+The set a ``"tuned"`` law and ``pilc tune`` design for, in your own words
+(:meth:`pilc.robust.Uncertainty.from_words`): ``gain_error = 0.2`` or
+``gain = [0.8, 1.2]``, ``delay_up_to = 2`` or ``delay = [0, 2]``,
+``weight = 0.05``, ``noise_std``, ``second_model = {tf = {...}}`` (as
+``[model]``: "the load may be 50% heavier") with ``second_model_factor``,
+``default = true``. Without it the default set is used
+(:meth:`pilc.robust.Uncertainty.default`). A ``"tuned"`` law's own
+``uncertainty = {...}`` replaces it.
+
 ``[output]``
 ------------
 ``folder`` (where ``pilc run`` writes the runs, ``summary.json`` and the
@@ -93,7 +104,7 @@ from pilc.harness.registry import robust_designs, signal_kinds
 from pilc.lti.models import as_discrete_model, zoh
 from pilc.lti.plants import PerturbedPlant
 
-__all__ = ["load_experiment", "read_experiment", "SIGNAL_KINDS"]
+__all__ = ["load_experiment", "read_experiment", "read_uncertainty", "SIGNAL_KINDS"]
 
 for _kind in ("sine", "piecewise_linear", "step", "filtered_square"):
     signal_kinds.register(_kind, getattr(signals, _kind))
@@ -187,6 +198,10 @@ def read_experiment(path, **overrides):
     input_d = _disturbance(disturbance.get("input"), dt, folder, f"{path} [disturbance.input]")
     output_d = _disturbance(disturbance.get("output"), dt, folder, f"{path} [disturbance.output]")
     disturbance.finish()
+    uncertainty = top.get("uncertainty")
+    if uncertainty is not None:
+        # checked here, so that a wrong key is reported before any law is built
+        read_uncertainty(uncertainty, model, dt, folder, f"{path} [uncertainty]")
     laws_table = _Section(top.require("laws"), f"{path} [laws]")
     laws = {}
     if not laws_table.table:
@@ -198,6 +213,8 @@ def read_experiment(path, **overrides):
         if not isinstance(kind, str):
             raise PilcTypeError(f"{law.where} kind must be a string, got {kind!r}")
         parameters = law.rest()
+        if kind == "tuned" and "uncertainty" not in parameters and uncertainty is not None:
+            parameters["uncertainty"] = uncertainty
         if kind == "robust" and isinstance(parameters.get("design"), str) and parameters["design"] not in robust_designs:
             parameters["design"] = str(folder / parameters["design"])  # relative to the file, not the working folder
         laws[label] = LawSpec(kind, parameters)
@@ -228,6 +245,15 @@ def read_experiment(path, **overrides):
         raise type(exc)(f"{path}: {exc}") from exc
     top.finish()
     return experiment, result
+
+
+def read_uncertainty(table, model, dt, folder, where="[uncertainty]"):
+    """An :class:`~pilc.robust.Uncertainty` from a file's table in the user's words
+    (:meth:`pilc.robust.Uncertainty.from_words`; ``second_model`` is a table like ``[model]``)."""
+    from pilc.robust.uncertainty import Uncertainty
+
+    return Uncertainty.from_words(table, model, build_model=lambda spec, name: _model(_Section(spec, name), dt, folder),
+                                  where=where)
 
 
 def _seeds(value):
