@@ -489,3 +489,17 @@ def test_a_phase_lead_law_is_checked_against_the_experiment_when_built():
     with pytest.raises(PilcValueError, match="gain as a matrix must be m_u x m_y = 1 x 1.*got shape \\(1, 2\\)"):
         build(gain=[[1.0, 2.0]])
     assert build(lead=9).lead == 9
+
+
+def _constraints():
+    pilc.PhaseLeadILC  # the laws first: main's import cycle when InputConstraints resolves first (test_startup)
+    return pilc.InputConstraints(-1, 1)
+
+
+@pytest.mark.parametrize("u", [[[np.nan], [2.0]], [[np.nan]], [[0.0], [np.nan], [0.0]], [[np.inf]], [[-np.inf]]])
+def test_a_non_finite_input_violates_the_constraints(u):
+    assert _constraints().violation(u) == np.inf
+
+
+def test_a_finite_input_keeps_its_violation():
+    assert _constraints().violation([[0.5], [1.25], [-3.0]]) == pytest.approx(2.0)

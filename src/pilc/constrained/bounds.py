@@ -163,8 +163,10 @@ class InputConstraints:
         return np.diff(np.concatenate([rest, u], axis=-2), axis=-2)
 
     def violation(self, u):
-        """Largest violation of any bound over a trial ``(time, channel)`` (0 when feasible)."""
+        """Largest violation of any bound over a trial ``(time, channel)`` (0 when feasible, inf for NaN or inf)."""
         u = as_real_array(u, "u", "an input signal (time, channel)")
+        if not np.all(np.isfinite(u)):  # NaN compares false with every bound; it satisfies none
+            return float("inf")
         worst = max(0.0, float(np.max(u - self.upper)), float(np.max(self.lower - u)))
         if self.rate is not None:
             worst = max(worst, float(np.max(np.abs(self._changes(u)) - self.rate)))
