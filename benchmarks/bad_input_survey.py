@@ -895,6 +895,7 @@ def _warm_up():
 def _worker(connection):
     cases = all_cases()
     _data_root = Path(tempfile.mkdtemp(prefix="pilc-survey-"))
+    os.chdir(_data_root)  # whatever a case writes in its working folder stays out of the checkout
     _warm_up()
     connection.send("ready")
     while True:
