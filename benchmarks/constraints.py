@@ -39,6 +39,7 @@ import scipy.optimize
 
 import pilc
 from pilc.lti.models import forced_response
+from pilc.constrained import constrain
 from pilc.constrained.qp import ProjectionQP
 from pilc.studies import robot
 
@@ -76,7 +77,7 @@ def step_qp(quick):
 
         ProjectionQP.solve = recording
         try:
-            law = design.with_constraints(c, **options)
+            law = constrain(design, c, **options)
             pilc.simulate_trials(study.plant, law, study.reference, 2 if quick else 5, noise_std=study.noise_std, seed=0)
         finally:
             ProjectionQP.solve = original
@@ -86,7 +87,7 @@ def step_qp(quick):
         # removes the preemptions of a shared machine (the trajectory is identical)
         times = stats.times * 1e6
         for _ in range(repeats - 1):
-            again = design.with_constraints(c, **options)
+            again = constrain(design, c, **options)
             pilc.simulate_trials(study.plant, again, study.reference, 2 if quick else 5, noise_std=study.noise_std, seed=0)
             assert np.array_equal(again.qp_stats.solved, solved)
             times = np.minimum(times, again.qp_stats.times * 1e6)
@@ -173,14 +174,14 @@ def norm_optimal(T, quick):
     r = np.tile(period, (T // period.shape[0] + 1, 1))[:T] if T > study.reference.shape[0] else study.reference
     plant = study.plant.as_linear()
     c = pilc.InputConstraints.symmetric(0.7).for_inputs(2)
-    warm = pilc.NormOptimalILC(study.model, Q=100.0, constraints=c)  # compile / load the kernels first
+    warm = constrain(pilc.NormOptimalILC(study.model, Q=100.0), c)  # compile / load the kernels first
     warm.update(c.clip_signal(r[:50]), r[:50])
     repeats = 1 if quick else 3
     rows = []
     methods = ["riccati"] + (["lifted"] if T <= 1000 else [])
     results = {}
     for method in methods:
-        times, u, law = _updates(lambda: pilc.NormOptimalILC(study.model, Q=100.0, method=method, constraints=c),
+        times, u, law = _updates(lambda: constrain(pilc.NormOptimalILC(study.model, Q=100.0, method=method), c),
                                  r, plant, c, 4, repeats)
         results[method] = u
         rows.append({"name": f"norm_optimal_{T}: {method}", "update_ms": [round(t * 1e3, 2) for t in times],
@@ -192,11 +193,11 @@ def norm_optimal(T, quick):
         start = time.perf_counter()
         reference = _quadprog_update(study.model, 100.0, u1, e1, c)
         seconds = time.perf_counter() - start
-        ours = pilc.NormOptimalILC(study.model, Q=100.0, method="riccati", constraints=c).update(u1, e1)
+        ours = constrain(pilc.NormOptimalILC(study.model, Q=100.0, method="riccati"), c).update(u1, e1)
         rows.append({"name": f"norm_optimal_{T}: lifted QP by quadprog (reference)", "update_ms": [round(seconds * 1e3, 2)],
                      "max_difference_to_riccati": float(np.abs(reference - ours).max()), "load": _load()})
     else:
-        law = pilc.NormOptimalILC(study.model, Q=100.0, method="riccati", constraints=c)
+        law = constrain(pilc.NormOptimalILC(study.model, Q=100.0, method="riccati"), c)
         start = time.perf_counter()
         ours = law.update(u1, e1)
         ours_seconds = time.perf_counter() - start

@@ -30,6 +30,7 @@ import warnings
 import numpy as np
 
 import pilc
+from pilc.constrained import constrain
 from pilc.constrained.predictive import window_matrices
 from pilc.studies import chemical, robot
 
@@ -50,7 +51,7 @@ def plan():
     F, Phi = window_matrices(design, M)
     gamma = d.size - 1
     for label, options in (("paper's prediction", {}), ("with the reference (preview)", dict(preview=True))):
-        law = design.with_constraints(loose, reference=study.reference, **options)
+        law = constrain(design, loose, reference=study.reference, **options)
         etas = []
         original = law._enforce
 
@@ -97,7 +98,7 @@ def _robot_variants(noise):
             "preview, QP H=1, model": dict(preview=True),
         }
         for label, options in variants.items():
-            law = design.with_constraints(c, reference=study.reference, **options)
+            law = constrain(design, c, reference=study.reference, **options)
             result = pilc.simulate_trials(study.plant, law, study.reference, 1, noise_std=noise, seed=0,
                                           on_divergence="flag")
             row[label] = None if result.diverged else float(result.E[0])
@@ -118,7 +119,7 @@ def _chemical_variants():
                                "QP H=1, model (the default)": dict(),
                                "QP H=1, model, recovery 0": dict(recovery_weight=0.0),
                                "preview, QP H=1, model": dict(preview=True)}.items():
-            law = design.with_constraints(c, reference=study.reference, **options)
+            law = constrain(design, c, reference=study.reference, **options)
             result = pilc.simulate_trials(study.plant, law, study.reference, 1, input_disturbance=study.disturbance,
                                           on_divergence="flag")
             row[label] = None if result.diverged else float(result.E[0])
@@ -139,13 +140,13 @@ def recovery():
         design = robot.design(study)
         c = pilc.InputConstraints.symmetric(0.7)
         out[f"robot |u| <= 0.7, noise {noise:g}"] = {
-            w: float(pilc.simulate_trials(study.plant, design.with_constraints(c, recovery_weight=w), study.reference,
+            w: float(pilc.simulate_trials(study.plant, constrain(design, c, recovery_weight=w), study.reference,
                                           1, noise_std=noise, seed=0).E[0]) for w in weights}
     study = chemical.build(0, "input")
     for name, c in (("|u| <= 1.3", pilc.InputConstraints.symmetric(1.3)), ("|du| <= 0.2", pilc.InputConstraints(rate=0.2))):
         design = chemical.design(study, 2)
         out[f"chemical {name}"] = {
-            w: float(pilc.simulate_trials(study.plant, design.with_constraints(c, recovery_weight=w), study.reference,
+            w: float(pilc.simulate_trials(study.plant, constrain(design, c, recovery_weight=w), study.reference,
                                           1, input_disturbance=study.disturbance).E[0]) for w in weights}
     return out
 
@@ -159,7 +160,7 @@ def rate():
         E_star = pilc.constrained.physical_limit(study.plant, study.reference, c).E
         rows = {}
         for Q in (100.0, 1000.0):
-            law = pilc.NormOptimalILC(study.model, Q=Q, R=1.0, first_input="reference", constraints=c)
+            law = constrain(pilc.NormOptimalILC(study.model, Q=Q, R=1.0, first_input="reference"), c)
             E = pilc.simulate_trials(study.plant, law, study.reference, trials[-1]).E
             rows[f"Q = {Q:g}"] = {f"E_{k} / E*": float(E[k - 1] / E_star) for k in trials}
         out[label] = rows

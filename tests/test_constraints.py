@@ -24,7 +24,8 @@ import pilc
 from pilc import InputConstraints, PilcTypeError, PilcValueError
 from pilc.constrained.box_lq import BoxLQ, rate_form
 from pilc.constrained.bounds import LimitedActuator
-from pilc.errors import InfeasibleError, PilcUsageError
+from pilc.errors import InfeasibleError
+from pilc.constrained import constrain
 from pilc.constrained.predictive import ConstrainedPredictiveILC, preview_gain
 from pilc.lti.models import lifted_matrix
 from pilc.constrained.qp import ProjectionQP
@@ -97,9 +98,9 @@ def test_input_constraints_reject_bad_types_and_channel_counts(chem):
     with pytest.raises(PilcValueError, match="limit must be positive"):
         InputConstraints.symmetric(-1.0)
     with pytest.raises(PilcValueError, match="constraints has bounds for 2 input channels but the law has 1"):
-        pilc.NormOptimalILC(chem.model, constraints=InputConstraints([-1, -1], [1, 1]))
+        constrain(pilc.NormOptimalILC(chem.model), InputConstraints([-1, -1], [1, 1]))
     with pytest.raises(PilcTypeError, match="constraints must be a pilc.InputConstraints or None, got tuple"):
-        pilc.NormOptimalILC(chem.model, constraints=(-1, 1))
+        constrain(pilc.NormOptimalILC(chem.model), (-1, 1))
     with pytest.raises(PilcTypeError, match="constraints must be a pilc.InputConstraints, got None"):
         LimitedActuator(chem.plant, None)
 
@@ -123,7 +124,7 @@ def test_limited_actuator_saturates_what_the_law_sends(chem):
 def test_inactive_bounds_reproduce_the_unconstrained_predictive_law(study, design, options):
     reference = _run(study, design, 3)
     loose = InputConstraints.symmetric(1e3, rate=1e3)
-    law = design.with_constraints(loose, **options)
+    law = constrain(design, loose, **options)
     result = _run(study, law, 3)
     assert result.metadata["engine"] == "steps"
     assert np.abs(result.inputs - reference.inputs).max() < 1e-8
@@ -133,7 +134,7 @@ def test_inactive_bounds_reproduce_the_unconstrained_predictive_law(study, desig
 def test_inactive_bounds_reproduce_the_chemical_design_with_its_input_disturbance(chem):
     for integrators in (1, 2):
         plain = chemical.design(chem, integrators)
-        constrained = chemical.design(chem, integrators, constraints=InputConstraints.symmetric(100.0, rate=100.0))
+        constrained = constrain(chemical.design(chem, integrators), InputConstraints.symmetric(100.0, rate=100.0))
         a = pilc.simulate_trials(chem.plant, plain, chem.reference, 3, input_disturbance=chem.disturbance)
         b = pilc.simulate_trials(chem.plant, constrained, chem.reference, 3, input_disturbance=chem.disturbance)
         assert np.abs(a.inputs - b.inputs).max() < 1e-8
@@ -144,7 +145,7 @@ def test_inactive_bounds_reproduce_the_chemical_design_with_its_input_disturbanc
 @pytest.mark.parametrize("options", [dict(), dict(anti_windup="applied", constraint_horizon=3),
                                      dict(preview=True, recovery_weight=0.0), dict(enforce="clip")])
 def test_active_bounds_are_never_violated(study, design, constraints, options):
-    law = design.with_constraints(constraints, reference=study.reference, **options)
+    law = constrain(design, constraints, reference=study.reference, **options)
     result = _run(study, law, 2)
     c = constraints.for_inputs(2)
     assert max(c.violation(u) for u in result.inputs) <= VIOLATION
@@ -164,7 +165,7 @@ def test_the_projection_qps_match_quadprog(study, design, monkeypatch):
 
     monkeypatch.setattr(ProjectionQP, "solve", recording)
     for options in (dict(anti_windup="applied", constraint_horizon=3), dict()):
-        law = design.with_constraints(InputConstraints.symmetric(0.7, rate=0.05), **options)
+        law = constrain(design, InputConstraints.symmetric(0.7, rate=0.05), **options)
         _run(study, law, 1)
     assert len(recorded) > 100
     worst = 0.0
@@ -214,7 +215,7 @@ def test_preview_gain_matches_a_brute_force_window_cost(chem):
 
 
 def test_qp_statistics_and_the_engine(study, design):
-    law = design.with_constraints(InputConstraints.symmetric(0.7))
+    law = constrain(design, InputConstraints.symmetric(0.7))
     result = _run(study, law, 1)
     stats = law.qp_stats.summary()
     assert result.metadata["engine"] == "steps" and result.metadata["law"]["law"] == "ConstrainedPredictiveILC"
@@ -222,8 +223,7 @@ def test_qp_statistics_and_the_engine(study, design):
     assert stats["active_max"] >= 1 and stats["infeasible"] == 0
     with pytest.raises(PilcValueError, match="engine='compiled' needs a law linear along the trial"):
         pilc.simulate_trials(study.plant, law, study.reference, 1, engine="compiled")
-    with pytest.raises(PilcUsageError, match="not linear along the trial"):
-        law.trial_plan()
+    assert not isinstance(law, pilc.LinearILCLaw) and not hasattr(law, "trial_plan")  # no TrialPlan: not linear
     many = pilc.simulate_seeds(study.plant, law, study.reference, 1, seeds=[0, 1], noise_std=1e-3, processes=1)
     assert all(np.isfinite(r.E).all() for r in many)
 
@@ -234,8 +234,8 @@ def test_an_infeasible_qp_raises_or_is_clipped_and_counted(study, design, monkey
     monkeypatch.setattr(ProjectionQP, "solve", lambda self, t, lo, hi: QPSolution(t, False, 3, 0, "primal infeasible"))
     c = InputConstraints.symmetric(0.7)
     with pytest.raises(InfeasibleError, match=r"the constraint QP at sample \d+ has no solution \(primal infeasible\)"):
-        _run(study, design.with_constraints(c), 1)
-    law = design.with_constraints(c, on_infeasible="clip")
+        _run(study, constrain(design, c), 1)
+    law = constrain(design, c, on_infeasible="clip")
     result = _run(study, law, 1)
     assert law.qp_stats.infeasible > 0 and c.for_inputs(2).violation(result.inputs[0]) <= VIOLATION
 
@@ -244,10 +244,10 @@ def test_the_constructor_route_and_its_options(study, design):
     c = InputConstraints.symmetric(0.7)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
-        law = robot.design(study, constraints=c, anti_windup="applied")
-    assert isinstance(law, ConstrainedPredictiveILC) and isinstance(law, pilc.PredictiveILC)
+        law = constrain(robot.design(study), c, anti_windup="applied")
+    assert isinstance(law, ConstrainedPredictiveILC) and not isinstance(law, pilc.PredictiveILC)
     assert law.describe()["anti_windup"] == "applied" and law.describe()["constraints"]["upper"] == [0.7, 0.7]
-    assert np.allclose(law.K_mpc, design.K_mpc)
+    assert np.allclose(law.unconstrained.K_mpc, design.K_mpc)
     import copy
 
     clone = copy.deepcopy(law)
@@ -268,17 +268,17 @@ def test_the_constructor_route_and_its_options(study, design):
 ])
 def test_constrained_predictive_rejects_bad_options(design, options, error, message):
     with pytest.raises(error, match=message):
-        design.with_constraints(InputConstraints.symmetric(0.7), **options)
+        constrain(design, InputConstraints.symmetric(0.7), **options)
 
 
 def test_constraint_options_need_constraints_and_model_recovery_needs_a_stable_model():
     model = (np.array([[1.05]]), np.array([[1.0]]), np.array([[1.0]]), 1.0)
-    with pytest.raises(PilcTypeError, match=r"unexpected keyword arguments \['anti_windup'\].*need constraints="):
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'anti_windup'"):
         pilc.PredictiveILC(model, pilc.InternalModel(), a=0.3, N=4, Np=20, anti_windup="applied")
+    design = pilc.PredictiveILC(model, pilc.InternalModel(), a=0.3, N=4, Np=20)
     with pytest.raises(PilcValueError, match=r"anti_windup='model' needs a stable design model"):
-        pilc.PredictiveILC(model, pilc.InternalModel(), a=0.3, N=4, Np=20, constraints=InputConstraints.symmetric(1))
-    law = pilc.PredictiveILC(model, pilc.InternalModel(), a=0.3, N=4, Np=20, constraints=InputConstraints.symmetric(1),
-                             anti_windup="applied")
+        constrain(design, InputConstraints.symmetric(1))
+    law = constrain(design, InputConstraints.symmetric(1), anti_windup="applied")
     assert law.anti_windup == "applied"
 
 
@@ -324,7 +324,7 @@ def test_constrained_norm_optimal_update_matches_quadprog(constraints, methods):
     e = rng.standard_normal((T, 2))
     expected = _quadprog_update(model, u, e, 10.0, 1.0, 0.1, constraints.for_inputs(2))
     for method in methods:
-        law = pilc.NormOptimalILC(model, Q=10.0, R=1.0, input_weight=0.1, method=method, constraints=constraints)
+        law = constrain(pilc.NormOptimalILC(model, Q=10.0, R=1.0, input_weight=0.1, method=method), constraints)
         assert np.abs(law.update(u, e) - expected).max() < 1e-8, method
 
 
@@ -352,26 +352,29 @@ def test_constrained_norm_optimal_on_the_robot(study):
     c = InputConstraints.symmetric(0.7)
     results = {}
     for method in ("lifted", "riccati"):
-        law = pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference", method=method, constraints=c)
+        law = constrain(pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference", method=method), c)
         results[method] = _run(study, law, 4)
         assert results[method].metadata["engine"] == "steps"
         assert max(c.for_inputs(2).violation(u) for u in results[method].inputs) <= VIOLATION
         assert len(law.qp_stats) == 4
     assert np.abs(results["lifted"].inputs - results["riccati"].inputs).max() < 1e-8
-    loose = pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference", constraints=InputConstraints.symmetric(1e3))
+    loose = constrain(pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference"), InputConstraints.symmetric(1e3))
     plain = pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference")
     assert np.abs(_run(study, loose, 4).inputs - _run(study, plain, 4).inputs).max() < 1e-8
 
 
 def test_constrained_norm_optimal_rejects_bad_options(chem):
     with pytest.raises(PilcValueError, match=r"method='riccati' handles an amplitude box or a rate box, not both"):
-        pilc.NormOptimalILC(chem.model, constraints=InputConstraints.symmetric(1.0, rate=0.1))
+        constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0, rate=0.1))
     with pytest.raises(PilcValueError, match=r"tolerance must lie in \(0, 1\)"):
-        pilc.NormOptimalILC(chem.model, constraints=InputConstraints.symmetric(1.0), tolerance=0.0)
-    with pytest.raises(PilcTypeError, match=r"unexpected keyword arguments \['tolerance'\]"):
+        constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0), tolerance=0.0)
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'tolerance'"):
         pilc.NormOptimalILC(chem.model, tolerance=1e-9)
-    with pytest.raises(PilcUsageError, match="no lifted matrices"):
-        pilc.NormOptimalILC(chem.model, constraints=InputConstraints.symmetric(1.0)).lifted_update(10)
+    with pytest.raises(PilcTypeError, match=r"unexpected options \['horizon'\] for a NormOptimalILC"):
+        constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0), horizon=3)
+    # a constrained update is not linear: no lifted matrices, and not a LinearILCLaw
+    constrained = constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0))
+    assert not hasattr(constrained, "lifted_update") and not isinstance(constrained, pilc.LinearILCLaw)
 
 
 # --------------------------------------------------------------------------
@@ -379,19 +382,19 @@ def test_constrained_norm_optimal_rejects_bad_options(chem):
 # --------------------------------------------------------------------------
 def test_constrained_warm_start_stays_feasible_and_learns(study, design):
     c = InputConstraints.symmetric(0.7)
-    law = pilc.PredictiveWarmStartILC(design, **robot.BEYOND_TUNING, **robot.WARM_START, constraints=c)
+    law = constrain(pilc.PredictiveWarmStartILC(design, **robot.BEYOND_TUNING, **robot.WARM_START), c)
     assert type(law).__name__ == "ConstrainedWarmStartILC" and law.feedback.constraints is law.constraints
     result = _run(study, law, 4)
     assert max(c.for_inputs(2).violation(u) for u in result.inputs) <= VIOLATION
     assert result.E[-1] < 0.1 * result.E[0]
-    same = pilc.PredictiveWarmStartILC(design.with_constraints(c), **robot.BEYOND_TUNING)
+    same = constrain(pilc.PredictiveWarmStartILC(design, **robot.BEYOND_TUNING), c, feedback=constrain(design, c))
     assert same.constraints is not None
 
 
 @pytest.mark.parametrize("make", [
-    lambda st, c: chemical.design(st, 2).with_constraints(c),
-    lambda st, c: pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference", constraints=c),
-    lambda st, c: pilc.PredictiveWarmStartILC(chemical.design(st, 2), Q=1.0, R=0.01, constraints=c),
+    lambda st, c: constrain(chemical.design(st, 2), c),
+    lambda st, c: constrain(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
+    lambda st, c: constrain(pilc.PredictiveWarmStartILC(chemical.design(st, 2), Q=1.0, R=0.01), c),
     lambda st, c: pilc.ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
 ], ids=["predictive", "norm_optimal", "warm_start", "clipped"])
 def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
@@ -408,11 +411,11 @@ def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
 
 
 @pytest.mark.parametrize("build", [
-    lambda s, d, c: pilc.PhaseLeadILC(0.5, lead=3, constraints=c),
-    lambda s, d, c: pilc.DTypeILC(0.5, constraints=c),
-    lambda s, d, c: pilc.QFilterILC(0.5, constraints=c),
-    lambda s, d, c: pilc.SerialPredictiveILC(d, constraints=c),
-    lambda s, d, c: pilc.SerialPredictiveILC(d.with_constraints(c)),
+    lambda s, d, c: constrain(pilc.PhaseLeadILC(0.5, lead=3), c),
+    lambda s, d, c: constrain(pilc.DTypeILC(0.5), c),
+    lambda s, d, c: constrain(pilc.QFilterILC(0.5), c),
+    lambda s, d, c: constrain(pilc.SerialPredictiveILC(d), c),
+    lambda s, d, c: constrain(pilc.SerialPredictiveILC(d), c, enforce="clip"),
 ])
 def test_laws_without_constraint_support_reject_them(study, design, build):
     with pytest.raises(PilcValueError, match=r"does not support constraints="):
@@ -449,7 +452,7 @@ def test_physical_limit_is_a_floor_of_the_constrained_laws(study):
     c = InputConstraints.symmetric(0.7)
     limit = pilc.physical_limit(study.plant, study.reference, c)
     assert limit.active_fraction >= 0.2
-    law = pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference", constraints=c)
+    law = constrain(pilc.NormOptimalILC(study.model, Q=100.0, first_input="reference"), c)
     E_true = _run(study, law, 6, noise=0.0).E_true
     assert np.all(E_true >= limit.E * (1 - 1e-9)) and E_true[-1] < 1.05 * limit.E
 
@@ -475,7 +478,7 @@ def test_a_first_trial_of_zeros_is_made_feasible_when_the_box_excludes_zero(wrap
     c = InputConstraints(0.2, 1.0)
     model = ([[0.9]], [[1.0]], [[1.0]], 1.0)
     if wrap == "constrained":
-        law = pilc.NormOptimalILC(model, method="lifted", constraints=c)
+        law = constrain(pilc.NormOptimalILC(model, method="lifted"), c)
     else:
         law = pilc.ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
     inputs = np.asarray(pilc.simulate_trials(model, law, np.ones(30), 2).inputs)
@@ -485,14 +488,15 @@ def test_a_first_trial_of_zeros_is_made_feasible_when_the_box_excludes_zero(wrap
 
 def test_the_warm_starts_zeros_fallback_ramps_within_the_rate_limit(chem):
     c = InputConstraints(-1.3, 1.3, rate=0.05)
-    law = pilc.PredictiveWarmStartILC(chemical.design(chem, 2), Q=1.0, R=0.01, constraints=c, fallback="zeros",
-                                      error_limit=0.05, method="lifted")
+    law = constrain(pilc.PredictiveWarmStartILC(chemical.design(chem, 2), Q=1.0, R=0.01, fallback="zeros",
+                                                error_limit=0.05, method="lifted"), c)
     result = pilc.simulate_trials(chem.plant, law, chem.reference, 2, **chem.simulation_inputs(2))
     assert c.violation(np.asarray(result.inputs)) <= 1e-12
 
 
 def test_the_warm_start_refuses_two_different_constraint_sets(chem):
-    feedback = chemical.design(chem, 2).with_constraints(InputConstraints.symmetric(1.3))
+    feedback = constrain(chemical.design(chem, 2), InputConstraints.symmetric(1.3))
+    law = pilc.PredictiveWarmStartILC(feedback.unconstrained, Q=1.0, R=0.01)
     with pytest.raises(PilcValueError, match="constraints=.*differ from the constraints of the feedback"):
-        pilc.PredictiveWarmStartILC(feedback, Q=1.0, R=0.01, constraints=InputConstraints.symmetric(0.5))
-    pilc.PredictiveWarmStartILC(feedback, Q=1.0, R=0.01, constraints=InputConstraints.symmetric(1.3))
+        constrain(law, InputConstraints.symmetric(0.5), feedback=feedback)
+    constrain(law, InputConstraints.symmetric(1.3), feedback=feedback)

@@ -1,7 +1,8 @@
 """Norm-optimal ILC under input constraints: one QP per trial (beyond the paper).
 
-``NormOptimalILC(..., constraints=c)`` builds a :class:`ConstrainedNormOptimalILC`.
-Trial ``k+1`` applies the minimiser of the norm-optimal cost (Amann, Owens and
+``ConstrainedNormOptimalILC(law, c)`` (or ``constrain(law, c)``,
+:func:`pilc.constrained.constrain`) puts a :class:`pilc.NormOptimalILC` under the
+bounds ``c``, with its model, weights, method and first input. Trial ``k+1`` applies the minimiser of the norm-optimal cost (Amann, Owens and
 Rogers 1996) over the feasible inputs::
 
     min_u  ||e_k - G (u - u_k)||_Q^2 + ||u - u_k||_R^2 + ||u||_S^2
@@ -32,12 +33,15 @@ import time
 import numpy as np
 
 from pilc._validation import as_float
+from pilc.constrained.bounds import StoredInputSteps
 from pilc.constrained.box_lq import BoxLQ, rate_form
-from pilc.constrained.bounds import StoredInputSteps, as_constraints
-from pilc.errors import InfeasibleError, PilcUsageError, PilcValueError
-from pilc.lti.models import lifted_matrix
 from pilc.constrained.qp import QPStats, solve_dense_qp
+from pilc.errors import InfeasibleError, PilcTypeError, PilcValueError
+from pilc.laws.base import ILCLaw
+from pilc.laws.feedforward import update_arguments
 from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.lti.limits import as_constraints
+from pilc.lti.models import lifted_matrix
 
 __all__ = ["ConstrainedNormOptimalILC"]
 
@@ -50,14 +54,15 @@ def _rate_rows(n_samples, n_inputs):
     return D
 
 
-class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
-    """Norm-optimal ILC with hard input constraints (module docstring).
+class ConstrainedNormOptimalILC(StoredInputSteps, ILCLaw):
+    """A :class:`pilc.NormOptimalILC` with hard input constraints (module docstring).
 
     Parameters
     ----------
-    model, Q, R, method, input_weight, first_input, weights, reference
-        As for :class:`pilc.NormOptimalILC`; ``method`` is ``"riccati"``
-        (long trials) or ``"lifted"``.
+    law : NormOptimalILC
+        The unconstrained law: its model, weights ``Q``, ``R``, ``S``, its
+        ``method`` (``"riccati"`` for long trials, or ``"lifted"``) and its
+        ``first_input`` are used.
     constraints : InputConstraints
     tolerance : float, default 1e-10
         Stopping tolerance of the ``"riccati"`` method on the projected
@@ -65,17 +70,20 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
 
     Attributes
     ----------
+    unconstrained : NormOptimalILC
+        ``law``.
     qp_stats : QPStats
         One entry per update: seconds, iterations, active constraints.
     """
 
-    linear = False
+    _described = ("unconstrained", "constraints", "tolerance")
+    _learned = ("_input",)
 
-    _described = ("constraints",)
-
-    def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
-                 weights="absolute", reference=None, *, constraints, tolerance=1e-10):
-        super().__init__(model, Q, R, method, input_weight, first_input, weights, reference)
+    def __init__(self, law, constraints, *, tolerance=1e-10):
+        if not isinstance(law, NormOptimalILC):
+            raise PilcTypeError(f"law must be a pilc.NormOptimalILC, got {type(law).__name__}")
+        super().__init__(law.n_inputs, law.n_outputs)
+        self.unconstrained = law
         self.constraints = as_constraints(constraints, self.n_inputs)
         if self.constraints is None:
             raise PilcValueError("constraints must be a pilc.InputConstraints, got None")
@@ -83,31 +91,30 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
         if not 0 < self.tolerance < 1:
             raise PilcValueError(f"tolerance must lie in (0, 1), got {self.tolerance}")
         c = self.constraints
-        if method == "riccati" and c.has_rate and c.has_amplitude:
+        if law.method == "riccati" and c.has_rate and c.has_amplitude:
             raise PilcValueError(
                 "method='riccati' handles an amplitude box or a rate box, not both; use method='lifted' "
                 "(a dense QP, O(T^3)) for both"
             )
-        self.qp_stats = QPStats("update")
-        self._warm = None
+        self._cache = {}
         self._reset()
+
+    @property
+    def model(self):
+        """The design model of the update (the unconstrained law's)."""
+        return self.unconstrained.model
+
+    @property
+    def next_input(self):
+        """The input of the next trial, or ``None`` before the first update."""
+        return None if self._input is None else self._input.copy()
 
     # Step protocol: apply the stored (feasible) input ------------------------------
     def _reset(self):
-        super()._reset()
-        if isinstance(self._input, np.ndarray) and "constraints" in self.__dict__:
-            self._input = self.constraints.clip_signal(self._input)
+        first = self.unconstrained.first_input
+        self._input = None if isinstance(first, str) else self.constraints.clip_signal(first)
         self._warm = None
-        if "qp_stats" in self.__dict__:
-            self.qp_stats = QPStats("update")
-
-    def _plan(self, n_samples):
-        raise PilcUsageError(
-            "a constrained NormOptimalILC runs through the step protocol (pilc.simulate_trials does so)"
-        )
-
-    def trial_plan(self, n_samples=None):
-        return self._plan(n_samples)
+        self.qp_stats = QPStats("update")
 
     def _start_trial(self):
         if self._input is not None and self.trial_length is not None and self._input.shape[0] != self.trial_length:
@@ -116,20 +123,33 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
 
     @property
     def _first_input(self):
-        return self.first_input
+        return self.unconstrained.first_input
 
     def _end_trial(self, n_samples):
         self._input = self._update(*self._applied_and_errors())
 
-    def lifted_update(self, n_samples):
-        raise PilcUsageError("a constrained update is not linear: it has no lifted matrices")
+    def update(self, u, e):
+        """The next trial's feasible input ``u_{k+1}`` from this trial's applied input and error.
+
+        Parameters
+        ----------
+        u : ndarray, shape (time, m_u)
+            Input applied on trial k, feasible (a leading seed axis is allowed).
+        e : ndarray, shape (time, m_y)
+            Error ``r - y_k`` of trial k.
+
+        Returns
+        -------
+        ndarray, shape (time, m_u)
+        """
+        return self._update(*update_arguments(u, e, self.n_inputs, self.n_outputs))
 
     # The update -----------------------------------------------------------------
     def _update(self, u, e):
         if u.ndim > 2:
             return np.stack([self._update(u_s, e_s) for u_s, e_s in zip(u, e)])
         started = time.perf_counter()
-        if self.method == "lifted":
+        if self.unconstrained.method == "lifted":
             u_next, iterations, active = self._lifted_update(u, e)
         else:
             u_next, iterations, active = self._riccati_update(u, e)
@@ -142,8 +162,9 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
         key = ("constrained lifted", n_samples)
         if key not in self._cache:
             G = lifted_matrix(self.model, n_samples)
-            GtQ = G.T @ np.kron(np.eye(n_samples), self.Q)
-            H = GtQ @ G + np.kron(np.eye(n_samples), self.R + self.S)
+            law = self.unconstrained
+            GtQ = G.T @ np.kron(np.eye(n_samples), law.Q)
+            H = GtQ @ G + np.kron(np.eye(n_samples), law.R + law.S)
             rows = _rate_rows(n_samples, self.n_inputs) if self.constraints.has_rate else None
             self._cache[key] = (H, GtQ, rows)
         return self._cache[key]
@@ -153,7 +174,8 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
         H, GtQ, rows = self._lifted_data(T)
         c = self.constraints
         u_flat = u.reshape(-1)
-        gradient = -(GtQ @ e.reshape(-1) - np.kron(np.eye(T), self.S) @ u_flat) if self.S.any() else -(GtQ @ e.reshape(-1))
+        S = self.unconstrained.S
+        gradient = -(GtQ @ e.reshape(-1) - np.kron(np.eye(T), S) @ u_flat) if S.any() else -(GtQ @ e.reshape(-1))
         lower = np.tile(c.lower, T) - u_flat
         upper = np.tile(c.upper, T) - u_flat
         lower_A = upper_A = None
@@ -169,7 +191,8 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
         key = ("box lq", rate)
         if key not in self._cache:
             m = self.model
-            Qz, W = m.C.T @ self.Q @ m.C, self.R + self.S
+            law = self.unconstrained
+            Qz, W = m.C.T @ law.Q @ m.C, law.R + law.S
             if rate:
                 A, B, Qz, N = rate_form(m.A, m.B, Qz, W)
             else:
@@ -179,8 +202,8 @@ class ConstrainedNormOptimalILC(StoredInputSteps, NormOptimalILC):
 
     def _riccati_update(self, u, e):
         m, c = self.model, self.constraints
-        q = e @ (m.C.T @ self.Q).T
-        s = -(u @ self.S.T)
+        q = e @ (m.C.T @ self.unconstrained.Q).T
+        s = -(u @ self.unconstrained.S.T)
         if c.has_rate:
             change = np.diff(np.vstack([np.zeros((1, self.n_inputs)), u]), axis=0)
             q = np.hstack([q, s])

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pilc._validation import as_float, as_signal
-from pilc.constrained.bounds import as_constraints
+from pilc.lti.limits import as_constraints
 from pilc.errors import InfeasibleError, PilcTypeError, PilcValueError
 from pilc.lti.models import DiscreteModel, lifted_matrix
 from pilc.lti.plants import LinearPlant, PerturbedPlant, as_plant

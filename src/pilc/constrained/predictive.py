@@ -1,8 +1,13 @@
 """Predictive ILC under input constraints: a QP at every sample (beyond the paper, its Sec. 7).
 
-``PredictiveILC(..., constraints=c)`` builds a :class:`ConstrainedPredictiveILC`:
-the same design (gains, observer, internal model), run through the step
-protocol because the law is no longer linear along the trial.
+``ConstrainedPredictiveILC(design, c)`` (or ``constrain(design, c)``,
+:func:`pilc.constrained.constrain`) puts a finished :class:`pilc.PredictiveILC`
+under the bounds ``c``. It runs the design's own controller
+(:attr:`pilc.PredictiveILC.controller`: observer (25), state (7), law (22) and
+the internal model) sample by sample through the step protocol, because the
+law is no longer linear along the trial, and learns with the design's own
+update (:meth:`pilc.PredictiveILC.next_feedforward`); the design itself is not
+changed and can be shared.
 
 At sample ``p`` the unconstrained law minimises (19)/(38),
 ``J(eta) = eta^T Omega eta - 2 eta^T (-Psi x + R_L eta_k)``, whose minimiser is
@@ -34,7 +39,8 @@ Anti-windup (``anti_windup=``):
   (or clipping), with ``K_aw`` the LQ gain of the design model for the
   weights ``(recovery_weight C^T Q C, R)``. Needs a stable design model.
 * ``"applied"``: the law's internal model ``1 / D`` and observer are driven
-  by the applied input.
+  by the applied input (the controller's feedforward input is corrected by
+  ``u_applied - u_d``, which moves its ``u^s`` and its output by exactly that).
 
 docs/constraints.md measures both, the horizon, and why longer horizons
 and the second mode fail on the robot.
@@ -42,7 +48,9 @@ and the second mode fail on the robot.
 ``preview=True`` (needs ``reference``) adds what the internal model does not
 annihilate, ``eps = D(q^-1) r``, to the window prediction:
 ``x(p+m+1) = A x(p+m) + B u^s(p+m) - E eps(p+m+1)`` (6), so that
-``eta* = -K_eta x - K_r [eps(p+1); ...; eps(p+Np)] + (learning)``.
+``eta* = -K_eta x - K_r [eps(p+1); ...; eps(p+Np)] + (learning)``, with ``K_r``
+from the design's least-squares problem (:func:`pilc.design.gains.predictive_gains`
+with ``disturbance=``).
 
 References
 ----------
@@ -54,7 +62,6 @@ Using MATLAB. Springer (constraints on Laguerre-based predictive control;
 prescribed degree of stability).
 """
 
-import inspect
 import time
 
 import numpy as np
@@ -62,14 +69,13 @@ import scipy.linalg
 from scipy.linalg.blas import dtrsv as _solve_upper  # T^-1 z, T upper triangular: ~1 us
 
 from pilc._validation import as_choice, as_float, as_int, as_signal
-from pilc.constrained.bounds import as_constraints
-from pilc.design.gains import _psd_root, lqr_equivalent_gain
-from pilc.errors import InfeasibleError, PilcTypeError, PilcUsageError, PilcValueError
-from pilc.lti.models import spectral_radius
 from pilc.constrained.qp import ProjectionQP, QPStats
-from pilc.laws.predictive import CONSTRAINT_DEFAULTS, CONSTRAINT_OPTIONS, PredictiveILC
-
-_DESIGN_PARAMETERS = tuple(inspect.signature(PredictiveILC.__init__).parameters)[1:-1]
+from pilc.design.gains import lqr_equivalent_gain, predictive_gains
+from pilc.errors import InfeasibleError, PilcTypeError, PilcValueError
+from pilc.laws.base import ILCLaw
+from pilc.laws.predictive import PredictiveILC
+from pilc.lti.limits import as_constraints
+from pilc.lti.models import spectral_radius
 
 __all__ = ["ConstrainedPredictiveILC", "window_matrices", "preview_gain", "ANTI_WINDUP", "ENFORCE", "ON_INFEASIBLE"]
 
@@ -127,41 +133,21 @@ def window_matrices(law, horizon):
 def preview_gain(law):
     """``K_r`` of ``eta* = -K_eta x - K_r [eps(p+1); ...; eps(p+Np)]`` with ``eps = D(q^-1) r``.
 
-    The least-squares problem of :func:`~pilc.design.gains.predictive_gains`
-    with the reference's part outside the internal model in the predicted
-    state (6); it reproduces ``K_eta`` exactly, which is checked.
+    The design's own least-squares problem (:func:`~pilc.design.gains.predictive_gains`
+    with the design's parameters) with the reference's part outside the
+    internal model in the predicted state (6): ``eps`` enters the error rows
+    of the augmented state.
+
+    Parameters
+    ----------
+    law : PredictiveILC
     """
-    aug, g = law.augmented, law.gains
-    A_d, B_d = aug.A / g.alpha, aug.B / g.alpha
-    n, n1, m_y, Np = aug.n_states, aug.n1, aug.m_y, law.Np
-    columns = law.laguerre.columns(Np + 1)
-    n_coef = columns.shape[1]
-    Q_root, R_root = _psd_root(g.Q_design), _psd_root(g.R_design)
-    state_rows = np.empty((Np, n, n_coef))
-    free_rows = np.empty((Np, n, n))
-    reference_rows = np.empty((Np, n, Np * m_y))
-    phi = np.zeros((n, n_coef))
-    A_power = np.eye(n)
-    reference_state = np.zeros((n, Np * m_y))  # d (scaled x(m)) / d [eps(p+1); ...]
-    for m in range(1, Np + 1):
-        phi = A_d @ phi + B_d @ columns[m - 1].T
-        A_power = A_d @ A_power
-        reference_state = A_d @ reference_state
-        reference_state[n1 : n1 + m_y, (m - 1) * m_y : m * m_y] -= g.alpha ** (-m) * np.eye(m_y)
-        state_rows[m - 1] = Q_root @ phi
-        free_rows[m - 1] = Q_root @ A_power
-        reference_rows[m - 1] = Q_root @ reference_state
-    input_rows = np.einsum("ab,mib->mai", R_root, columns).reshape(-1, n_coef)
-    M = np.vstack([state_rows.reshape(-1, n_coef), input_rows])
-    targets = np.zeros((M.shape[0], n + Np * m_y))
-    targets[: Np * n, :n] = free_rows.reshape(-1, n)
-    targets[: Np * n, n:] = reference_rows.reshape(-1, Np * m_y)
-    orthogonal, triangular = scipy.linalg.qr(M, mode="economic", check_finite=False)
-    solution = scipy.linalg.solve_triangular(triangular, orthogonal.T @ targets, check_finite=False)
-    scale = max(1.0, np.abs(g.K_eta).max())
-    if np.abs(solution[:, :n] - g.K_eta).max() > 1e-8 * scale:
-        raise PilcValueError("the preview prediction does not reproduce the design's K_eta")  # pragma: no cover
-    return solution[:, n:]
+    aug = law.augmented
+    entry = np.zeros((aug.n_states, aug.m_y))
+    entry[aug.n1 : aug.n1 + aug.m_y] = np.eye(aug.m_y)
+    gains = predictive_gains(aug.A, aug.B, law.state_weight, law.R, law.laguerre, law.Np, law.pole_radius, law.alpha,
+                             disturbance=entry)
+    return gains.K_disturbance
 
 
 def _filtered_reference(law, reference):
@@ -176,15 +162,18 @@ def _filtered_reference(law, reference):
     return eps
 
 
-class ConstrainedPredictiveILC(PredictiveILC):
-    """Predictive ILC with hard input constraints (module docstring); built by ``PredictiveILC(..., constraints=c)``.
+class ConstrainedPredictiveILC(ILCLaw):
+    """A finished :class:`pilc.PredictiveILC` design under hard input constraints (module docstring).
 
     Parameters
     ----------
-    *args, **kwargs
-        The design, as for :class:`pilc.PredictiveILC`.
+    law : PredictiveILC
+        The unconstrained design; its gains, observer and controller are used
+        as they are (it is not changed, and may be shared).
     constraints : InputConstraints
         Amplitude and rate bounds on the plant input.
+    reference : array_like, optional
+        One trial of the reference, for ``preview=True``.
     constraint_horizon : int, default 1
         Window samples whose planned plant input is constrained (``H``);
         more than 1 needs ``anti_windup="applied"``.
@@ -206,27 +195,71 @@ class ConstrainedPredictiveILC(PredictiveILC):
 
     Attributes
     ----------
+    unconstrained : PredictiveILC
+        ``law``.
     constraints : InputConstraints
     qp_stats : QPStats
         Per sample: time of the constrained part of the step, QP iterations,
         active constraints.
+
+    Examples
+    --------
+    >>> import control, pilc
+    >>> from pilc.constrained.predictive import ConstrainedPredictiveILC
+    >>> G = control.c2d(control.tf2ss(control.tf([1.2], [18, 9, 1])), 0.25)
+    >>> design = pilc.PredictiveILC(G, pilc.InternalModel.ramp(), a=0.35, N=10, Np=100, pole_radius=0.4)
+    >>> law = ConstrainedPredictiveILC(design, pilc.InputConstraints.symmetric(1.0), anti_windup="applied")
+    >>> law.unconstrained is design, isinstance(law, pilc.LinearILCLaw)
+    (True, False)
     """
 
-    linear = False
+    _described = ("unconstrained", "constraints", "constraint_horizon", "anti_windup", "recovery_weight", "preview",
+                  "enforce", "on_infeasible")
+    _learned = ("_feedforward", "_coefficient_feedforward", "_eta_previous")
 
-    _described = ("constraints", "constraint_horizon", "anti_windup", "recovery_weight", "preview", "enforce",
-                  "on_infeasible")
-
-    def __init__(self, *args, constraints, **options):
-        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS) - set(_DESIGN_PARAMETERS))
-        if unknown:
-            raise PilcTypeError(f"PredictiveILC got unexpected keyword arguments {unknown}")
-        design = {key: value for key, value in options.items() if key not in CONSTRAINT_OPTIONS}
-        chosen = {**CONSTRAINT_DEFAULTS, **{key: value for key, value in options.items() if key in CONSTRAINT_OPTIONS}}
-        reference = inspect.signature(PredictiveILC.__init__).bind(self, *args, **design).arguments.get("reference")
-        checked = self._check_options(reference, **chosen)
-        super().__init__(*args, **design)
-        self._configure(constraints, reference, **checked)
+    def __init__(self, law, constraints, *, reference=None, constraint_horizon=1, anti_windup="model",
+                 recovery_weight=100.0, preview=False, enforce="qp", on_infeasible="raise"):
+        if not isinstance(law, PredictiveILC):
+            raise PilcTypeError(f"law must be a pilc.PredictiveILC (a finished design), got {type(law).__name__}")
+        options = self._check_options(reference, constraint_horizon, anti_windup, recovery_weight, preview, enforce,
+                                      on_infeasible)
+        super().__init__(law.n_inputs, law.n_outputs)
+        self.unconstrained = law
+        self.constraints = as_constraints(constraints, self.n_inputs)
+        if self.constraints is None:
+            raise PilcValueError("constraints must be a pilc.InputConstraints, got None")
+        self.constraint_horizon = options["constraint_horizon"]
+        self.anti_windup, self.recovery_weight = options["anti_windup"], options["recovery_weight"]
+        self.preview, self.enforce, self.on_infeasible = preview, options["enforce"], options["on_infeasible"]
+        model = law.augmented.model
+        self._recovery = None
+        if self.anti_windup == "model":
+            if spectral_radius(model.A) >= 1.0:
+                raise PilcValueError(
+                    f"anti_windup='model' needs a stable design model (spectral radius {spectral_radius(model.A):.4g} "
+                    ">= 1): the model's response to the saturation defect must die out; use anti_windup='applied'"
+                )
+            if self.recovery_weight > 0:
+                weight = self.recovery_weight * model.C.T @ law.Q @ model.C
+                self._recovery, _ = lqr_equivalent_gain(model.A, model.B, weight, law.R)
+        self._eps = None
+        if preview:
+            self._K_r = preview_gain(law)
+            self._eps = _filtered_reference(law, as_signal(reference, "reference", self.n_outputs))
+        # The design's controller, one sample as one product: [u_d; signals; z(p+1)] = M [z; y; r; f].
+        controller = law.controller
+        self._M = controller.step_matrix
+        self._n_c, self._n_out = controller.n_states, self.n_inputs + controller.n_signals
+        self._n_x = controller.n_signals - self.n_inputs  # the recorded state (7), then u^s
+        self._feedforward_columns = self._M[self._n_out :, self._n_c + 2 * self.n_outputs :]
+        self._gamma = law.internal_model.coefficients.size - 1
+        self._L0T = np.ascontiguousarray(law.laguerre.L0.T)
+        self._triangular = law.gains.triangular
+        self._triangular_f = np.asfortranarray(law.gains.triangular)
+        self._build_rows()
+        self._qp = ProjectionQP(self._rows_z) if self.enforce == "qp" else None
+        self.qp_stats = QPStats()
+        self._reset()
 
     @staticmethod
     def _check_options(reference, constraint_horizon, anti_windup, recovery_weight, preview, enforce, on_infeasible):
@@ -234,7 +267,6 @@ class ConstrainedPredictiveILC(PredictiveILC):
             constraint_horizon=as_int(constraint_horizon, "constraint_horizon", 1),
             anti_windup=as_choice(anti_windup, "anti_windup", ANTI_WINDUP),
             recovery_weight=as_float(recovery_weight, "recovery_weight"),
-            preview=preview,
             enforce=as_choice(enforce, "enforce", ENFORCE),
             on_infeasible=as_choice(on_infeasible, "on_infeasible", ON_INFEASIBLE),
         )
@@ -251,47 +283,10 @@ class ConstrainedPredictiveILC(PredictiveILC):
             )
         return options
 
-    def _configure(self, constraints, reference, constraint_horizon, anti_windup, recovery_weight, preview, enforce,
-                   on_infeasible):
-        """Set up the constrained step on top of the finished design."""
-        self.__dict__.pop("_description", None)
-        self.constraints = as_constraints(constraints, self.n_inputs)
-        if self.constraints is None:
-            raise PilcValueError("constraints must be a pilc.InputConstraints, got None")
-        self.constraint_horizon = constraint_horizon
-        self.anti_windup, self.recovery_weight = anti_windup, recovery_weight
-        self.preview, self.enforce, self.on_infeasible = preview, enforce, on_infeasible
-        aug, g = self.augmented, self.gains
-        model = aug.model
-        self._d = self.internal_model.coefficients
-        self._gamma = self._d.size - 1
-        self._L0T = np.ascontiguousarray(self.laguerre.L0.T)
-        self._K_eta = g.K_eta
-        self._triangular = g.triangular
-        self._triangular_f = np.asfortranarray(g.triangular)
-        self._recovery = None
-        if anti_windup == "model":
-            if spectral_radius(model.A) >= 1.0:
-                raise PilcValueError(
-                    f"anti_windup='model' needs a stable design model (spectral radius {spectral_radius(model.A):.4g} "
-                    ">= 1): the model's response to the saturation defect must die out; use anti_windup='applied'"
-                )
-            if recovery_weight > 0:
-                weight = recovery_weight * model.C.T @ self.Q @ model.C
-                self._recovery, _ = lqr_equivalent_gain(model.A, model.B, weight, self.R)
-        self._eps = None
-        if preview:
-            self._K_r = preview_gain(self)
-            self._eps = _filtered_reference(self, as_signal(reference, "reference", self.n_outputs))
-        self._build_rows()
-        self._qp = ProjectionQP(self._rows_z) if enforce == "qp" else None
-        self.qp_stats = QPStats()
-        self._reset()
-
     def _build_rows(self):
         """Constraint rows in ``z`` and their constant bounds (before the shift by past inputs)."""
         c, m_u, H = self.constraints, self.n_inputs, self.constraint_horizon
-        F, Phi = window_matrices(self, H)
+        F, Phi = window_matrices(self.unconstrained, H)
         rows, shifts, lower, upper = [], [], [], []
         if c.has_amplitude:
             rows.append(F.reshape(-1, F.shape[2]))
@@ -315,79 +310,66 @@ class ConstrainedPredictiveILC(PredictiveILC):
         self._lower0, self._upper0 = np.concatenate(lower), np.concatenate(upper)
         self._rows_z = scipy.linalg.solve_triangular(self._triangular, self._rows.T, trans="T", check_finite=False).T
 
-    # The law is not linear along the trial: no TrialPlan ---------------------
-    def _plan(self, n_samples):
-        raise PilcUsageError(
-            "a constrained PredictiveILC is not linear along the trial and has no TrialPlan; run it through the "
-            "step protocol (pilc.simulate_trials does so)"
-        )
-
-    def trial_plan(self, n_samples=None):
-        return self._plan(n_samples)
-
-    def complete_trial(self, record):
-        raise PilcUsageError("a constrained PredictiveILC learns through end_trial() of the step protocol")
-
-    @property
-    def controller(self):
-        """The unconstrained along-the-trial controller of the same design (the law's own is not linear)."""
-        return self._controller
-
     # Step protocol -------------------------------------------------------------
     def _reset(self):
-        super()._reset()
-        if "qp_stats" in self.__dict__:
-            self.qp_stats = QPStats()
-            if self._qp is not None:
-                self._qp.reset()
+        self._feedforward = None
+        self._coefficient_feedforward = None
+        self._eta_previous = None
+        self.qp_stats = QPStats()
+        if self._qp is not None:
+            self._qp.reset()
 
     def _start_trial(self):
-        m_u, m_y, gamma, n1 = self.n_inputs, self.n_outputs, self._gamma, self.augmented.n1
-        self._x = np.zeros(self._K_eta.shape[1])  # state (7): [x^s; e(p); ...; e(p - gamma + 1)]
-        self._y_past = np.zeros((gamma, m_y))
-        self._u_past = np.zeros((gamma, m_u))  # what the law's 1/D remembers
+        m_u, gamma = self.n_inputs, self._gamma
+        self._work = np.zeros(self._M.shape[1])  # [z; y; r; f]
+        self._out = np.empty(self._M.shape[0])
         self._applied_past = np.zeros((gamma, m_u))  # the plant's inputs u(p-1), ..., u(p-gamma)
         self._previous = np.zeros(m_u)  # u(p-1): the trial starts at rest
-        self._x_aw = np.zeros(n1)
+        self._x_aw = np.zeros(self.unconstrained.augmented.n1)
         self._etas = []
         self._filtered = []
 
     def _step(self, p, y, r):
-        d, gamma, n1, m_y = self._d, self._gamma, self.augmented.n1, self.n_outputs
-        model = self.augmented.model
+        law, n_c, m_u, m_y = self.unconstrained, self._n_c, self.n_inputs, self.n_outputs
+        model = law.augmented.model
         modelled = self.anti_windup == "model"
         if modelled:
             y = y + model.C @ self._x_aw  # the output the law's own input would have given
-        x = self._x
-        if gamma:
-            x[n1 + m_y :] = x[n1 : n1 + (gamma - 1) * m_y].copy()
-            x[n1 : n1 + m_y] = y - r
-        eta = -self._K_eta @ x
-        if self._coefficient_feedforward is not None:
-            eta += self._coefficient_feedforward[p]
+        work = self._work
+        work[n_c : n_c + m_y] = y
+        work[n_c + m_y : n_c + 2 * m_y] = r
+        learned = None if self._coefficient_feedforward is None else self._coefficient_feedforward[p]
         if self._eps is not None:
-            if p + 1 + self.Np > self._eps.shape[0]:
-                raise PilcValueError(f"the trial is longer than the {self._eps.shape[0] - self.Np - 1} samples of "
+            if p + 1 + law.Np > self._eps.shape[0]:
+                raise PilcValueError(f"the trial is longer than the {self._eps.shape[0] - law.Np - 1} samples of "
                                      "the preview reference")
-            eta -= self._K_r @ self._eps[p + 1 : p + 1 + self.Np].ravel()
-        memory = d[1:] @ self._u_past
-        demand = self._L0T @ eta - memory
+            preview = -(self._K_r @ self._eps[p + 1 : p + 1 + law.Np].ravel())
+            learned = preview if learned is None else learned + preview
+        work[n_c + 2 * m_y :] = 0.0 if learned is None else self._L0T @ learned
+        out = np.dot(self._M, work, out=self._out)
+        demand = out[:m_u]  # u_d: the design's input for what it sees
+        signals = out[m_u : self._n_out]
+        filtered = signals[self._n_x :]  # its u^s
+        memory = filtered - demand  # sum_j d_j u(p - j) of the internal model 1 / D
+        eta = law.state_coefficients(signals)
+        if learned is not None:
+            eta += learned
         target = eta
         if modelled and self._recovery is not None:
             target = eta + self._recovery_direction @ (self._recovery @ self._x_aw)
         applied, solved_eta = self._enforce(p, target, memory)
         if modelled:
             self._x_aw = model.A @ self._x_aw + model.B @ (demand - applied)
-            remembered, filtered = demand, demand + memory
+            work[:n_c] = out[self._n_out :]
+            filtered = filtered.copy()
         else:
-            remembered, filtered = applied, applied + memory
+            # The controller's own input moved to the applied one: u^s and u_d shift by the same amount.
+            work[:n_c] = out[self._n_out :] + self._feedforward_columns @ (applied - demand)
+            filtered = applied + memory
             eta = solved_eta
-        self._x[:n1] = model.A @ x[:n1] + model.B @ filtered + self.K_ob @ (y + d[1:] @ self._y_past - model.C @ x[:n1])
-        if gamma:
-            self._y_past[1:] = self._y_past[:-1]
-            self._u_past[1:] = self._u_past[:-1]
+        if self._gamma:
             self._applied_past[1:] = self._applied_past[:-1]
-            self._y_past[0], self._u_past[0], self._applied_past[0] = y, remembered, applied
+            self._applied_past[0] = applied
         self._previous = applied
         self._etas.append(eta)
         self._filtered.append(filtered)
@@ -398,9 +380,10 @@ class ConstrainedPredictiveILC(PredictiveILC):
         """``Omega^-1 L0 (L0^T Omega^-1 L0)^-1``: the least-cost change of ``eta`` that moves ``u^s`` by one unit."""
         cached = self.__dict__.get("_direction")
         if cached is None:
-            half = scipy.linalg.solve_triangular(self._triangular, self.laguerre.L0, trans="T", check_finite=False)
+            L0 = self.unconstrained.laguerre.L0
+            half = scipy.linalg.solve_triangular(self._triangular, L0, trans="T", check_finite=False)
             scaled = scipy.linalg.solve_triangular(self._triangular, half, check_finite=False)
-            cached = self.__dict__["_direction"] = scaled @ np.linalg.inv(self.laguerre.L0.T @ scaled)
+            cached = self.__dict__["_direction"] = scaled @ np.linalg.inv(L0.T @ scaled)
         return cached
 
     def _bounds(self, memory):
@@ -445,8 +428,10 @@ class ConstrainedPredictiveILC(PredictiveILC):
     def _end_trial(self, n_samples):
         eta = np.asarray(self._etas)
         self._eta_previous = eta
-        if self.previous_trial == "stored":
-            self._coefficient_feedforward = eta @ self.gains.learn.T
-        else:
-            self._coefficient_feedforward = self._projected_feedforward(np.asarray(self._filtered))
-        self._feedforward = self._coefficient_feedforward @ self.laguerre.L0
+        self._coefficient_feedforward, self._feedforward = self.unconstrained.next_feedforward(
+            eta, np.asarray(self._filtered))
+
+    @property
+    def previous_coefficients(self):
+        """``eta_k(p)`` of the last completed trial, shape ``(T, N_tot)``, or ``None``."""
+        return None if self._eta_previous is None else self._eta_previous.copy()

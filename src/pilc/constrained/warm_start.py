@@ -1,83 +1,92 @@
 """Predictive warm start under input constraints (beyond the paper).
 
-``PredictiveWarmStartILC(feedback, ..., constraints=c)`` (or with a
-constrained ``feedback``) builds a :class:`ConstrainedWarmStartILC`: trial 1
-runs the constrained predictive law (:mod:`pilc.constrained.predictive`),
-and from its applied, feasible input on, constrained norm-optimal learning
-(:mod:`pilc.constrained.norm_optimal`) chooses every next input inside
-the bounds. Trial 1 is not linear, so the law runs through the step protocol.
+``ConstrainedWarmStartILC(law, c)`` (or ``constrain(law, c)``,
+:func:`pilc.constrained.constrain`) puts a :class:`pilc.PredictiveWarmStartILC`
+under the bounds ``c``: trial 1 runs its feedback design as the constrained
+predictive law (:mod:`pilc.constrained.predictive`), and from its applied,
+feasible input on, its norm-optimal learning constrained
+(:mod:`pilc.constrained.norm_optimal`) chooses every next input inside the
+bounds. Trial 1 is not linear, so the law runs through the step protocol.
 """
 
 import numpy as np
 
-from pilc.constrained.bounds import as_constraints
-from pilc.errors import PilcValueError
-from pilc.lti.models import forced_response
-from pilc.laws.norm_optimal import NormOptimalILC
+from pilc.constrained.norm_optimal import ConstrainedNormOptimalILC
+from pilc.constrained.predictive import ConstrainedPredictiveILC
+from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.base import ILCLaw
 from pilc.laws.warm_start import PredictiveWarmStartILC
+from pilc.lti.limits import as_constraints
+from pilc.lti.models import forced_response
 
 __all__ = ["ConstrainedWarmStartILC"]
 
 
-class ConstrainedWarmStartILC(PredictiveWarmStartILC):
-    """:class:`pilc.PredictiveWarmStartILC` with hard input constraints (module docstring).
+class ConstrainedWarmStartILC(ILCLaw):
+    """A :class:`pilc.PredictiveWarmStartILC` with hard input constraints (module docstring).
 
     Parameters
     ----------
-    feedback : PredictiveILC
-        The trial-1 controller; an unconstrained design is put under
-        ``constraints`` with its defaults (:meth:`pilc.PredictiveILC.with_constraints`).
-    Q, R, input_weight, model, error_limit, fallback, smoothing, method, weights, reference
-        As for :class:`pilc.PredictiveWarmStartILC`; ``method`` of the
-        constrained norm-optimal learning.
-    constraints : InputConstraints, optional
-        Default: the constrained ``feedback``'s.
+    law : PredictiveWarmStartILC
+        The unconstrained law: its feedback design, norm-optimal learning,
+        watchdog (``error_limit``, ``fallback``) and ``smoothing`` are used.
+    constraints : InputConstraints
+    feedback : ConstrainedPredictiveILC, optional
+        The trial-1 law: ``law.feedback`` under the same ``constraints``
+        (default: ``ConstrainedPredictiveILC(law.feedback, constraints)``, its
+        default options).
+    tolerance : float, default 1e-10
+        Of the constrained learning (:class:`~pilc.constrained.norm_optimal.ConstrainedNormOptimalILC`).
 
     Attributes
     ----------
+    unconstrained : PredictiveWarmStartILC
+        ``law``.
+    feedback : ConstrainedPredictiveILC
+    learning : ConstrainedNormOptimalILC
     qp_stats : QPStats
         The learning's per-update statistics (the feedback has its own).
+    watchdog_fired : bool
     """
 
-    linear = False
+    _described = ("unconstrained", "constraints", "feedback")
+    _learned = ("_input", "watchdog_fired")
 
-    _described = ("constraints",)
-
-    def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
-                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None, *,
-                 constraints=None):
-        own = getattr(feedback, "constraints", None)
-        if own is not None and constraints is not None and (
-                as_constraints(constraints, feedback.n_inputs).describe() != own.describe()):
-            raise PilcValueError(
-                f"constraints={constraints} differ from the constraints of the feedback law ({own}); give them once "
-                "(on the feedback or here), so that trial 1 and the learning keep the same bounds"
-            )
-        constraints = own if constraints is None else constraints
-        super().__init__(feedback, Q, R, input_weight, model, error_limit, fallback, smoothing, method, weights,
-                         reference)
+    def __init__(self, law, constraints, *, feedback=None, tolerance=1e-10):
+        if not isinstance(law, PredictiveWarmStartILC):
+            raise PilcTypeError(f"law must be a pilc.PredictiveWarmStartILC, got {type(law).__name__}")
+        super().__init__(law.n_inputs, law.n_outputs)
+        self.unconstrained = law
         self.constraints = as_constraints(constraints, self.n_inputs)
-        if own is None:
-            self.feedback = feedback.with_constraints(self.constraints, reference=reference)
-        self.learning = NormOptimalILC(self.learning.model, Q=Q, R=R, method=method, input_weight=input_weight,
-                                       weights=weights, reference=reference, constraints=self.constraints)
+        if self.constraints is None:
+            raise PilcValueError("constraints must be a pilc.InputConstraints, got None")
+        if feedback is None:
+            feedback = ConstrainedPredictiveILC(law.feedback, self.constraints)
+        elif not isinstance(feedback, ConstrainedPredictiveILC) or feedback.unconstrained is not law.feedback:
+            raise PilcTypeError("feedback must be a ConstrainedPredictiveILC of law.feedback")
+        elif feedback.constraints.describe() != self.constraints.describe():
+            raise PilcValueError(
+                f"constraints={constraints} differ from the constraints of the feedback law ({feedback.constraints}); "
+                "trial 1 and the learning must keep the same bounds"
+            )
+        self.feedback = feedback
+        self.learning = ConstrainedNormOptimalILC(law.learning, self.constraints, tolerance=tolerance)
         self._reset()
 
     @property
     def qp_stats(self):
         return self.learning.qp_stats
 
-    def _plan(self, n_samples):
-        raise PilcValueError("a constrained PredictiveWarmStartILC runs through the step protocol")
-
-    def trial_plan(self, n_samples=None):
-        return self._plan(n_samples)
+    @property
+    def next_input(self):
+        """The feedforward input of the next trial, or ``None`` before trial 1 has ended."""
+        return None if self._input is None else self._input.copy()
 
     def _reset(self):
-        super()._reset()
-        if "constraints" in self.__dict__:
-            self.feedback.reset()
-            self.learning.reset()
+        self._input = None
+        self.watchdog_fired = False
+        self.feedback.reset()
+        self.learning.reset()
 
     def _start_trial(self):
         self._outputs, self._references, self._applied = [], [], []
@@ -86,7 +95,7 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
             self.feedback.start_trial()
 
     def _fallback(self, r, previous):
-        target = r if self.fallback == "reference" else np.zeros(self.n_inputs)
+        target = r if self.unconstrained.fallback == "reference" else np.zeros(self.n_inputs)
         return self.constraints.clip(target, previous)  # reached within the rate limit
 
     def _step(self, p, y, r):
@@ -95,7 +104,7 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
                 raise PilcValueError(f"the trial is longer than the {self._input.shape[0]} samples of the stored input")
             u = self._input[p].copy()
         else:
-            if self._tripped_at < 0 and np.max(np.abs(r - y)) > self.error_limit:
+            if self._tripped_at < 0 and np.max(np.abs(r - y)) > self.unconstrained.error_limit:
                 self._tripped_at = p
                 self.feedback.abort_trial()
             if self._tripped_at >= 0:
@@ -116,11 +125,12 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
             return
         if self._tripped_at >= 0:
             self.watchdog_fired = True
-            fallback = references if self.fallback == "reference" else np.zeros_like(applied)
+            fallback = references if self.unconstrained.fallback == "reference" else np.zeros_like(applied)
             self._input = self.constraints.clip_signal(fallback)
             return
         self.feedback.end_trial()
-        if self.smoothing is not None:
-            smooth = self.constraints.clip_signal(self.smoothing(applied, axis=-2))
+        smoothing = self.unconstrained.smoothing
+        if smoothing is not None:
+            smooth = self.constraints.clip_signal(smoothing(applied, axis=-2))
             applied, errors = smooth, errors + forced_response(self.learning.model, np.asarray(self._applied) - smooth)
         self._input = self.learning.update(applied, errors)

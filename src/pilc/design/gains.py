@@ -265,6 +265,8 @@ class PredictiveGains:
     projection_weights : ndarray, shape (Np+1, N_tot, m_u)
         ``alpha^-m Q_m^T R_root`` for the projected reading: with them
         ``R^-1 sum_m W_m u^s(p+m)`` is ``Omega^-1 sum_m L_blk(m) R alpha^-m u^s(p+m)``.
+    K_disturbance : ndarray, shape (N_tot, Np m_d), or None
+        With ``disturbance=`` of :func:`predictive_gains` only.
     """
 
     Omega: np.ndarray
@@ -281,13 +283,14 @@ class PredictiveGains:
     riccati_K: object
     triangular: np.ndarray
     projection_weights: np.ndarray
+    K_disturbance: object = None
 
     def solve_triangular(self, rhs):
         """``Omega^-1 M^T b`` given ``Q^T b`` (the QR factors of the design): ``R^-1 rhs``."""
         return scipy.linalg.solve_triangular(self.triangular, rhs, check_finite=False)
 
 
-def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
+def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None, disturbance=None):
     """Compute the predictive ILC gains of eqs. (19)-(23), optionally with (36)-(38).
 
     Parameters
@@ -307,6 +310,12 @@ def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
         ``alpha`` but no ``pole_radius`` the same procedure is applied with
         ``lambda = 1`` (exponential data weighting for a well-conditioned
         prediction; the target is then the plain DLQR gain).
+    disturbance : ndarray, shape (n, m_d), optional
+        ``E`` of a known signal in the prediction, ``x(m+1) = A x(m) + B u(m)
+        - E w(m+1)`` over the window; with it the result's ``K_disturbance``
+        is the gain of ``eta* = -K_eta x - K_disturbance [w(p+1); ...; w(p+Np)]``
+        from the same least-squares problem (the preview of
+        :mod:`pilc.constrained.predictive`).
 
     Returns
     -------
@@ -337,6 +346,9 @@ def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
     input_rows = np.einsum("ab,mib->mai", R_root, columns).reshape(-1, n_coef)
     state_rows = np.empty((Np, n, n_coef))
     free_rows = np.empty((Np, n, n))
+    n_d = 0 if disturbance is None else disturbance.shape[1]
+    disturbance_rows = np.empty((Np, n, Np * n_d))
+    disturbance_state = np.zeros((n, Np * n_d))  # d (scaled x(m)) / d [w(p+1); ...; w(p+Np)]
     phi = np.zeros((n, n_coef))
     A_power = np.eye(n)
     for m in range(1, Np + 1):
@@ -344,10 +356,16 @@ def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
         A_power = A_d @ A_power
         state_rows[m - 1] = Q_root @ phi
         free_rows[m - 1] = Q_root @ A_power
+        if n_d:
+            disturbance_state = A_d @ disturbance_state
+            disturbance_state[:, (m - 1) * n_d : m * n_d] -= scale ** (-m) * disturbance
+            disturbance_rows[m - 1] = Q_root @ disturbance_state
     M = np.vstack([state_rows.reshape(-1, n_coef), input_rows])
-    targets = np.zeros((M.shape[0], n + n_coef))
+    targets = np.zeros((M.shape[0], n + n_coef + Np * n_d))
     targets[: Np * n, :n] = free_rows.reshape(-1, n)
-    targets[Np * n :, n:] = input_rows
+    targets[Np * n :, n : n + n_coef] = input_rows
+    if n_d:
+        targets[: Np * n, n + n_coef :] = disturbance_rows.reshape(-1, Np * n_d)
     orthogonal, triangular = scipy.linalg.qr(M, mode="economic", check_finite=False)
     diagonal = np.abs(np.diag(triangular))
     if diagonal.min() <= 1e-14 * diagonal.max():
@@ -356,7 +374,7 @@ def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
             "the cost; keep N <= Np + 1 (pulse functions, a = 0 or close to it) or lower N"
         )
     solution = scipy.linalg.solve_triangular(triangular, orthogonal.T @ targets, check_finite=False)
-    K_eta, learn = solution[:, :n], solution[:, n:]
+    K_eta, learn = solution[:, :n], solution[:, n : n + n_coef]
     m_u = B.shape[1]
     input_basis = orthogonal[Np * n :].reshape(Np + 1, m_u, n_coef)
     decay = scale ** -np.arange(Np + 1.0)
@@ -380,4 +398,5 @@ def predictive_gains(A, B, Q, R, laguerre, Np, pole_radius=None, alpha=None):
         riccati_K=riccati_K,
         triangular=triangular,
         projection_weights=projection_weights,
+        K_disturbance=solution[:, n + n_coef :] if n_d else None,
     )

@@ -196,7 +196,7 @@ class _Run:
         self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
         self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
         self.std = _noise_std(noise_std, self.plant.n_outputs)
-        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) and law.linear else None
+        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
                 "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
@@ -642,7 +642,7 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
     options.setdefault("on_divergence", "flag")
     batched = (
-        isinstance(law, LinearILCLaw) and law.linear and law.batchable and kernels.FAST
+        isinstance(law, LinearILCLaw) and law.batchable and kernels.FAST
         and as_plant(plant).engine_form() is not None and options.get("engine", "auto") != "steps"
     )
     options.pop("engine", None) if batched else None

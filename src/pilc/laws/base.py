@@ -316,10 +316,6 @@ class LinearILCLaw(ILCLaw):
     batchable = True
     """Whether ``_learn`` accepts records with a leading seed axis."""
 
-    linear = True
-    """Whether every trial is linear (a :class:`TrialPlan`); a subclass with input
-    constraints is not, and :func:`pilc.simulate_trials` then runs it through the step protocol."""
-
     def trial_plan(self, n_samples=None):
         """The :class:`~pilc.laws.description.TrialPlan` of the coming trial.
 

@@ -42,6 +42,19 @@ def feedforward_controllers(n_inputs, n_outputs):
     }
 
 
+def update_arguments(u, e, n_inputs, n_outputs):
+    """``(u, e)`` of a trial update as finite float arrays ``(..., time, channel)``, checked against each other."""
+    u = as_real_array(u, "u")
+    e = as_real_array(e, "e")
+    if u.ndim < 2 or u.shape[-1] != n_inputs:
+        raise PilcValueError(f"u must be shaped (time, {n_inputs}), got {u.shape}")
+    if e.shape[:-1] != u.shape[:-1] or e.shape[-1] != n_outputs:
+        raise PilcValueError(f"e must be shaped {u.shape[:-1] + (n_outputs,)} to match u, got {e.shape}")
+    require_finite(u, "u")
+    require_finite(e, "e")
+    return u, e
+
+
 class TrialInputILC(LinearILCLaw):
     """Base class of laws that update the whole input between trials.
 
@@ -117,15 +130,7 @@ class TrialInputILC(LinearILCLaw):
         -------
         ndarray, shape (time, m_u)
         """
-        u = as_real_array(u, "u")
-        e = as_real_array(e, "e")
-        if u.ndim < 2 or u.shape[-1] != self.n_inputs:
-            raise PilcValueError(f"u must be shaped (time, {self.n_inputs}), got {u.shape}")
-        if e.shape[:-1] != u.shape[:-1] or e.shape[-1] != self.n_outputs:
-            raise PilcValueError(f"e must be shaped {u.shape[:-1] + (self.n_outputs,)} to match u, got {e.shape}")
-        require_finite(u, "u")
-        require_finite(e, "e")
-        return self._update(u, e)
+        return self._update(*update_arguments(u, e, self.n_inputs, self.n_outputs))
 
     def _update(self, u, e):
         raise NotImplementedError

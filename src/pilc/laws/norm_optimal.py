@@ -24,7 +24,7 @@ import scipy.linalg
 
 from pilc.engine import kernels
 from pilc._validation import as_weight, require_memory
-from pilc.errors import PilcTypeError, PilcValueError
+from pilc.errors import PilcValueError
 from pilc.lti.models import as_discrete_model, lifted_matrix
 from pilc.laws.feedforward import TrialInputILC
 from pilc.laws.weights import normalisation
@@ -53,10 +53,6 @@ class NormOptimalILC(TrialInputILC):
         Weight ``S`` on the input itself (symmetric positive semidefinite).
     first_input : {"zeros", "reference"} or array_like
         Input of the first trial (NOTES item 24).
-    constraints : InputConstraints, optional
-        Hard bounds on the input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.constrained.norm_optimal.ConstrainedNormOptimalILC`,
-        which solves a QP per trial (option ``tolerance``; docs/constraints.md).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
         reference's frequencies (:mod:`pilc.laws.weights`): the law uses
@@ -68,20 +64,8 @@ class NormOptimalILC(TrialInputILC):
 
     _described = ("Q", "R", "S", "method")
 
-    def __new__(cls, *args, constraints=None, **kwargs):
-        if constraints is not None and cls is NormOptimalILC:
-            from pilc.constrained.norm_optimal import ConstrainedNormOptimalILC
-
-            cls = ConstrainedNormOptimalILC
-        return super().__new__(cls)
-
     def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
-                 weights="absolute", reference=None, *, constraints=None, **constraint_options):
-        if constraint_options and type(self) is NormOptimalILC:
-            raise PilcTypeError(
-                f"NormOptimalILC got unexpected keyword arguments {sorted(constraint_options)}; 'tolerance' needs "
-                "constraints="
-            )
+                 weights="absolute", reference=None):
         model = as_discrete_model(model)
         if method not in METHODS:
             raise PilcValueError(f"method must be one of {METHODS}, got {method!r}")

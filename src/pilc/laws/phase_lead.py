@@ -14,7 +14,6 @@ taken as zero.
 import numpy as np
 
 from pilc._validation import as_int, as_real_array, as_real_matrix
-from pilc.constrained.bounds import reject_constraints
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model
 from pilc.laws.feedforward import TrialInputILC
@@ -115,8 +114,7 @@ class PhaseLeadILC(TrialInputILC):
     _described = ("gain", "lead")
 
     def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None, *, constraints=None):
-        reject_constraints(type(self).__name__, constraints, "its update has no model to plan a feasible input with")
+                 weights="absolute", model=None, reference=None):
         self.gain = as_gain_matrix(gain, channels, allow_negative)
         if weights != "absolute":
             if model is None:
@@ -160,9 +158,9 @@ class DTypeILC(PhaseLeadILC):
     """
 
     def __init__(self, gain, lead=1, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None, *, constraints=None):
+                 weights="absolute", model=None, reference=None):
         super().__init__(gain, as_int(lead, "lead", 1), channels, first_input, allow_negative, weights, model,
-                         reference, constraints=constraints)
+                         reference)
 
     def _learning_signal(self, e):
         return _shift(e, self.lead) - _shift(e, self.lead - 1)

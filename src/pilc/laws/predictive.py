@@ -44,11 +44,6 @@ def _settling_time(pole_radius, dt):
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
 
-CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
-                           enforce="qp", on_infeasible="raise")
-"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.constrained.predictive`)."""
-CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
-
 
 class PredictiveILC(LinearILCLaw):
     """Predictive iterative learning control of eqs. (15)-(25), with Sec. 4's pole radius.
@@ -108,13 +103,6 @@ class PredictiveILC(LinearILCLaw):
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
         sentence before (16).
-    constraints : InputConstraints, optional
-        Hard bounds on the plant input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`
-        of this design, which solves a QP at every sample and takes the
-        further keyword arguments ``constraint_horizon``, ``anti_windup``,
-        ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
-        (docs/constraints.md).
 
     Attributes
     ----------
@@ -165,15 +153,7 @@ class PredictiveILC(LinearILCLaw):
         state_weight=None,
         weights="absolute",
         reference=None,
-        *,
-        constraints=None,
-        **constraint_options,
     ):
-        if constraint_options and type(self) is PredictiveILC:
-            raise PilcTypeError(
-                f"PredictiveILC got unexpected keyword arguments {sorted(constraint_options)}; the options "
-                f"{list(CONSTRAINT_OPTIONS)} need constraints="
-            )
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
                 f"internal_model must be a pilc.InternalModel, got {type(internal_model).__name__}"
@@ -242,40 +222,6 @@ class PredictiveILC(LinearILCLaw):
         K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
         self._K_eta_modal = K_eta
         self._reset()
-
-    def __new__(cls, *args, constraints=None, **kwargs):
-        if constraints is not None and cls is PredictiveILC:
-            from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-            cls = ConstrainedPredictiveILC
-        return super().__new__(cls)
-
-    def with_constraints(self, constraints, reference=None, **options):
-        """This design under input constraints: a new :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`.
-
-        The design (gains, observer) is shared, not recomputed; the new law
-        starts from a first trial.
-
-        Parameters
-        ----------
-        constraints : InputConstraints
-        reference : array_like, optional
-            One trial of the reference (for ``preview=True``).
-        **options
-            ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
-            ``preview``, ``enforce``, ``on_infeasible``.
-        """
-        from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
-        if unknown:
-            raise PilcTypeError(f"with_constraints got unexpected options {unknown}; allowed: {list(CONSTRAINT_OPTIONS)}")
-        checked = ConstrainedPredictiveILC._check_options(reference, **{**CONSTRAINT_DEFAULTS, **options})
-        law = object.__new__(ConstrainedPredictiveILC)
-        law.__dict__.update({key: value for key, value in self.__dict__.items() if not key.startswith("_description")})
-        law.trials_completed, law.trial_length, law._in_trial, law._sample = 0, None, False, 0
-        law._configure(constraints, reference, **checked)
-        return law
 
     @staticmethod
     def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
@@ -497,17 +443,45 @@ class PredictiveILC(LinearILCLaw):
         ``eta_k(p) = -K_eta x(p) + (this trial's coefficient feedforward)``
         with the state (7) recorded by the controller (``x^s = V xi``).
         """
-        n_x = self._K_eta_modal.shape[1]
-        eta = -(record.signals[..., :n_x] @ self._K_eta_modal.T)
+        eta = self.state_coefficients(record.signals)
         if self._coefficient_feedforward is not None:
             eta += self._coefficient_feedforward
         self._eta_previous = eta
+        self._coefficient_feedforward, self._feedforward = self.next_feedforward(
+            eta, record.signals[..., self._K_eta_modal.shape[1]:])
+
+    def state_coefficients(self, signals):
+        """``-K_eta x`` of (20) from the controller's recorded signals (state (7) with ``xi``, then ``u^s``).
+
+        Parameters
+        ----------
+        signals : ndarray, shape (..., n_s)
+            Recorded signals of :attr:`controller` at one or more samples.
+        """
+        return -(signals[..., : self._K_eta_modal.shape[1]] @ self._K_eta_modal.T)
+
+    def next_feedforward(self, eta, filtered_inputs):
+        """The next trial's learning term of (22) from this trial's coefficients ``eta_k(p)`` (20).
+
+        Parameters
+        ----------
+        eta : ndarray, shape (..., T, N_tot)
+            The optimal coefficients at every sample of the finished trial.
+        filtered_inputs : ndarray, shape (..., T, m_u)
+            The filtered inputs ``u^s`` of that trial (for ``previous_trial="projected"``).
+
+        Returns
+        -------
+        coefficient_feedforward : ndarray, shape (..., T, N_tot)
+            ``Omega^-1 R_L eta_k(p)`` (or its projected reading).
+        feedforward : ndarray, shape (..., T, m_u)
+            ``L^T(0)`` times it: the feedforward input of :attr:`controller`.
+        """
         if self.previous_trial == "stored":
             coefficient_feedforward = eta @ self.gains.learn.T
         else:
-            coefficient_feedforward = self._projected_feedforward(record.signals[..., n_x:])
-        self._coefficient_feedforward = coefficient_feedforward
-        self._feedforward = coefficient_feedforward @ self.laguerre.L0
+            coefficient_feedforward = self._projected_feedforward(filtered_inputs)
+        return coefficient_feedforward, coefficient_feedforward @ self.laguerre.L0
 
     def _projected_feedforward(self, filtered_inputs):
         """``Omega^-1 sum_m L_blk(m) R alpha^-m u^s_k(p+m)`` for every ``p`` (reading (b)).

@@ -19,7 +19,6 @@ quadratic-criterion ILC ("Q-ILC"), which is the norm-optimal family of
 
 import numpy as np
 
-from pilc.constrained.bounds import reject_constraints
 from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.laws.phase_lead import PhaseLeadILC
 
@@ -47,8 +46,7 @@ class QFilterILC(PhaseLeadILC):
     _described = ("cutoff", "order")
 
     def __init__(self, gain, lead=0, cutoff=0.2, order=2, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None, *, constraints=None):
-        reject_constraints(type(self).__name__, constraints, "its update has no model to plan a feasible input with")
+                 weights="absolute", model=None, reference=None):
         self._lowpass = ZeroPhaseLowPass(cutoff, order)
         self.cutoff, self.order = self._lowpass.cutoff, self._lowpass.order
         super().__init__(gain, lead, channels, first_input, allow_negative, weights, model, reference)

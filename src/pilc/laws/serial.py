@@ -35,7 +35,6 @@ Trial 1 (``w_1 = 0``) is the paper's predictive ILC trial 1, sample for sample.
 
 import numpy as np
 
-from pilc.constrained.bounds import reject_constraints
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import LinearILCLaw
 from pilc.laws.description import INJECTIONS, TrialPlan
@@ -84,12 +83,9 @@ class SerialPredictiveILC(LinearILCLaw):
     _learned = ("_learned",)
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, injection="reference", method="riccati",
-                 weights="absolute", reference=None, *, constraints=None):
+                 weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
-        why = "its learned signal is learnt on the linear closed loop, which saturation breaks"
-        reject_constraints("SerialPredictiveILC", constraints, why)
-        reject_constraints("SerialPredictiveILC", getattr(feedback, "constraints", None), why + " (a constrained feedback)")
         if injection not in INJECTIONS:
             raise PilcValueError(f"injection must be one of {INJECTIONS}, got {injection!r}")
         self.feedback = feedback

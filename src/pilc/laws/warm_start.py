@@ -72,11 +72,6 @@ class PredictiveWarmStartILC(LinearILCLaw):
     smoothing : float, optional
         Cutoff (fraction of Nyquist) of the zero-phase low-pass applied to
         the trial-1 input before learning starts (``None``: none).
-    constraints : InputConstraints, optional
-        Hard input bounds (beyond the paper): the constructor then returns a
-        :class:`~pilc.constrained.warm_start.ConstrainedWarmStartILC`
-        (trial 1 by the constrained predictive law, then constrained
-        norm-optimal learning). Also when ``feedback`` is constrained.
     method : {"riccati", "lifted"}
         Norm-optimal implementation.
     weights : {"absolute", "normalised"}
@@ -95,17 +90,8 @@ class PredictiveWarmStartILC(LinearILCLaw):
     _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
     _learned = ("_input", "watchdog_fired")
 
-    def __new__(cls, feedback=None, *args, constraints=None, **kwargs):
-        if cls is PredictiveWarmStartILC and (constraints is not None or getattr(feedback, "constraints", None)
-                                              is not None):
-            from pilc.constrained.warm_start import ConstrainedWarmStartILC
-
-            cls = ConstrainedWarmStartILC
-        return super().__new__(cls)
-
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
-                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None, *,
-                 constraints=None):
+                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
         if fallback not in FALLBACKS:

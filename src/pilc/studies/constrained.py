@@ -7,10 +7,12 @@ For a law of a study, three versions where they exist:
   :class:`pilc.LimitedActuator` for a rate limit or an input disturbance
   that adds after the actuator): the law does not know, and what it
   learns (or integrates) from its own input winds up;
-* ``clipped`` - the law clips its own input and learns from the clipped one:
-  predictive ILC with ``enforce="clip"`` and its internal model driven by the
-  applied input, the trial-domain laws by :class:`pilc.ClippedILC`;
-* ``constrained`` - the constrained law (docs/constraints.md).
+* ``clipped`` - the law clips its own input and learns from the clipped one,
+  ``constrain(law, c, enforce="clip")``: predictive ILC with its internal
+  model driven by the applied input, the trial-domain laws by
+  :class:`pilc.ClippedILC`;
+* ``constrained`` - the constrained law, ``constrain(law, c)``
+  (:func:`pilc.constrained.constrain`, docs/constraints.md).
 
 :func:`run` returns one :class:`ConstrainedRun` per version and
 :func:`table` prints them with ``E_k`` as multiples of the physical limit
@@ -22,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pilc.constrained.bounds import ClippedILC, LimitedActuator
+from pilc.constrained import constrain
+from pilc.constrained.bounds import LimitedActuator
 from pilc.errors import DivergenceError, PoleRadiusWarning
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.phase_lead import PhaseLeadILC
@@ -185,15 +188,15 @@ def table(runs, limit, floor, header=""):
 def _predictive_versions(design, constraints, reference):
     return {
         "saturated": lambda: design,
-        "clipped": lambda: design.with_constraints(constraints, enforce="clip", anti_windup="applied"),
-        "constrained": lambda: design.with_constraints(constraints),
+        "clipped": lambda: constrain(design, constraints, enforce="clip", anti_windup="applied"),
+        "constrained": lambda: constrain(design, constraints),
     }
 
 
 def _trial_versions(make, constraints, model_based=True):
-    versions = {"saturated": make, "clipped": lambda: ClippedILC(make(), constraints)}
+    versions = {"saturated": make, "clipped": lambda: constrain(make(), constraints, enforce="clip")}
     if model_based:
-        versions["constrained"] = lambda: make(constraints=constraints)
+        versions["constrained"] = lambda: constrain(make(), constraints)
     return versions
 
 
@@ -208,18 +211,16 @@ def robot_case(study, constraints, harmonics=None):
     both = c.has_rate and c.has_amplitude
     method = "lifted" if both else "riccati"
     laws = {"predictive": _predictive_versions(design, c, study.reference)}
-    laws["predictive_preview"] = {"constrained": lambda: design.with_constraints(c, reference=study.reference,
-                                                                                 preview=True)}
+    laws["predictive_preview"] = {"constrained": lambda: constrain(design, c, reference=study.reference, preview=True)}
     for label, weight in robot.NORM_OPTIMAL_RUNS.items():
         laws[label] = _trial_versions(
-            lambda constraints=None, w=weight: NormOptimalILC(study.model, Q=w, R=1.0, first_input="reference",
-                                                              method=method, constraints=constraints), c)
+            lambda w=weight: NormOptimalILC(study.model, Q=w, R=1.0, first_input="reference", method=method), c)
     laws["phase_lead"] = _trial_versions(lambda: PhaseLeadILC([0.5, 0.5], lead=robot.PHASE_LEAD_LEAD,
                                                               first_input="reference"), c, model_based=False)
     laws["predictive_warm_start"] = {
         "saturated": lambda: PredictiveWarmStartILC(design, **robot.BEYOND_TUNING, **robot.WARM_START),
-        "constrained": lambda: PredictiveWarmStartILC(design, **robot.BEYOND_TUNING, **robot.WARM_START,
-                                                      method=method, constraints=c),
+        "constrained": lambda: constrain(PredictiveWarmStartILC(design, **robot.BEYOND_TUNING, **robot.WARM_START,
+                                                                method=method), c),
     }
     laws["predictive_serial"] = {"saturated": lambda: SerialPredictiveILC(design, **robot.BEYOND_TUNING)}
     return Case("robot", study.plant, study.reference, c, laws, study.noise_std)
@@ -235,14 +236,14 @@ def chemical_case(study, constraints):
     for label, integrators in chemical.DESIGNS:
         laws[label] = _predictive_versions(chemical.design(study, integrators), c, study.reference)
     for label in ("norm_optimal_R1", "norm_optimal_R001"):
-        laws[label] = _trial_versions(lambda constraints=None, label=label: NormOptimalILC(
-            study.model, **chemical.CLASSIC_TUNING[label], method=method, constraints=constraints), c)
+        laws[label] = _trial_versions(lambda label=label: NormOptimalILC(
+            study.model, **chemical.CLASSIC_TUNING[label], method=method), c)
     laws["phase_lead"] = _trial_versions(lambda: PhaseLeadILC(**chemical.CLASSIC_TUNING["phase_lead"]), c, False)
     laws["q_filter"] = _trial_versions(lambda: QFilterILC(**chemical.CLASSIC_TUNING["q_filter"]), c, False)
     design = chemical.design(study, 2)
     laws["predictive_warm_start"] = {
         "saturated": lambda: PredictiveWarmStartILC(design, **chemical.BEYOND_TUNING),
-        "constrained": lambda: PredictiveWarmStartILC(design, **chemical.BEYOND_TUNING, method=method, constraints=c),
+        "constrained": lambda: constrain(PredictiveWarmStartILC(design, **chemical.BEYOND_TUNING, method=method), c),
     }
     laws["predictive_serial"] = {"saturated": lambda: SerialPredictiveILC(design, **chemical.BEYOND_TUNING)}
     from pilc.lti.plants import LinearPlant
