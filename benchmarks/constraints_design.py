@@ -34,7 +34,7 @@ from pilc.constrained import constrain
 from pilc.constrained.predictive import window_matrices
 from pilc.studies import chemical, robot
 
-warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
 
 
 def plan():

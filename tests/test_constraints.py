@@ -21,11 +21,12 @@ import scipy.linalg
 import scipy.optimize
 
 import pilc
-from pilc import InputConstraints, PilcTypeError, PilcValueError
+from pilc import InputConstraints
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.constrained.box_lq import BoxLQ, rate_form
-from pilc.constrained.bounds import LimitedActuator
-from pilc.errors import InfeasibleError
 from pilc.constrained import constrain
+from pilc.constrained.bounds import ClippedILC, LimitedActuator
+from pilc.errors import InfeasibleError
 from pilc.constrained.predictive import ConstrainedPredictiveILC, preview_gain
 from pilc.lti.models import lifted_matrix
 from pilc.constrained.qp import ProjectionQP
@@ -42,7 +43,7 @@ def study():
 @pytest.fixture(scope="module")
 def design(study):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         return robot.design(study)
 
 
@@ -223,7 +224,7 @@ def test_qp_statistics_and_the_engine(study, design):
     assert stats["active_max"] >= 1 and stats["infeasible"] == 0
     with pytest.raises(PilcValueError, match="engine='compiled' needs a law linear along the trial"):
         pilc.simulate_trials(study.plant, law, study.reference, 1, engine="compiled")
-    assert not isinstance(law, pilc.LinearILCLaw) and not hasattr(law, "trial_plan")  # no TrialPlan: not linear
+    assert not isinstance(law, pilc.laws.LinearILCLaw) and not hasattr(law, "trial_plan")  # no TrialPlan: not linear
     many = pilc.simulate_seeds(study.plant, law, study.reference, 1, seeds=[0, 1], noise_std=1e-3, processes=1)
     assert all(np.isfinite(r.E).all() for r in many)
 
@@ -243,7 +244,7 @@ def test_an_infeasible_qp_raises_or_is_clipped_and_counted(study, design, monkey
 def test_the_constructor_route_and_its_options(study, design):
     c = InputConstraints.symmetric(0.7)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
         law = constrain(robot.design(study), c, anti_windup="applied")
     assert isinstance(law, ConstrainedPredictiveILC) and not isinstance(law, pilc.PredictiveILC)
     assert law.describe()["anti_windup"] == "applied" and law.describe()["constraints"]["upper"] == [0.7, 0.7]
@@ -374,7 +375,7 @@ def test_constrained_norm_optimal_rejects_bad_options(chem):
         constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0), horizon=3)
     # a constrained update is not linear: no lifted matrices, and not a LinearILCLaw
     constrained = constrain(pilc.NormOptimalILC(chem.model), InputConstraints.symmetric(1.0))
-    assert not hasattr(constrained, "lifted_update") and not isinstance(constrained, pilc.LinearILCLaw)
+    assert not hasattr(constrained, "lifted_update") and not isinstance(constrained, pilc.laws.LinearILCLaw)
 
 
 # --------------------------------------------------------------------------
@@ -395,7 +396,7 @@ def test_constrained_warm_start_stays_feasible_and_learns(study, design):
     lambda st, c: constrain(chemical.design(st, 2), c),
     lambda st, c: constrain(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
     lambda st, c: constrain(pilc.PredictiveWarmStartILC(chemical.design(st, 2), Q=1.0, R=0.01), c),
-    lambda st, c: pilc.ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
+    lambda st, c: ClippedILC(pilc.NormOptimalILC(st.model, Q=1.0, R=0.01, first_input="reference"), c),
 ], ids=["predictive", "norm_optimal", "warm_start", "clipped"])
 def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
     c = InputConstraints.symmetric(1.3)
@@ -480,7 +481,7 @@ def test_a_first_trial_of_zeros_is_made_feasible_when_the_box_excludes_zero(wrap
     if wrap == "constrained":
         law = constrain(pilc.NormOptimalILC(model, method="lifted"), c)
     else:
-        law = pilc.ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
+        law = ClippedILC(pilc.NormOptimalILC(model, method="lifted"), c)
     inputs = np.asarray(pilc.simulate_trials(model, law, np.ones(30), 2).inputs)
     assert c.violation(inputs) == 0.0
     np.testing.assert_array_equal(inputs[0], 0.2)  # the point of the box nearest to zero

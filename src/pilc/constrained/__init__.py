@@ -14,8 +14,8 @@ law                             ``enforce="qp"``         ``enforce="clip"``
 other trial-domain laws         (no model to plan with)  :class:`~pilc.constrained.bounds.ClippedILC`
 ==============================  =======================  ==========================================
 
-A constrained law is not linear along the trial: it is an :class:`pilc.ILCLaw`
-(not a :class:`pilc.LinearILCLaw`) and runs through the step protocol.
+A constrained law is not linear along the trial: it is an :class:`pilc.laws.ILCLaw`
+(not a :class:`pilc.laws.LinearILCLaw`) and runs through the step protocol.
 """
 
 import inspect
@@ -63,7 +63,7 @@ def constrain(law, constraints, enforce="qp", **options):
     law : ILCLaw
         A finished unconstrained law: :class:`pilc.PredictiveILC`,
         :class:`pilc.NormOptimalILC`, :class:`pilc.PredictiveWarmStartILC`,
-        or (``enforce="clip"``) any :class:`pilc.TrialInputILC`. It is not
+        or (``enforce="clip"``) any :class:`pilc.laws.TrialInputILC`. It is not
         changed; the new law shares its design.
     constraints : InputConstraints
         Amplitude and rate bounds on the plant input.
@@ -90,7 +90,7 @@ def constrain(law, constraints, enforce="qp", **options):
     >>> import pilc
     >>> from pilc.constrained import constrain
     >>> law = constrain(pilc.NormOptimalILC(([[0.9]], [[1.0]], [[1.0]], 1.0)), pilc.InputConstraints(-1, 1))
-    >>> type(law).__name__, isinstance(law, pilc.LinearILCLaw)
+    >>> type(law).__name__, isinstance(law, pilc.laws.LinearILCLaw)
     ('ConstrainedNormOptimalILC', False)
     """
     if enforce not in ENFORCE:
@@ -109,7 +109,7 @@ def constrain(law, constraints, enforce="qp", **options):
     elif enforce == "clip":
         if not isinstance(law, TrialInputILC):
             raise PilcValueError(f"enforce='clip' needs a law that updates its whole input between trials "
-                                 f"(a pilc.TrialInputILC), got {type(law).__name__}")
+                                 f"(a pilc.laws.TrialInputILC), got {type(law).__name__}")
         constrained = ClippedILC
     elif constrained is None:
         why = ("its update has no model to plan a feasible input with; enforce='clip' gives its clipped version"

@@ -209,7 +209,7 @@ class ConstrainedPredictiveILC(ILCLaw):
     >>> G = control.c2d(control.tf2ss(control.tf([1.2], [18, 9, 1])), 0.25)
     >>> design = pilc.PredictiveILC(G, pilc.InternalModel.ramp(), a=0.35, N=10, Np=100, pole_radius=0.4)
     >>> law = ConstrainedPredictiveILC(design, pilc.InputConstraints.symmetric(1.0), anti_windup="applied")
-    >>> law.unconstrained is design, isinstance(law, pilc.LinearILCLaw)
+    >>> law.unconstrained is design, isinstance(law, pilc.laws.LinearILCLaw)
     (True, False)
     """
 

@@ -3,7 +3,7 @@
 :class:`InputConstraints` is the one way pilc spells an input limit: what a
 constrained law is built around (:func:`pilc.constrained.constrain`), what an
 actuator saturates to (:class:`pilc.PerturbedPlant` ``input_limits=``,
-:class:`pilc.LimitedActuator`) and what :func:`pilc.physical_limit` optimises
+:class:`pilc.constrained.bounds.LimitedActuator`) and what :func:`pilc.physical_limit` optimises
 under. Every trial starts at rest, so the input before the first sample is
 ``u(-1) = 0`` and the rate limit also bounds ``u(0)``.
 
