@@ -12,6 +12,8 @@ Checks, each against an independent computation:
 * every new constructor and option rejects bad input with a PilcError naming it.
 """
 
+import copy
+import inspect
 import warnings
 
 import numpy as np
@@ -115,6 +117,29 @@ def test_limited_actuator_saturates_what_the_law_sends(chem):
     assert c.violation(result.inputs[-1]) > 0.5  # the law's own input winds up past the bounds ...
     expected = lifted_matrix(chem.plant, chem.reference.shape[0]) @ c.clip_signal(result.inputs[-1]).ravel()
     assert np.allclose(result.outputs[-1].ravel(), expected, atol=1e-12)  # ... the plant gets it clipped
+
+
+def test_a_saturating_plant_takes_the_same_input_constraints(chem):
+    """PerturbedPlant(input_limits=) is an InputConstraints (or its (lower, upper)), checked by it."""
+    c = InputConstraints(-0.2, 0.9)
+    by_constraints = pilc.PerturbedPlant(chem.plant, input_limits=c)
+    by_pair = pilc.PerturbedPlant(chem.plant, input_limits=(-0.2, 0.9))
+    open_top = pilc.PerturbedPlant(chem.plant, input_limits=(-0.2, None))
+    assert np.array_equal(by_constraints.lower, by_pair.lower) and np.array_equal(by_constraints.upper, by_pair.upper)
+    assert by_pair.input_limits[0].tolist() == [-0.2] and open_top.input_limits[1].tolist() == [np.inf]
+    law = pilc.PhaseLeadILC(1.0, lead=7)
+    result = pilc.simulate_trials(by_constraints, law, chem.reference, 3)
+    expected = lifted_matrix(chem.plant, chem.reference.shape[0]) @ c.clip_signal(result.inputs[-1]).ravel()
+    assert c.violation(result.inputs[-1]) > 0.1  # the law does not know ...
+    assert np.allclose(result.outputs[-1].ravel(), expected, atol=1e-12)  # ... the plant saturates to c
+    with pytest.raises(PilcValueError, match=r"input_limits \(lower, upper\): lower must be below upper"):
+        pilc.PerturbedPlant(chem.plant, input_limits=(1.0, -1.0))
+    with pytest.raises(PilcTypeError, match=r"input_limits must be a pilc.InputConstraints or a pair"):
+        pilc.PerturbedPlant(chem.plant, input_limits=(1.0, 2.0, 3.0))
+    with pytest.raises(PilcValueError, match=r"input_limits saturates the amplitude only.*LimitedActuator"):
+        pilc.PerturbedPlant(chem.plant, input_limits=InputConstraints.symmetric(1.0, rate=0.1))
+    with pytest.raises(PilcValueError, match=r"input_limits has bounds for 2 input channels but the plant has 1"):
+        pilc.PerturbedPlant(chem.plant, input_limits=([-1, -1], [1, 1]))
 
 
 # --------------------------------------------------------------------------
@@ -249,8 +274,6 @@ def test_the_constructor_route_and_its_options(study, design):
     assert isinstance(law, ConstrainedPredictiveILC) and not isinstance(law, pilc.PredictiveILC)
     assert law.describe()["anti_windup"] == "applied" and law.describe()["constraints"]["upper"] == [0.7, 0.7]
     assert np.allclose(law.unconstrained.K_mpc, design.K_mpc)
-    import copy
-
     clone = copy.deepcopy(law)
     assert isinstance(clone, ConstrainedPredictiveILC)
 
@@ -419,8 +442,39 @@ def test_a_saved_state_continues_exactly_where_the_law_stopped(chem, make):
     lambda s, d, c: constrain(pilc.SerialPredictiveILC(d), c, enforce="clip"),
 ])
 def test_laws_without_constraint_support_reject_them(study, design, build):
-    with pytest.raises(PilcValueError, match=r"does not support constraints="):
+    with pytest.raises(PilcValueError, match=r"cannot be put under input constraints \(.+\); pilc.constrain takes"):
         build(study, design, InputConstraints.symmetric(0.7))
+
+
+def test_constrain_checks_its_arguments_before_any_work(design):
+    c = InputConstraints.symmetric(0.7)
+    with pytest.raises(PilcValueError, match=r"enforce must be one of \['qp', 'clip'\], got 'soft'"):
+        constrain(design, c, enforce="soft")
+    with pytest.raises(PilcTypeError, match="law must be a pilc ILC law, got str"):
+        constrain("predictive", c)
+    with pytest.raises(PilcValueError, match=r"enforce='clip' needs a law that updates its whole input"):
+        constrain(pilc.PredictiveWarmStartILC(design), c, enforce="clip")
+    with pytest.raises(PilcTypeError, match=r"law must be a pilc.PredictiveILC \(a finished design\), got"):
+        ConstrainedPredictiveILC(pilc.NormOptimalILC(design.augmented.model), c)
+
+
+def test_the_laws_have_their_real_signatures_and_no_constraint_keyword():
+    for law in (pilc.PredictiveILC, pilc.NormOptimalILC, pilc.PredictiveWarmStartILC, pilc.PhaseLeadILC,
+                pilc.QFilterILC, pilc.DTypeILC, pilc.SerialPredictiveILC):
+        parameters = inspect.signature(law).parameters
+        assert "constraints" not in parameters, law
+        assert all(p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in parameters.values()), law
+    assert list(inspect.signature(pilc.PredictiveILC).parameters)[:5] == ["model", "internal_model", "a", "N", "Np"]
+
+
+def test_a_constrained_law_leaves_its_design_untouched(study, design):
+    """Composition: running the constrained law does not change what the design it holds does."""
+    before, completed = _run(study, copy.deepcopy(design), 2), design.trials_completed
+    law = constrain(design, InputConstraints.symmetric(0.7))
+    _run(study, law, 2)
+    assert law.unconstrained is design and design.trials_completed == completed and law.trials_completed == 2
+    after = _run(study, copy.deepcopy(design), 2)
+    np.testing.assert_array_equal(after.inputs, before.inputs)
 
 
 # --------------------------------------------------------------------------

@@ -49,9 +49,9 @@ def _options_of(cls):
 
 def _unsupported(law, why):
     return PilcValueError(
-        f"{type(law).__name__} does not support constraints= ({why}); constrained laws: PredictiveILC, "
-        "NormOptimalILC, PredictiveWarmStartILC. To see it on a saturating actuator, run it on "
-        "PerturbedPlant(input_limits=...) or LimitedActuator(plant, constraints)"
+        f"law: a {type(law).__name__} cannot be put under input constraints ({why}); pilc.constrain takes a "
+        "PredictiveILC, NormOptimalILC or PredictiveWarmStartILC. To see it on a saturating actuator, run it on "
+        "PerturbedPlant(input_limits=...) or pilc.constrained.bounds.LimitedActuator(plant, constraints)"
     )
 
 

@@ -152,14 +152,8 @@ def preview_gain(law):
 
 def _filtered_reference(law, reference):
     """``eps(t) = D(q^-1) r(t)`` for ``t = 0 .. T + Np`` (the reference held at its last value after the trial)."""
-    d = law.internal_model.coefficients
-    gamma = d.size - 1
     extended = np.vstack([reference, np.repeat(reference[-1:], law.Np + 1, axis=0)])
-    padded = np.vstack([np.zeros((gamma, reference.shape[1])), extended])
-    eps = np.zeros_like(extended)
-    for j in range(gamma + 1):
-        eps += d[j] * padded[gamma - j : gamma - j + extended.shape[0]]
-    return eps
+    return law.internal_model.filter(extended)
 
 
 class ConstrainedPredictiveILC(ILCLaw):

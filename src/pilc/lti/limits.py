@@ -17,7 +17,7 @@ import numpy as np
 from pilc._validation import as_real_array
 from pilc.errors import PilcTypeError, PilcValueError
 
-__all__ = ["InputConstraints", "as_constraints"]
+__all__ = ["InputConstraints", "as_constraints", "as_input_limits"]
 
 
 def _bound(value, name, default):
@@ -116,19 +116,21 @@ class InputConstraints:
         """Whether a rate bound is set."""
         return self.rate is not None
 
-    def for_inputs(self, n_inputs, name="constraints"):
+    def for_inputs(self, n_inputs, name="constraints", owner="the law"):
         """The same constraints with every bound given per channel, for ``n_inputs`` channels.
 
         Parameters
         ----------
         n_inputs : int
-            The law's number of inputs.
+            The number of inputs of the law (or plant) they bound.
         name : str
             How the caller's parameter is named in the error message.
+        owner : str
+            What has the ``n_inputs`` inputs, for the error message.
         """
         if self.n_channels not in (1, n_inputs):
             raise PilcValueError(
-                f"{name} has bounds for {self.n_channels} input channels but the law has {n_inputs} inputs"
+                f"{name} has bounds for {self.n_channels} input channels but {owner} has {n_inputs} inputs"
             )
         if self.n_channels == n_inputs:
             return self
@@ -208,3 +210,39 @@ def as_constraints(value, n_inputs, name="constraints"):
     if not isinstance(value, InputConstraints):
         raise PilcTypeError(f"{name} must be a pilc.InputConstraints or None, got {type(value).__name__}")
     return value.for_inputs(n_inputs, name)
+
+
+def as_input_limits(value, n_inputs, name="input_limits"):
+    """An actuator's amplitude limits as :class:`InputConstraints` for ``n_inputs`` channels.
+
+    Parameters
+    ----------
+    value : InputConstraints, (lower, upper) or None
+        The limits, or the pair ``(lower, upper)`` they are made of (each a
+        number, one number per input, or ``None`` for no limit on that side;
+        the form experiment files and sweep axes give). ``None``: no limits.
+    n_inputs : int
+        The plant's number of inputs.
+    name : str
+        How the caller's parameter is named in error messages.
+
+    Returns
+    -------
+    InputConstraints or None
+        Without a rate limit: an actuator that saturates in amplitude only.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, InputConstraints):
+        if not isinstance(value, (tuple, list)) or len(value) != 2:
+            raise PilcTypeError(f"{name} must be a pilc.InputConstraints or a pair (lower, upper), got {value!r}")
+        try:
+            value = InputConstraints(*value)
+        except PilcValueError as error:
+            raise PilcValueError(f"{name} (lower, upper): {error}") from None
+    if value.has_rate:
+        raise PilcValueError(
+            f"{name} saturates the amplitude only, got a rate limit ({value}); for a rate limit wrap the plant in "
+            "pilc.constrained.bounds.LimitedActuator(plant, constraints)"
+        )
+    return value.for_inputs(n_inputs, name, "the plant")

@@ -22,6 +22,7 @@ import numpy as np
 
 from pilc._validation import as_float, as_int, as_real_array
 from pilc.errors import PilcTypeError, PilcValueError
+from pilc.lti.limits import as_input_limits
 from pilc.lti.models import DiscreteModel, as_discrete_model
 
 __all__ = ["Plant", "LinearPlant", "PerturbedPlant", "PlantForm", "as_plant"]
@@ -170,10 +171,12 @@ class PerturbedPlant(Plant):
         Extra delay of the input in samples (unmodelled transport delay).
     quantisation : float, default 0
         Output resolution (0: none).
-    input_limits : (lower, upper), optional
-        Actuator limits on what the plant receives, each a number or one per
-        input (``None`` for no limit on that side). The plant saturates; the
-        law does not know.
+    input_limits : InputConstraints or (lower, upper), optional
+        Actuator limits on what the plant receives: a
+        :class:`pilc.InputConstraints` without a rate limit, or its
+        ``(lower, upper)``, each a number or one per input (``None`` for no
+        limit on that side). The plant saturates; the law does not know.
+        For a rate limit, :class:`pilc.constrained.bounds.LimitedActuator`.
     """
 
     def __init__(self, model, gain_error=0.0, delay=0, quantisation=0.0, input_limits=None):
@@ -192,16 +195,9 @@ class PerturbedPlant(Plant):
         self.quantisation = as_float(quantisation, "quantisation")
         if self.quantisation < 0:
             raise PilcValueError(f"quantisation must be >= 0, got {self.quantisation}")
-        if input_limits is None:
-            lower, upper = None, None
-        else:
-            if not isinstance(input_limits, (tuple, list)) or len(input_limits) != 2:
-                raise PilcTypeError(f"input_limits must be a pair (lower, upper), got {input_limits!r}")
-            lower, upper = input_limits
-        self.lower = _per_input(lower, self.n_inputs, "input_limits lower", -np.inf)
-        self.upper = _per_input(upper, self.n_inputs, "input_limits upper", np.inf)
-        if np.any(self.lower >= self.upper):
-            raise PilcValueError(f"input_limits need lower < upper per input, got {input_limits!r}")
+        limits = as_input_limits(input_limits, self.n_inputs)
+        self.lower = np.full(self.n_inputs, -np.inf) if limits is None else limits.lower.copy()
+        self.upper = np.full(self.n_inputs, np.inf) if limits is None else limits.upper.copy()
         self._input_matrix = self.model.B * (1.0 + self.gain_error)
         self.reset()
 

@@ -107,7 +107,7 @@ def _saturating_plant(case):
     if c.has_rate or case.input_disturbance is not None or not isinstance(case.plant, PerturbedPlant):
         return LimitedActuator(case.plant, c, case.input_disturbance)
     p = case.plant
-    return PerturbedPlant(p.model, p.gain_error, p.delay, p.quantisation, input_limits=(c.lower, c.upper))
+    return PerturbedPlant(p.model, p.gain_error, p.delay, p.quantisation, input_limits=c)
 
 
 def _plant_with_disturbance(case):
