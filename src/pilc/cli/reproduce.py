@@ -162,7 +162,7 @@ def _reproduce_chemical(args):
 
 def _reproduce_constrained(args):
     """``pilc reproduce robot|chemical --input-limit U [--rate-limit DU]``: one table (docs/constraints.md)."""
-    from pilc.constrained.bounds import InputConstraints
+    from pilc.lti.limits import InputConstraints
     from pilc.studies import chemical, constrained, robot
 
     others = [flag for flag, given in (("--out", args.out is not None),

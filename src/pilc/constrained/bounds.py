@@ -1,7 +1,7 @@
 """Actuators that saturate, and the clipped version of a trial-domain law.
 
-The limits themselves are :class:`pilc.lti.limits.InputConstraints` (the one
-spelling of an input limit; imported here for the callers of this module).
+The limits themselves are :class:`pilc.lti.limits.InputConstraints`, the one
+type of an input limit in pilc.
 
 :class:`LimitedActuator` wraps a plant with an actuator that saturates in
 amplitude and rate (what :class:`pilc.PerturbedPlant` does for amplitude
@@ -15,10 +15,10 @@ from pilc._validation import as_signal
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw
 from pilc.laws.feedforward import TrialInputILC
-from pilc.lti.limits import InputConstraints, as_constraints
+from pilc.lti.limits import as_constraints
 from pilc.lti.plants import Plant, as_plant
 
-__all__ = ["LimitedActuator", "ClippedILC", "StoredInputSteps", "InputConstraints"]
+__all__ = ["LimitedActuator", "ClippedILC", "StoredInputSteps"]
 
 
 class LimitedActuator(Plant):
