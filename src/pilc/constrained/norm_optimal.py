@@ -41,7 +41,6 @@ from pilc.laws.base import ILCLaw
 from pilc.laws.feedforward import update_arguments
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.lti.limits import as_constraints
-from pilc.lti.models import lifted_matrix
 
 __all__ = ["ConstrainedNormOptimalILC"]
 
@@ -161,10 +160,7 @@ class ConstrainedNormOptimalILC(StoredInputSteps, ILCLaw):
     def _lifted_data(self, n_samples):
         key = ("constrained lifted", n_samples)
         if key not in self._cache:
-            G = lifted_matrix(self.model, n_samples)
-            law = self.unconstrained
-            GtQ = G.T @ np.kron(np.eye(n_samples), law.Q)
-            H = GtQ @ G + np.kron(np.eye(n_samples), law.R + law.S)
+            H, GtQ = self.unconstrained.lifted_problem(n_samples)
             rows = _rate_rows(n_samples, self.n_inputs) if self.constraints.has_rate else None
             self._cache[key] = (H, GtQ, rows)
         return self._cache[key]

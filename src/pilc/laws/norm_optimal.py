@@ -112,16 +112,37 @@ class NormOptimalILC(TrialInputILC):
         require_memory(self.lifted_memory(n_samples), f"NormOptimalILC(method='lifted') at n_samples={n_samples}",
                        "use method='riccati' (the same result with memory independent of T)", growth="T^2")
 
+    def lifted_problem(self, n_samples):
+        """``(H, G^T Q)`` of the lifted cost over one trial of ``n_samples`` samples (a new ``H`` on every call).
+
+        The update minimises ``v^T H v - 2 v^T (G^T Q e_k - S u_k)`` over the
+        change ``v = u_{k+1} - u_k``, with ``G`` the lifted model (time-major
+        stacking), ``H = G^T (I kron Q) G + I kron (R + S)``.
+
+        Parameters
+        ----------
+        n_samples : int
+            Trial length ``T``.
+
+        Returns
+        -------
+        H : ndarray, shape (T m_u, T m_u)
+        GtQ : ndarray, shape (T m_u, T m_y)
+        """
+        T = n_samples
+        self._require_lifted_memory(T)
+        m_u, m_y = self.n_inputs, self.n_outputs
+        G = lifted_matrix(self.model, T)
+        GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
+        H = GtQ @ G
+        blocks = H.reshape(T, m_u, T, m_u)
+        blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+        return H, GtQ
+
     def _lifted_factor(self, T):
         key = ("lifted", T)
         if key not in self._cache:
-            self._require_lifted_memory(T)
-            m_u, m_y = self.n_inputs, self.n_outputs
-            G = lifted_matrix(self.model, T)
-            GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
-            H = GtQ @ G
-            blocks = H.reshape(T, m_u, T, m_u)
-            blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+            H, GtQ = self.lifted_problem(T)
             self._cache[key] = (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ)
         return self._cache[key]
 
