@@ -202,7 +202,7 @@ def norm_optimal(T, quick):
         ours = law.update(u1, e1)
         ours_seconds = time.perf_counter() - start
         problem = law._box_problem(False)
-        q = e1 @ (study.model.C.T @ law.Q).T
+        q = e1 @ (study.model.C.T @ law.unconstrained.Q).T
         s = np.zeros_like(u1)
         lower, upper = (c.lower - u1), (c.upper - u1)
 

@@ -179,6 +179,22 @@ def test_active_bounds_are_never_violated(study, design, constraints, options):
         assert max(c.active_fraction(u) for u in result.inputs) > 0.05  # the bounds were really active
 
 
+@pytest.mark.parametrize("enforce", ["qp", "clip"])
+def test_applied_anti_windup_drives_the_designs_internal_model_by_the_applied_input(study, design, enforce):
+    """anti_windup="applied": the design's controller, corrected each sample, filters what the plant got.
+
+    Its recorded filtered input is ``u^s = D(q^-1) u_applied`` (Sec. 2), exactly when the correction of
+    the controller's state by ``u_applied - u_d`` is right; a sum of three terms of size 1 per sample.
+    """
+    c = InputConstraints.symmetric(0.7, rate=0.05)
+    law = constrain(design, c, anti_windup="applied", enforce=enforce)
+    result = _run(study, law, 1)
+    applied = result.inputs[0]
+    assert c.for_inputs(2).active_fraction(applied) > 0.2  # the correction was exercised
+    filtered = np.asarray(law._filtered)
+    assert np.abs(filtered - design.internal_model.filter(applied)).max() < 1e-12 * 4 * applied.shape[0]
+
+
 def test_the_projection_qps_match_quadprog(study, design, monkeypatch):
     """Every QP solved in a noisy run (amplitude + rate, 3 constrained samples), re-solved by quadprog."""
     recorded = []
