@@ -17,7 +17,6 @@ from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw
 from pilc.laws.warm_start import PredictiveWarmStartILC
 from pilc.lti.limits import as_constraints
-from pilc.lti.models import forced_response
 
 __all__ = ["ConstrainedWarmStartILC"]
 
@@ -129,8 +128,5 @@ class ConstrainedWarmStartILC(ILCLaw):
             self._input = self.constraints.clip_signal(fallback)
             return
         self.feedback.end_trial()
-        smoothing = self.unconstrained.smoothing
-        if smoothing is not None:
-            smooth = self.constraints.clip_signal(smoothing(applied, axis=-2))
-            applied, errors = smooth, errors + forced_response(self.learning.model, np.asarray(self._applied) - smooth)
-        self._input = self.learning.update(applied, errors)
+        self._input = self.learning.update(
+            *self.unconstrained.first_trial_data(applied, errors, self.constraints.clip_signal))

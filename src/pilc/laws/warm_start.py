@@ -124,6 +124,34 @@ class PredictiveWarmStartILC(LinearILCLaw):
         """The feedforward input of the next trial, or ``None`` before trial 1 has ended."""
         return None if self._input is None else self._input.copy()
 
+    def first_trial_data(self, applied, errors, feasible=None):
+        """The input and error of trial 1 that learning starts from.
+
+        Without ``smoothing`` the trial as it ran. With it, the input low-passed
+        (then made ``feasible``, e.g. clipped to input bounds) and the error the
+        learning model says it would have given: ``e + G (u - u_smooth)``
+        (``e = r - y`` and ``y = G u`` on the model).
+
+        Parameters
+        ----------
+        applied : ndarray, shape (..., T, m_u)
+            Input applied on trial 1.
+        errors : ndarray, shape (..., T, m_y)
+            Its error ``r - y``.
+        feasible : callable, optional
+            Maps the smoothed input to the one to learn from.
+
+        Returns
+        -------
+        applied, errors : ndarray
+        """
+        if self.smoothing is None:
+            return applied, errors
+        smooth = self.smoothing(applied, axis=-2)
+        if feasible is not None:
+            smooth = feasible(smooth)
+        return smooth, errors + forced_response(self.learning.model, applied - smooth)
+
     def _plan(self, n_samples):
         if self._input is not None:
             return TrialPlan(self._feedforward_controller, self._input)
@@ -137,11 +165,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
             self._input = self.learning.update(record.inputs, record.errors)
             return
         tripped = np.asarray(record.tripped_at if record.tripped_at is not None else -1) >= 0
-        applied, errors = record.inputs, record.errors
-        if self.smoothing is not None:
-            smooth = self.smoothing(applied, axis=-2)
-            applied, errors = smooth, errors + forced_response(self.learning.model, record.inputs - smooth)
-        learned = self.learning.update(applied, errors)
+        learned = self.learning.update(*self.first_trial_data(record.inputs, record.errors))
         fallback = record.reference if self.fallback == "reference" else np.zeros_like(record.inputs)
         if np.any(tripped):
             self.watchdog_fired = True
