@@ -157,10 +157,12 @@ def test_inactive_bounds_reproduce_the_unconstrained_predictive_law(study, desig
     assert law.qp_stats.solved.sum() == 0 and len(law.qp_stats) == 3 * study.reference.shape[0]
 
 
-def test_inactive_bounds_reproduce_the_chemical_design_with_its_input_disturbance(chem):
+@pytest.mark.parametrize("previous_trial", ["stored", "projected"])
+def test_inactive_bounds_reproduce_the_chemical_design_with_its_input_disturbance(chem, previous_trial):
     for integrators in (1, 2):
-        plain = chemical.design(chem, integrators)
-        constrained = constrain(chemical.design(chem, integrators), InputConstraints.symmetric(100.0, rate=100.0))
+        plain = chemical.design(chem, integrators, previous_trial=previous_trial)
+        constrained = constrain(chemical.design(chem, integrators, previous_trial=previous_trial),
+                                InputConstraints.symmetric(100.0, rate=100.0))
         a = pilc.simulate_trials(chem.plant, plain, chem.reference, 3, input_disturbance=chem.disturbance)
         b = pilc.simulate_trials(chem.plant, constrained, chem.reference, 3, input_disturbance=chem.disturbance)
         assert np.abs(a.inputs - b.inputs).max() < 1e-8
