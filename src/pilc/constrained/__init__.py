@@ -5,14 +5,18 @@ a finished unconstrained law and an :class:`~pilc.lti.limits.InputConstraints`
 and returns a new law that holds the given one (its ``unconstrained``
 attribute) and uses its design as it is:
 
-==============================  =======================  ==========================================
-law                             ``enforce="qp"``         ``enforce="clip"``
-==============================  =======================  ==========================================
-:class:`pilc.PredictiveILC`     a QP at every sample     the same law, each channel clipped
-:class:`pilc.NormOptimalILC`    a QP every trial         :class:`~pilc.constrained.bounds.ClippedILC`
-:class:`pilc.PredictiveWarmStartILC`  both of the above  (not available)
-other trial-domain laws         (no model to plan with)  :class:`~pilc.constrained.bounds.ClippedILC`
-==============================  =======================  ==========================================
+* :class:`pilc.PredictiveILC`: ``enforce="qp"`` solves a QP at every
+  sample (:class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`),
+  ``enforce="clip"`` clips each channel of the same law;
+* :class:`pilc.NormOptimalILC`: a QP every trial
+  (:class:`~pilc.constrained.norm_optimal.ConstrainedNormOptimalILC`), or
+  clipped by :class:`~pilc.constrained.bounds.ClippedILC`;
+* :class:`pilc.PredictiveWarmStartILC`: both of the above
+  (:class:`~pilc.constrained.warm_start.ConstrainedWarmStartILC`; no
+  clipped version);
+* other trial-domain laws (:class:`pilc.PhaseLeadILC`, ...): no model to plan
+  a feasible input with, only ``enforce="clip"``
+  (:class:`~pilc.constrained.bounds.ClippedILC`).
 
 A constrained law is not linear along the trial: it is an :class:`pilc.laws.ILCLaw`
 (not a :class:`pilc.laws.LinearILCLaw`) and runs through the step protocol.
@@ -22,7 +26,7 @@ import inspect
 
 from pilc.constrained.bounds import ClippedILC
 from pilc.constrained.norm_optimal import ConstrainedNormOptimalILC
-from pilc.constrained.predictive import ConstrainedPredictiveILC
+from pilc.constrained.predictive import ENFORCE, ConstrainedPredictiveILC
 from pilc.constrained.warm_start import ConstrainedWarmStartILC
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw
@@ -34,9 +38,6 @@ from pilc.laws.warm_start import PredictiveWarmStartILC
 
 __all__ = ["constrain", "ConstrainedPredictiveILC", "ConstrainedNormOptimalILC", "ConstrainedWarmStartILC",
            "ClippedILC", "ENFORCE"]
-
-ENFORCE = ("qp", "clip")
-"""``enforce=`` choices of :func:`constrain`."""
 
 _CONSTRAINED = ((PredictiveWarmStartILC, ConstrainedWarmStartILC), (PredictiveILC, ConstrainedPredictiveILC),
                 (NormOptimalILC, ConstrainedNormOptimalILC))
