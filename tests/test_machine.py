@@ -338,12 +338,14 @@ def test_log_refuses_a_second_campaign_another_law_and_gaps(tmp_path):
 def test_protocol_round_trip_and_header_layout():
     from pilc.machine import protocol
 
-    data = protocol.encode(protocol.STEP, 0xDEADBEEF, 3, 17, [1.5, -2.0])
-    assert len(data) == 24 + 16 and data[:4] == b"PILC" and data[4] == 1 and data[5] == 3
+    data = protocol.encode(protocol.STEP, 0xDEADBEEF, 3, 17, [1.5, -2.0], seq=2**40 + 5)
+    assert len(data) == 32 + 16 and data[:4] == b"PILC" and data[4] == 2 and data[5] == 3
     assert data[8:12] == (0xDEADBEEF).to_bytes(4, "little") and data[16:20] == (17).to_bytes(4, "little")
-    assert data[20:22] == (2).to_bytes(2, "little") and data[24:32] == np.float64(1.5).tobytes()
+    assert data[20:22] == (2).to_bytes(2, "little") and data[22:24] == bytes(2)
+    assert data[24:32] == (2**40 + 5).to_bytes(8, "little") and data[32:40] == np.float64(1.5).tobytes()
     message = protocol.decode(data)
-    assert (message.kind, message.session, message.trial, message.sample) == (3, 0xDEADBEEF, 3, 17)
+    assert (message.kind, message.session, message.trial, message.sample, message.seq) == (3, 0xDEADBEEF, 3, 17,
+                                                                                          2**40 + 5)
     np.testing.assert_array_equal(message.values, [1.5, -2.0])
     error = protocol.decode(protocol.encode(protocol.ERROR, 1, 2, 3, status=5, text="late"))
     assert (error.status, error.text, protocol.error_name(error.status)) == (5, "late", "OUT_OF_ORDER")
@@ -355,33 +357,42 @@ def test_server_answers_repeats_from_its_cache_and_never_advances_twice():
 
     io = chemical_like()
     with PlantServer(io) as server:
-        reset = protocol.encode(protocol.RESET, 7, 0, 0)
-        first = server.handle(reset)
-        assert server.handle(reset) == first
-        step = protocol.encode(protocol.STEP, 7, 0, 0, [0.3])
-        reply = server.handle(step)
-        assert server.handle(step) == reply and io.position == (0, 1)
-        assert server.handle(reset) == first and io.position == (0, 1)    # a late duplicate RESET does not reset
+        hello = protocol.decode(server.handle(protocol.encode(protocol.HELLO, 7, 0, 0)))
+        seq = iter(range(protocol.parse_hello(hello.values).next_seq, 2**64))
+
+        def request(kind, session, trial, sample, values=(), **options):
+            return protocol.encode(kind, session, trial, sample, values, seq=next(seq), **options)
+
+        def same_values(a, b):
+            a, b = protocol.decode(a), protocol.decode(b)
+            return (a.kind, a.values.tolist()) == (b.kind, b.values.tolist())
+
+        first = server.handle(request(protocol.RESET, 7, 0, 0))
+        assert same_values(server.handle(request(protocol.RESET, 7, 0, 0)), first)
+        reply = server.handle(request(protocol.STEP, 7, 0, 0, [0.3]))
+        assert same_values(server.handle(request(protocol.STEP, 7, 0, 0, [0.3])), reply) and io.position == (0, 1)
+        assert same_values(server.handle(request(protocol.RESET, 7, 0, 0)), first) and io.position == (0, 1)
         expected = chemical_like()
         expected.reset(0)
         np.testing.assert_array_equal(protocol.decode(reply).values, expected.exchange(0, [0.3]).output)
         codes = {
-            "OUT_OF_ORDER": protocol.encode(protocol.STEP, 7, 0, 5, [0.1]),
-            "WRONG_SIZE": protocol.encode(protocol.STEP, 7, 0, 1, [0.1, 0.2]),
-            "NOT_FINITE": protocol.encode(protocol.STEP, 7, 0, 1, [np.nan]),
-            "UNSUPPORTED_VERSION": protocol.encode(protocol.HELLO, 7, 0, 0, version=2),
-            "UNKNOWN_TYPE": protocol.encode(9, 7, 0, 0),
-            "BAD_MESSAGE": protocol.encode(protocol.STEP, 7, 0, 1, [0.1])[:-4],
+            "OUT_OF_ORDER": request(protocol.STEP, 7, 0, 5, [0.1]),
+            "WRONG_SIZE": request(protocol.STEP, 7, 0, 1, [0.1, 0.2]),
+            "NOT_FINITE": request(protocol.STEP, 7, 0, 1, [np.nan]),
+            "UNKNOWN_TYPE": request(9, 7, 0, 0),
+            "BAD_MESSAGE": request(protocol.STEP, 7, 0, 1, [0.1])[:-4],
         }
-        for name, request in codes.items():
-            answer = protocol.decode(server.handle(request))
+        for name, datagram in codes.items():
+            answer = protocol.decode(server.handle(datagram))
             assert (answer.kind, protocol.error_name(answer.status)) == (protocol.ERROR, name), name
-        other_session = protocol.decode(server.handle(protocol.encode(protocol.STEP, 8, 0, 1, [0.1])))
-        assert protocol.error_name(other_session.status) == "OUT_OF_ORDER"
+        old = server.handle(protocol.encode(protocol.HELLO, 7, 0, 0, version=1))
+        assert (old[4], old[5], int.from_bytes(old[6:8], "little")) == (2, protocol.ERROR, 2)
+        other_session = protocol.decode(server.handle(request(protocol.STEP, 8, 0, 1, [0.1])))
+        assert protocol.error_name(other_session.status) == "BUSY"
         assert server.handle(b"not a pilc datagram at all....") is None
         hello = protocol.decode(server.handle(protocol.encode(protocol.HELLO, 7, 0, 0)))
-        np.testing.assert_array_equal(hello.values, [1, 1, 1, T, DT])
-        server.handle(protocol.encode(protocol.RESET, 9, 1, 0))
+        np.testing.assert_array_equal(hello.values[:7], [2, 1, 1, T, DT, 1000, 5.0])
+        server.handle(request(protocol.RESET, 7, 1, 1))
         assert io.position == (1, 0)
 
 

@@ -102,7 +102,7 @@ def test_dropped_packets_and_jitter_change_nothing_but_the_resends_and_a_nan_is_
         resends = plant.resends_total
     counts = faulty.stop()
     n_samples = case.reference.shape[0]
-    distinct = 1 + 3 * (1 + n_samples)                       # HELLO, then per trial a RESET and a STEP per sample
+    distinct = 1 + 3 * (1 + n_samples) + 1                   # HELLO, per trial a RESET and a STEP per sample, RELEASE
     assert resends == result.total_resends == counts["requests"] - distinct
     assert counts["dropped requests"] + counts["dropped replies"] > 0
     assert resends >= counts["dropped requests"] + counts["dropped replies"]

@@ -1,33 +1,34 @@
-"""A plant at the other end of a UDP socket (:mod:`pilc.machine.protocol`, version 1).
+"""A plant at the other end of a UDP socket (:mod:`pilc.machine.protocol`, version 2).
 
-Each request waits ``timeout`` seconds for its reply and is sent again, with
-the same sequence numbers, at most ``resends`` times; the plant answers a
-repeated request from its cache without moving, so a lost request or a lost
-reply costs time, never a wrong trial. Replies to earlier requests (late
-duplicates) are recognised by their session, trial and sample and dropped.
-After the last attempt :class:`~pilc.errors.PlantNotAnsweringError` is
-raised: a dead plant is a clean error after at most
-``(resends + 1) * timeout`` seconds.
+Each request waits ``timeout`` seconds for its reply and is sent again at most
+``resends`` times, with the same type, session, trial, sample and values but
+a new sequence number (and tag); the plant answers a repeated request from
+its cache without moving, so a lost request or a lost reply costs time, never
+a wrong trial. A reply is taken only if it echoes the session, trial, sample
+and the sequence number of one of the request's attempts (late duplicates
+and replays are dropped) and, with a key, its tag is valid. After the last
+attempt :class:`~pilc.errors.PlantNotAnsweringError` is raised: a dead plant
+is a clean error after at most ``(resends + 1) * timeout`` seconds.
+
+One :class:`UDPPlantIO` is one session: its session id is drawn when it is
+made; each RESET carries a new serial in its sample field, so a second
+campaign on the same object resets the plant again. :meth:`UDPPlantIO.close`
+releases the plant (RELEASE) for the next controller.
 """
 
-import math
-import os
 import socket
 import time
 from urllib.parse import urlsplit
 
-import numpy as np
-
-from pilc._validation import as_int, as_positive
+from pilc._validation import as_float, as_int, as_positive
 from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.machine import protocol
 from pilc.machine.plant_io import PlantInfo, PlantIO, Reply
 
 __all__ = ["UDPPlantIO", "parse_udp_url"]
 
-
-def _new_session():
-    return int.from_bytes(os.urandom(4), "little")
+_BUSY_POLL = 0.05
+"""Seconds between RESET attempts while the plant is held by another session."""
 
 
 def parse_udp_url(url, name="plant"):
@@ -51,29 +52,46 @@ def parse_udp_url(url, name="plant"):
     return parts.hostname, port
 
 
+def _refusal(url, kind, trial, sample, reply):
+    name = protocol.error_name(reply.status)
+    error = PlantProtocolError(f"the plant at {url} refused {protocol.type_name(kind)} (trial index {trial}, "
+                               f"sample {sample}): {name}: {reply.text}")
+    error.code, error.name = reply.status, name
+    return error
+
+
 class UDPPlantIO(PlantIO):
     """A plant served over UDP (:mod:`pilc.machine.protocol`), e.g. by ``pilc serve-plant``.
 
     Parameters
     ----------
     host : str
-        Address of the plant.
+        Address of the plant. Without ``key`` only a loopback address.
     port : int
         Its UDP port (1-65535).
     timeout : float, default 0.02
         Seconds to wait for a reply before sending the request again.
     resends : int, default 5
         Times a request is sent again before the plant counts as not answering.
+    key : bytes, optional
+        Pre-shared key (:func:`pilc.machine.protocol.load_key`), the plant's:
+        every request then carries an HMAC-SHA256 tag and every reply must.
+    busy_wait : float, optional
+        Seconds a RESET waits for a plant held by another session (``BUSY``)
+        before it fails. Default: the lease the plant announces plus 1 s (a
+        crashed controller's hold lapses by then); 0 fails at once.
 
     Attributes
     ----------
     session : int
-        Random 32-bit identifier in every request, drawn anew for each RESET.
+        Random 32-bit identifier of this controller's session.
     resends_total : int
         Resends so far (all requests).
+    rejected : int
+        Datagrams received and dropped: bad tags, other versions, malformed.
     """
 
-    def __init__(self, host, port, timeout=0.02, resends=5):
+    def __init__(self, host, port, timeout=0.02, resends=5, *, key=None, busy_wait=None):
         if not isinstance(host, str) or not host:
             raise PilcTypeError(f"host must be a non-empty string, got {host!r}")
         self.port = as_int(port, "port", 1)
@@ -82,15 +100,27 @@ class UDPPlantIO(PlantIO):
         self.host = host
         self.timeout = as_positive(timeout, "timeout")
         self.resends = as_int(resends, "resends", 0)
-        self.session = _new_session()
+        self.key = protocol.as_key(key)
+        self.busy_wait = None if busy_wait is None else as_float(busy_wait, "busy_wait", 0.0)
+        self.session = protocol.new_nonce(32)
         self.resends_total = 0
+        self.rejected = 0
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._socket.connect((host, self.port))
-        except OSError as exc:
+        except (OSError, OverflowError, UnicodeError) as exc:
+            self._socket.close()
             raise PilcValueError(f"cannot reach udp://{host}:{self.port}: {exc}") from exc
+        if self.key is None and not protocol.is_loopback(self._socket.getpeername()[0]):
+            self._socket.close()
+            raise PilcValueError(f"a plant at {host} without a key is refused: without a key (key_file, --key-file) "
+                                 "pilc talks only to a loopback address such as 127.0.0.1")
         self._info = None
+        self._hello = None
+        self._seq = None
         self._trial = None
+        self._serial = 0
+        self._notes = set()
 
     @classmethod
     def from_url(cls, url, **options):
@@ -103,12 +133,39 @@ class UDPPlantIO(PlantIO):
         """``udp://HOST:PORT``."""
         return f"udp://{self.host}:{self.port}"
 
+    def _next_seq(self, kind):
+        if kind == protocol.HELLO:
+            return protocol.new_nonce(64)   # HELLO is not replay-checked; a nonce makes its reply fresh
+        seq, self._seq = self._seq, self._seq + 1
+        return seq
+
+    def _decode(self, data):
+        """The reply in ``data``, or ``None`` for one to drop (noted for the final error)."""
+        try:
+            return protocol.decode(data, self.key)
+        except PlantProtocolError as exc:
+            self.rejected += 1
+            if exc.code == protocol.error_code("UNSUPPORTED_VERSION"):
+                text = data[24:].decode("utf-8", errors="replace")[:200]
+                note = (f"the plant answered in protocol version {exc.version} ({text!r}); pilc speaks version "
+                        f"{protocol.VERSION}")
+                if self.key is None:
+                    raise PlantProtocolError(f"the plant at {self.url} {note[10:]}") from None
+                self._notes.add(note)   # with a key, an untagged datagram may be forged: note it, wait on
+            elif exc.code == protocol.error_code("AUTH_FAILED"):
+                self._notes.add("replies with a missing or wrong tag came (is the key the plant's?)")
+            return None
+
     def _request(self, kind, trial, sample, values=()):
         """Send a request until its reply comes; returns ``(message, resends)``."""
-        request = protocol.Message(kind, self.session, trial, sample, np.empty(0))
-        datagram = protocol.encode(kind, self.session, trial, sample, values)
+        if kind != protocol.HELLO and self._seq is None:
+            self.info()
+        sent = []
         refused = False
         for attempt in range(self.resends + 1):
+            seq = self._next_seq(kind)
+            sent.append(protocol.Message(kind, self.session, trial, sample, (), seq=seq))
+            datagram = protocol.encode(kind, self.session, trial, sample, values, seq=seq, key=self.key)
             try:
                 self._socket.send(datagram)
             except ConnectionRefusedError:
@@ -123,39 +180,39 @@ class UDPPlantIO(PlantIO):
                 except ConnectionRefusedError:
                     refused = True  # nothing listens (yet): wait out the attempt, then resend
                     continue
-                try:
-                    reply = protocol.decode(data)
-                except PlantProtocolError:
-                    continue
-                if not reply.answers(request):
-                    continue  # a late duplicate of an earlier reply
+                reply = self._decode(data)
+                if reply is None or not any(reply.answers(request) for request in sent):
+                    continue  # a late duplicate of an earlier reply, a replay, or not a reply
+                if reply.kind == protocol.ERROR and reply.status == protocol.error_code("REPLAYED"):
+                    continue  # an earlier attempt arrived after a later one: that one's reply comes
                 self.resends_total += attempt
                 if reply.kind == protocol.ERROR:
-                    raise PlantProtocolError(
-                        f"the plant at {self.url} refused {protocol.type_name(kind)} (trial index {trial}, "
-                        f"sample {sample}): {protocol.error_name(reply.status)}: {reply.text}"
-                    )
+                    raise _refusal(self.url, kind, trial, sample, reply)
+                if reply.status != 0:
+                    raise PlantProtocolError(f"the plant at {self.url} sent a {protocol.type_name(reply.kind)} with "
+                                             f"status {reply.status}; a reply other than ERROR has status 0")
                 return reply, attempt
         self.resends_total += self.resends
         hint = " (connection refused: is a plant server running there?)" if refused else ""
+        notes = "".join(f"; {note}" for note in sorted(self._notes))
         raise PlantNotAnsweringError(
             f"the plant at {self.url} did not answer {protocol.type_name(kind)} (trial index {trial}, sample "
-            f"{sample}) in {self.resends + 1} attempt(s) of {self.timeout * 1e3:g} ms{hint}"
+            f"{sample}) in {self.resends + 1} attempt(s) of {self.timeout * 1e3:g} ms{hint}{notes}"
         )
 
     def info(self):
         if self._info is None:
             reply, _ = self._request(protocol.HELLO, 0, 0)
-            values = reply.values
-            if values.size < 5:
-                raise PlantProtocolError(f"the plant at {self.url} sent a HELLO reply with {values.size} values, not 5")
-            if int(values[0]) != protocol.VERSION:
-                raise PlantProtocolError(f"the plant at {self.url} speaks protocol version {int(values[0])}; "
-                                         f"pilc speaks {protocol.VERSION}")
-            n_samples = int(values[3]) or None
-            self._info = PlantInfo(int(values[1]), int(values[2]), n_samples,
-                                   None if math.isnan(values[4]) else float(values[4]))
+            hello = protocol.parse_hello(reply.values, f"the plant at {self.url}")
+            self._hello, self._seq = hello, hello.next_seq
+            self._info = PlantInfo(hello.n_inputs, hello.n_outputs, hello.n_samples, hello.dt)
         return self._info
+
+    @property
+    def trial_limit(self):
+        """Trial indices the plant serves (0 to ``trial_limit - 1``; ``None``: any), from its HELLO."""
+        self.info()
+        return self._hello.trial_limit
 
     def _output(self, reply, what):
         n_outputs = self.info().n_outputs
@@ -165,11 +222,21 @@ class UDPPlantIO(PlantIO):
         return reply.values
 
     def reset(self, trial_index):
-        trial_index = as_int(trial_index, "trial_index", 0)
-        # A fresh session per RESET: the plant then resets even for a trial index it has seen (a second
-        # campaign on this connection), and replies of an earlier trial never match.
-        self.session = _new_session()
-        reply, resends = self._request(protocol.RESET, trial_index, 0)
+        trial_index = as_int(trial_index, "trial_index", 0, 2**32 - 1)
+        self.info()
+        # A new serial per reset() call: the plant resets even for a trial index it has just served (a second
+        # campaign on this object); a resend carries the same serial and is answered from the plant's cache.
+        self._serial = (self._serial + 1) & 0xFFFFFFFF
+        wait = self._hello.lease + 1.0 if self.busy_wait is None else self.busy_wait
+        give_up = time.monotonic() + wait
+        while True:
+            try:
+                reply, resends = self._request(protocol.RESET, trial_index, self._serial)
+                break
+            except PlantProtocolError as exc:
+                if getattr(exc, "name", None) != "BUSY" or time.monotonic() >= give_up:
+                    raise
+                time.sleep(min(_BUSY_POLL, max(0.0, give_up - time.monotonic())))
         self._trial = trial_index
         return Reply(self._output(reply, "y(0)"), resends)
 
@@ -179,8 +246,24 @@ class UDPPlantIO(PlantIO):
         reply, resends = self._request(protocol.STEP, self._trial, sample, u)
         return Reply(self._output(reply, f"y({sample + 1})"), resends)
 
+    def release(self):
+        """Tell the plant this session is done (one RELEASE, not resent; a lost one lapses with the lease)."""
+        if self._trial is None or self._seq is None:
+            return
+        self._trial = None
+        seq = self._next_seq(protocol.RELEASE)
+        try:
+            self._socket.send(protocol.encode(protocol.RELEASE, self.session, 0, 0, seq=seq, key=self.key))
+            self._socket.settimeout(min(self.timeout, 0.05))
+            self._socket.recv(65536)
+        except OSError:
+            pass
+
     def close(self):
-        self._socket.close()
+        """Release the plant (:meth:`release`) and close the socket."""
+        if self._socket.fileno() >= 0:
+            self.release()
+            self._socket.close()
 
     def __repr__(self):
         return f"UDPPlantIO({self.url!r}, timeout={self.timeout}, resends={self.resends})"
