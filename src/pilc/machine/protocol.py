@@ -53,7 +53,7 @@ from pilc.errors import PilcTypeError, PilcValueError, PlantProtocolError
 __all__ = [
     "MAGIC", "VERSION", "HEADER", "HELLO", "RESET", "STEP", "RELEASE", "ERROR", "REPLY", "ERRORS", "TAG_SIZE",
     "FLAG_TAGGED", "MAX_TEXT", "Message", "HelloInfo", "encode", "decode", "error_name", "error_code", "type_name",
-    "hello_values", "parse_hello", "version_error", "load_key", "is_loopback",
+    "hello_values", "parse_hello", "version_error", "load_key", "is_loopback", "outside_loopback",
 ]
 
 MAGIC = b"PILC"
@@ -326,7 +326,7 @@ def parse_hello(values, source="the plant"):
     def integer(index, low, high):
         value = values[index]
         if not (math.isfinite(value) and value == int(value) and low <= value <= high):
-            raise PlantProtocolError(f"{source} sent an invalid HELLO reply: {_HELLO_FIELDS[index]} = {value!r} "
+            raise PlantProtocolError(f"{source} sent an invalid HELLO reply: {_HELLO_FIELDS[index]} = {float(value):g} "
                                      f"(must be an integer {low}-{high})")
         return int(value)
 
@@ -336,11 +336,11 @@ def parse_hello(values, source="the plant"):
     n_samples = integer(3, 0, 2**32 - 1) or None
     dt = values[4]
     if not (math.isnan(dt) or (math.isfinite(dt) and dt > 0)):
-        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: dt = {dt!r} (must be > 0, or NaN: unknown)")
+        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: dt = {float(dt):g} (must be > 0, or NaN: unknown)")
     trial_limit = integer(5, 0, 2**32) or None
     lease = values[6]
     if not (math.isfinite(lease) and lease > 0):
-        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: lease = {lease!r} (must be > 0 s)")
+        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: lease = {float(lease):g} (must be > 0 s)")
     next_seq = (integer(7, 0, 2**32 - 1) << 32) | integer(8, 0, 2**32 - 1)
     return HelloInfo(n_inputs, n_outputs, n_samples, None if math.isnan(dt) else float(dt), trial_limit,
                      float(lease), next_seq)
@@ -399,17 +399,26 @@ def as_key(key, name="key"):
     return bytes(key)
 
 
-def is_loopback(host):
-    """Whether every IPv4 address ``host`` names is a loopback address (127.0.0.0/8)."""
+def _addresses(host):
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return {str(ipaddress.ip_address(host))}
     except ValueError:
         pass
     try:
-        addresses = {item[4][0] for item in socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)}
+        return {item[4][0] for item in socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)}
     except (OSError, UnicodeError):
-        return False
+        return set()
+
+
+def is_loopback(host):
+    """Whether ``host`` names loopback addresses (127.0.0.0/8) only (``False`` for a name that does not resolve)."""
+    addresses = _addresses(host)
     return bool(addresses) and all(ipaddress.ip_address(address).is_loopback for address in addresses)
+
+
+def outside_loopback(host):
+    """Whether ``host`` names an address other than loopback (``False`` for a name that does not resolve)."""
+    return any(not ipaddress.ip_address(address).is_loopback for address in _addresses(host))
 
 
 def new_nonce(bits=32):

@@ -153,17 +153,20 @@ class PlantServer:
         self.plant_io = plant_io
         self.info = plant_io.info()
         self._random = np.random.default_rng(as_int(fault_seed, "fault_seed", 0))
+        refused = PilcValueError(f"serving on {host} without a key is refused: without a key (--key-file) only a "
+                                 "loopback address such as 127.0.0.1 may be bound, since anyone who reaches the port "
+                                 "could drive the plant")
+        if self.key is None and (not isinstance(host, str) or protocol.outside_loopback(host)):
+            raise refused     # before binding: not even a moment on a network address
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._socket.bind((host, port))
-        except (OSError, OverflowError, UnicodeError) as exc:
+        except (OSError, OverflowError, UnicodeError, TypeError) as exc:
             self._socket.close()
             raise PilcValueError(f"cannot serve on udp://{host}:{port}: {exc}") from exc
         if self.key is None and not protocol.is_loopback(self._socket.getsockname()[0]):
             self._socket.close()
-            raise PilcValueError(f"serving on {host} without a key is refused: without a key (--key-file) only a "
-                                 "loopback address such as 127.0.0.1 may be bound, since anyone who reaches the port "
-                                 "could drive the plant")
+            raise refused
         # Sequence numbers below _floor are replays. Starting from the wall clock in ns puts every datagram of
         # an earlier run of this server below it (no run accepts a request per nanosecond).
         self._floor = time.time_ns()

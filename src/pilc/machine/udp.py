@@ -105,6 +105,10 @@ class UDPPlantIO(PlantIO):
         self.session = protocol.new_nonce(32)
         self.resends_total = 0
         self.rejected = 0
+        refused = PilcValueError(f"a plant at {host} without a key is refused: without a key (key_file, --key-file) "
+                                 "pilc talks only to a loopback address such as 127.0.0.1")
+        if self.key is None and protocol.outside_loopback(host):
+            raise refused
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._socket.connect((host, self.port))
@@ -113,8 +117,7 @@ class UDPPlantIO(PlantIO):
             raise PilcValueError(f"cannot reach udp://{host}:{self.port}: {exc}") from exc
         if self.key is None and not protocol.is_loopback(self._socket.getpeername()[0]):
             self._socket.close()
-            raise PilcValueError(f"a plant at {host} without a key is refused: without a key (key_file, --key-file) "
-                                 "pilc talks only to a loopback address such as 127.0.0.1")
+            raise refused
         self._info = None
         self._hello = None
         self._seq = None
@@ -147,10 +150,11 @@ class UDPPlantIO(PlantIO):
             self.rejected += 1
             if exc.code == protocol.error_code("UNSUPPORTED_VERSION"):
                 text = data[24:].decode("utf-8", errors="replace")[:200]
-                note = (f"the plant answered in protocol version {exc.version} ({text!r}); pilc speaks version "
+                note = (f"answered in protocol version {exc.version} ({text!r}); pilc speaks version "
                         f"{protocol.VERSION}")
                 if self.key is None:
-                    raise PlantProtocolError(f"the plant at {self.url} {note[10:]}") from None
+                    raise PlantProtocolError(f"the plant at {self.url} {note}") from None
+                note = "the plant " + note
                 self._notes.add(note)   # with a key, an untagged datagram may be forged: note it, wait on
             elif exc.code == protocol.error_code("AUTH_FAILED"):
                 self._notes.add("replies with a missing or wrong tag came (is the key the plant's?)")
