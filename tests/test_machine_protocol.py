@@ -8,6 +8,7 @@ serves the denial-of-service and version tests; the others run
 
 import hashlib
 import hmac
+import json
 import math
 import re
 import select
@@ -453,3 +454,43 @@ def test_the_tag_is_hmac_sha256_of_every_byte_before_it():
     with pytest.raises(PlantProtocolError, match="tag does not match") as caught:
         protocol.decode(data[:-1] + bytes([data[-1] ^ 1]), KEY)
     assert caught.value.code == protocol.error_code("AUTH_FAILED")
+
+
+def _key_file(folder, mode=0o600):
+    path = folder / "plant.key"
+    path.write_bytes(KEY + b"\n")
+    path.chmod(mode)
+    return path
+
+
+def test_key_file_on_both_sides_of_the_cli(tmp_path, simulated, capsys):
+    from pilc.cli.main import main
+
+    key_file = _key_file(tmp_path)
+    command = [sys.executable, "-m", "pilc.cli.main", "serve-plant", "chemical", "--port", "0", "--seed", str(SEED),
+               "--key-file", str(key_file)]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        line = process.stderr.readline()
+        assert "HMAC-SHA256 key" in line, line
+        url = re.search(r"listening on (udp://[0-9.]+:\d+)", line)[1]
+        run = ["machine", "run", "chemical", "--plant", url, "--trials", "3", "--dt", "0", "--seed", str(SEED),
+               "--json", "--timeout-ms", "500"]
+        assert main(run + ["--key-file", str(key_file)]) == 0
+        assert json.loads(capsys.readouterr().out)["E"] == simulated.E.tolist()
+        assert main(run + ["--resends", "0"]) == 2                   # no key: the plant refuses, one line
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "AUTH_FAILED" in err[0], err
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.communicate(timeout=10)
+    (tmp_path / "open").mkdir()
+    shared = _key_file(tmp_path / "open", 0o644)
+    for argv in (["serve-plant", "chemical", "--port", "0", "--key-file", str(shared)],
+                 ["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--trials", "1",
+                  "--key-file", str(shared)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "chmod 600" in err[0], err
+    assert main(["serve-plant", "chemical", "--port", "0", "--host", "0.0.0.0"]) == 2
+    assert "without a key is refused" in capsys.readouterr().err

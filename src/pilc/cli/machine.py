@@ -1,8 +1,8 @@
 """The machine commands of ``pilc``: ``pilc serve-plant`` and ``pilc machine run``.
 
 * ``pilc serve-plant CASE --port P [--host H] [--seed S] [--drop F] [--delay-ms D] [--jitter-ms J]
-  [--inject VALUE@TRIAL:SAMPLE ...] [--fault-seed N] [--duration S]``
-* ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--dt S] [--log DIR] [--resume] [--json]
+  [--key-file FILE] [--inject VALUE@TRIAL:SAMPLE ...] [--fault-seed N] [--duration S]``
+* ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--key-file FILE] [--dt S] [--log DIR] [--resume] [--json]
   [--law LABEL] [--seed S] [--timeout-ms T] [--resends N] [--on-measurement A] [--on-deadline A]
   [--on-watchdog A] [--fallback zeros|reference] [--output-range LO HI] [--late-ms L]
   [--error-limit E] [--learn-faulty] [--log-format auto|nc|npz]``
@@ -27,7 +27,10 @@ def add_commands(commands):
     serve = commands.add_parser("serve-plant", help="serve a simulated plant over UDP (docs/machine.md)")
     serve.add_argument("case", help="chemical, robot or an experiment file (.toml)")
     serve.add_argument("--port", type=port, required=True, help="UDP port (0: any free port, printed)")
-    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--host", default="127.0.0.1",
+                       help="address to bind (default 127.0.0.1; any other needs --key-file)")
+    serve.add_argument("--key-file", default=None, metavar="FILE",
+                       help="pre-shared key (chmod 600): every datagram then carries an HMAC-SHA256 tag")
     serve.add_argument("--seed", type=seed, default=0, help="seed of the case's disturbance and noise (default 0)")
     serve.add_argument("--drop", type=non_negative, default=0.0,
                        help="probability of dropping each request and each reply (default 0)")
@@ -45,7 +48,8 @@ def add_commands(commands):
     actions = machine.add_subparsers(dest="machine_command", required=True, parser_class=Parser)
     run = actions.add_parser("run", help="run trials against a plant over UDP, logging every trial")
     run.add_argument("case", help="chemical, robot or an experiment file (.toml)")
-    run.add_argument("--plant", required=True, help="the plant: udp://HOST:PORT")
+    run.add_argument("--plant", required=True, help="the plant: udp://HOST:PORT (not loopback: needs --key-file)")
+    run.add_argument("--key-file", default=None, metavar="FILE", help="the plant's pre-shared key (chmod 600)")
     run.add_argument("--trials", type=positive_int, required=True, help="trials of the campaign (with --resume: in all)")
     run.add_argument("--dt", type=non_negative, default=None,
                      help="sample period the loop is paced to, s (default: the case's; 0 runs free)")
@@ -77,21 +81,25 @@ def add_commands(commands):
 def _serve_plant(args):
     from pilc.errors import PilcValueError
     from pilc.machine.cases import load_case
+    from pilc.machine.protocol import VERSION, load_key
     from pilc.machine.server import PlantServer, describe_injections, parse_injection
 
     if args.drop >= 1:
         raise PilcValueError(f"--drop must be a probability in [0, 1), got {args.drop}")
     injections = [parse_injection(text) for text in args.inject]
+    key = None if args.key_file is None else load_key(args.key_file)
     case = load_case(args.case, args.seed)
     server = PlantServer(case.plant(), host=args.host, port=args.port, drop=args.drop, delay=args.delay_ms / 1e3,
-                         jitter=args.jitter_ms / 1e3, injections=injections, fault_seed=args.fault_seed)
+                         jitter=args.jitter_ms / 1e3, injections=injections, fault_seed=args.fault_seed, key=key)
     info = server.info
     faults = [f"drop {args.drop:g}" if args.drop else "", f"delay {args.delay_ms:g} ms" if args.delay_ms else "",
               f"jitter {args.jitter_ms:g} ms" if args.jitter_ms else "",
               f"inject {describe_injections(injections)}" if injections else ""]
     faults = ", ".join(item for item in faults if item) or "none"
     print(f"pilc serve-plant: {case.name} (seed {case.seed}), {info.n_inputs} input(s) / {info.n_outputs} output(s), "
-          f"{info.n_samples} samples per trial, faults: {faults}; listening on {server.url} (protocol v1)",
+          f"{info.n_samples} samples per trial, faults: {faults}; listening on {server.url} (protocol v{VERSION}, "
+          f"{'HMAC-SHA256 key' if key else 'no key: loopback only'}, trial indices 0-{server.max_trials - 1}, "
+          f"lease {server.lease:g} s)",
           file=sys.stderr, flush=True)
 
     def stop(signum, frame):
@@ -122,11 +130,13 @@ def _machine_run(args):
     from pilc.machine.cases import load_case
     from pilc.machine.faults import FaultPolicy
     from pilc.machine.runner import run_trials
+    from pilc.machine.protocol import load_key
     from pilc.machine.udp import UDPPlantIO, parse_udp_url
 
     from pilc.errors import PilcValueError
 
     host, port = parse_udp_url(args.plant, "--plant")
+    key = None if args.key_file is None else load_key(args.key_file)
     if args.on_watchdog is not None and args.error_limit is None:
         raise PilcValueError("--on-watchdog acts when the tracking error passes --error-limit; give --error-limit E")
     on_watchdog = args.on_watchdog or "fallback"
@@ -146,7 +156,7 @@ def _machine_run(args):
     case = load_case(args.case, args.seed)
     law = case.law(args.law)
     dt = case.dt if args.dt is None else args.dt
-    plant = UDPPlantIO(host, port, timeout=args.timeout_ms / 1e3, resends=args.resends)
+    plant = UDPPlantIO(host, port, timeout=args.timeout_ms / 1e3, resends=args.resends, key=key)
     label = args.law or case.main_law
 
     def progress(record, result):
