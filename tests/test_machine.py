@@ -302,13 +302,15 @@ def test_resume_gives_the_uninterrupted_campaign(tmp_path):
     full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0)
     run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 2, 0.0, log=tmp_path,
                log_format="npz")
-    (tmp_path / ".tmp-trial_0003.npz").write_bytes(b"half a trial")          # a killed run's trial in progress
+    (tmp_path / ".tmp-4242-trial_0003.npz").write_bytes(b"half a trial")     # a killed run's trial in progress
+    (tmp_path / ".tmp-notes.txt").write_text("not pilc's")                     # someone else's file: kept
     resumed = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                          resume=True)
     np.testing.assert_array_equal(resumed.E, full.E)
     np.testing.assert_array_equal(resumed.inputs, full.inputs)
-    assert not list(tmp_path.glob(".tmp-*"))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.json"] + [f"trial_000{k}.npz" for k in range(1, 6)]
+    assert [path.name for path in tmp_path.glob(".tmp-*")] == [".tmp-notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".tmp-notes.txt", "campaign.json", "checksums.json",
+                                                          "pilc.lock"] + [f"trial_000{k}.npz" for k in range(1, 6)]
     assert pilc.load(tmp_path / "trial_0004.npz").E[0] == full.E[3]
     again = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                        resume=True)

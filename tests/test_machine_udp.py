@@ -132,20 +132,62 @@ def test_a_dead_plant_is_a_clean_error_within_the_timeout(case, capsys):
     assert len(err) == 1 and "did not answer HELLO" in err[0] and err[0].startswith("pilc: error:")
 
 
-def test_a_plant_that_dies_mid_trial_aborts_it_and_the_run_stops_cleanly(case):
+def _dying_server(case):
+    """A served plant that stops answering after trial 1 and 150 samples of trial 2 (its thread ends then)."""
     server = machine.PlantServer(case.plant())
     thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 1 + 400 + 1 + 150))
     thread.start()
-    trials = []
+    return server, thread
+
+
+@pytest.mark.parametrize("action", ["abort", "stop"])
+def test_a_plant_that_dies_mid_trial_aborts_it_and_the_policy_decides_the_rest(case, action):
+    server, thread = _dying_server(case)
     try:
-        with pytest.raises(PlantNotAnsweringError, match="did not answer RESET"):
-            run_trials(case.law(), UDPPlantIO.from_url(server.url, timeout=0.01, resends=1), case.reference, 3,
-                       0.0, progress=lambda record, result: trials.append(record))
+        with UDPPlantIO.from_url(server.url, timeout=0.01, resends=1) as plant:
+            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+                                policy=machine.FaultPolicy(on_no_reply=action))
     finally:
         thread.join()
         server.close()
-    assert [record.learned for record in trials] == [True, False]
-    assert [(f.trial, f.sample, f.kind) for f in trials[1].faults] == [(2, 150, "no_reply")]
+    expected = [(2, 150, "no_reply", action)] + ([(3, 0, "no_reply", "abort")] if action == "abort" else [])
+    assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == expected
+    assert "did not answer STEP (trial index 1, sample 150)" in result.faults[0].detail
+    assert result.learned.tolist() == [True, False, False][: result.n_trials]
+    assert result.completed == 1 and result.aborted.tolist() == [False, True, True][: result.n_trials]
+    if action == "stop":
+        assert result.status == "stopped" and "trial 2: no_reply at sample 150 (on_no_reply = stop)" in result.reason
+    else:
+        assert result.status == "completed" and result.reason == ""
+        assert "did not answer RESET (trial index 2" in result.faults[1].detail
+
+
+def test_retry_runs_a_failed_trial_again_and_keeps_its_faults(case, uninterrupted):
+    """A plant that refuses one STEP (an injected ERROR reply): retry runs the trial again, E unchanged."""
+
+    class Refusing(machine.PlantServer):
+        refused = False
+
+        def _step(self, request, peer):
+            if request.trial == 1 and request.sample == 7 and not Refusing.refused:
+                Refusing.refused = True
+                return self._error(request, "INTERNAL", "the drive tripped once")
+            return super()._step(request, peer)
+
+    server = Refusing(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 3 * 401 + 9))
+    thread.start()
+    try:
+        with UDPPlantIO.from_url(server.url, timeout=0.5) as plant:
+            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+                                policy=machine.FaultPolicy(on_error="retry", retries=1))
+    finally:
+        thread.join(timeout=30)
+        server.close()
+    np.testing.assert_array_equal(result.E, uninterrupted.E[:3])
+    assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == [(2, 7, "error", "retry")]
+    assert "attempt 1 of 2" in result.faults[0].detail and "INTERNAL: the drive tripped once" in result.faults[0].detail
+    assert result.completed == 3 and result.status == "completed"
 
 
 def _quiet_cli(argv):

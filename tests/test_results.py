@@ -103,9 +103,10 @@ def test_the_trial_log_and_the_sweep_store_write_through_it_and_sync(tmp_path, f
     from pilc.machine.trial_log import TrialLog
 
     log = TrialLog.create(tmp_path / "log", {"law": {"law": "x"}, "n_samples": 3}, file_format="npz")
-    assert len(fsyncs) == 2  # campaign.json and the folder
+    assert len(fsyncs) == 4  # checksums.json, campaign.json and the folder after each
     log.append(MachineTrial.empty(0, 3, 1, 1), np.zeros((3, 1)), {"learned": {}})
-    assert len(fsyncs) == 4  # trial_0001.npz and the folder
+    assert len(fsyncs) == 8  # checksums.json, trial_0001.npz and the folder after each
+    log.close()
 
     pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")

@@ -3,7 +3,8 @@
 * ``pilc serve-plant CASE --port P [--host H] [--seed S] [--drop F] [--delay-ms D] [--jitter-ms J]
   [--key-file FILE] [--inject VALUE@TRIAL:SAMPLE ...] [--fault-seed N] [--duration S]``
 * ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--key-file FILE] [--dt S] [--log DIR] [--resume] [--json]
-  [--law LABEL] [--seed S] [--timeout-ms T] [--resends N] [--on-measurement A] [--on-deadline A]
+  [--law LABEL] [--seed S] [--timeout-ms T] [--resends N] [--on-no-reply A] [--on-error A] [--retries N]
+  [--on-measurement A] [--on-deadline A]
   [--on-watchdog A] [--fallback zeros|reference] [--output-range LO HI] [--late-ms L]
   [--error-limit E] [--learn-faulty] [--log-format auto|nc|npz]``
 
@@ -20,6 +21,9 @@ __all__ = ["add_commands"]
 
 _ACTIONS = ("hold", "fallback", "abort")
 """The actions a fault option can choose (``--on-deadline`` also takes ``ignore``)."""
+
+_PLANT_ACTIONS = ("retry", "abort", "stop")
+"""The actions of ``--on-no-reply`` and ``--on-error`` (pilc.machine.faults.PLANT_ACTIONS)."""
 
 
 def add_commands(commands):
@@ -58,8 +62,15 @@ def add_commands(commands):
     json_flag(run, "print one JSON object and nothing else on stdout")
     run.add_argument("--law", default=None, help="the case's law to run (default: its main law)")
     run.add_argument("--seed", type=seed, default=0, help="seed the case's law is built for (default 0)")
-    run.add_argument("--timeout-ms", type=positive, default=20.0, help="reply timeout per attempt, ms (default 20)")
+    run.add_argument("--timeout-ms", type=positive, default=None,
+                     help="reply timeout per attempt, ms (default: dt, at least 20)")
     run.add_argument("--resends", type=seed, default=5, help="resends before the plant counts as dead (default 5)")
+    run.add_argument("--on-no-reply", choices=_PLANT_ACTIONS, default="abort",
+                     help="a RESET or STEP unanswered after every resend: run the trial again, abort it, or stop the "
+                          "campaign (default abort)")
+    run.add_argument("--on-error", choices=_PLANT_ACTIONS, default="abort",
+                     help="a request the plant refused (an ERROR reply): as --on-no-reply (default abort)")
+    run.add_argument("--retries", type=seed, default=1, help="runs of a trial again under 'retry' (default 1)")
     run.add_argument("--on-measurement", choices=_ACTIONS, default="hold",
                      help="NaN, out-of-range or late measurement (default hold)")
     run.add_argument("--on-deadline", choices=("ignore",) + _ACTIONS, default="ignore",
@@ -131,9 +142,9 @@ def _machine_run(args):
     from pilc.machine.faults import FaultPolicy
     from pilc.machine.runner import run_trials
     from pilc.machine.protocol import load_key
-    from pilc.machine.udp import UDPPlantIO, parse_udp_url
+    from pilc.machine.udp import UDPPlantIO, default_timeout, parse_udp_url
 
-    from pilc.errors import PilcValueError
+    from pilc.errors import PilcError, PilcValueError
 
     host, port = parse_udp_url(args.plant, "--plant")
     key = None if args.key_file is None else load_key(args.key_file)
@@ -149,22 +160,43 @@ def _machine_run(args):
         fallback="reference" if args.fallback == "reference" else None,
         output_range=None if args.output_range is None else tuple(args.output_range),
         late_limit=None if args.late_ms is None else args.late_ms / 1e3, error_limit=args.error_limit,
-        learn_from_faulty=args.learn_faulty,
+        learn_from_faulty=args.learn_faulty, on_no_reply=args.on_no_reply, on_error=args.on_error,
+        retries=args.retries,
     )
     if args.resume and args.log is None:
         raise PilcValueError("--resume needs --log DIR (the campaign to resume)")
     case = load_case(args.case, args.seed)
     law = case.law(args.law)
     dt = case.dt if args.dt is None else args.dt
-    plant = UDPPlantIO(host, port, timeout=args.timeout_ms / 1e3, resends=args.resends, key=key)
+    timeout = args.timeout_ms / 1e3 if args.timeout_ms is not None else (default_timeout(dt) if dt else None)
+    plant = UDPPlantIO(host, port, timeout=timeout, resends=args.resends, key=key)
     label = args.law or case.main_law
 
     def progress(record, result):
         print(_trial_line(record, result, args.trials), file=sys.stderr, flush=True)
 
-    with plant:
-        result = run_trials(law, plant, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
-                            resume=args.resume, label=label, log_format=args.log_format, progress=progress)
+    def stop(signum, frame):
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with plant:
+            result = run_trials(law, plant, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
+                                resume=args.resume, label=label, log_format=args.log_format, progress=progress)
+    except (PilcError, OSError, KeyboardInterrupt) as exc:
+        # Every exit path reports: the trials so far (status, reason) as JSON, the reason as one line.
+        started = hasattr(exc, "result")
+        reason = str(exc) or type(exc).__name__
+        if args.json:
+            status = exc.result.status if started and exc.result is not None else "failed"
+            summary = exc.result.to_dict() if started and exc.result is not None else _no_trials(status, reason)
+            print(json.dumps({"case": case.name, "law": label, **summary, "reason": reason}), flush=True)
+        if not started:
+            raise
+        print(f"pilc: error: {reason}", file=sys.stderr, flush=True)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     summary = result.to_dict()
     if args.json:
         print(json.dumps({"case": case.name, "law": label, **summary}))
@@ -177,3 +209,18 @@ def _machine_run(args):
             print(f"round trip: median {latency['median']:.3g} ms, p99 {latency['p99']:.3g} ms, "
                   f"max {latency['max']:.3g} ms; resends {summary['resends']}, deadline misses "
                   f"{summary['deadline_misses']}, faults {len(summary['faults'])}")
+    if result.status != "completed":
+        print(f"pilc: campaign {result.status}: {result.reason}", file=sys.stderr, flush=True)
+        return 1
+    if result.completed == 0:
+        print(f"pilc: no trial completed ({len(result.faults)} fault(s); the first: "
+              f"{result.faults[0].kind}: {result.faults[0].detail})", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
+def _no_trials(status, reason):
+    """The JSON result of a campaign that ended before its first trial."""
+    return {"status": status, "reason": reason, "trials": 0, "completed": 0, "E": [], "resends": 0,
+            "deadline_misses": 0, "faults": [], "learned": [],
+            "latency_ms": {"median": None, "p99": None, "max": None, "count": 0}}

@@ -13,6 +13,7 @@ kind            bit   detected when
 ``deadline``    16    a sample finished after the next sample's deadline
 ``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit``
 ``input``       64    the law returned a non-finite input
+``error``       128   the plant refused a request (an ERROR reply, or a malformed reply)
 ==============  ====  ==========================================================
 
 Actions (:data:`ACTIONS`), chosen per run and per group of faults:
@@ -30,28 +31,43 @@ The law is stepped on every sample until the trial ends or is aborted, so
 its state stays consistent. A trial with any fault is **not learned from**
 (the law's ``abort_trial``: the next trial runs the same plan again) unless
 ``learn_from_faulty=True``; an aborted trial never is (it is incomplete).
-A plant that does not answer always aborts the trial (the protocol cannot go
-on without the plant's state), and so does a non-finite input (it cannot be
-applied).
+A non-finite input always aborts the trial (it cannot be applied).
+
+A plant that does not answer (``no_reply``: a RESET or STEP unanswered after
+every resend) or refuses a request (``error``) ends the trial, since the
+protocol cannot go on without the plant's state; what happens next is
+``on_no_reply`` and ``on_error`` (:data:`PLANT_ACTIONS`):
+
+* ``"retry"`` - run the trial again from its RESET (the law's plan
+  unchanged), at most ``retries`` times; a trial that still fails is aborted
+  and the campaign goes on. The failed attempts' faults are kept in the
+  trial's record (action ``"retry"``);
+* ``"abort"`` - the trial is aborted (recorded, not learned from) and the
+  campaign goes on with the next trial;
+* ``"stop"`` - the trial is aborted and the campaign ends: the result (status
+  ``"stopped"``, the reason) holds every trial so far.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from pilc._validation import as_finite_array, as_float, as_signal
+from pilc._validation import as_finite_array, as_float, as_int, as_signal
 from pilc.errors import PilcTypeError, PilcValueError
 
-__all__ = ["FAULT_KINDS", "FAULT_BITS", "ACTIONS", "Fault", "FaultPolicy"]
+__all__ = ["FAULT_KINDS", "FAULT_BITS", "ACTIONS", "PLANT_ACTIONS", "Fault", "FaultPolicy"]
 
-FAULT_KINDS = ("nan", "range", "late", "no_reply", "deadline", "watchdog", "input")
+FAULT_KINDS = ("nan", "range", "late", "no_reply", "deadline", "watchdog", "input", "error")
 """Fault kinds, in the order of their bits."""
 
 FAULT_BITS = {kind: 1 << i for i, kind in enumerate(FAULT_KINDS)}
 """Bit of each fault kind in ``fault_codes``."""
 
-ACTIONS = ("hold", "fallback", "abort", "ignore")
+ACTIONS = ("hold", "fallback", "abort", "ignore", "retry", "stop")
 """What the runner does about a fault (module docstring)."""
+
+PLANT_ACTIONS = ("retry", "abort", "stop")
+"""What the runner does when the plant does not answer or refuses a request (module docstring)."""
 
 _MEASUREMENT_ACTIONS = ("hold", "fallback", "abort")
 _DEADLINE_ACTIONS = ("ignore", "hold", "fallback", "abort")
@@ -115,6 +131,12 @@ class FaultPolicy:
         Watchdog bound on ``max |r(p) - y(p)|`` (output units).
     learn_from_faulty : bool, default False
         Let the law learn from a completed trial that had faults.
+    on_no_reply : {"retry", "abort", "stop"}, default "abort"
+        For a RESET or STEP the plant did not answer (:data:`PLANT_ACTIONS`).
+    on_error : {"retry", "abort", "stop"}, default "abort"
+        For a request the plant refused (an ERROR reply).
+    retries : int, default 1
+        Times a trial is run again under ``"retry"``.
     """
 
     on_measurement: str = "hold"
@@ -125,8 +147,14 @@ class FaultPolicy:
     late_limit: object = None
     error_limit: object = None
     learn_from_faulty: bool = False
+    on_no_reply: str = "abort"
+    on_error: str = "abort"
+    retries: int = 1
 
     def __post_init__(self):
+        _action(self.on_no_reply, "on_no_reply", PLANT_ACTIONS)
+        _action(self.on_error, "on_error", PLANT_ACTIONS)
+        object.__setattr__(self, "retries", as_int(self.retries, "retries", 0))
         _action(self.on_measurement, "on_measurement", _MEASUREMENT_ACTIONS)
         _action(self.on_deadline, "on_deadline", _DEADLINE_ACTIONS)
         _action(self.on_watchdog, "on_watchdog", _MEASUREMENT_ACTIONS)
@@ -196,4 +224,5 @@ class FaultPolicy:
         return {"on_measurement": self.on_measurement, "on_deadline": self.on_deadline,
                 "on_watchdog": self.on_watchdog, "fallback": fallback, "output_range": output_range,
                 "late_limit": self.late_limit, "error_limit": self.error_limit,
-                "learn_from_faulty": self.learn_from_faulty}
+                "learn_from_faulty": self.learn_from_faulty, "on_no_reply": self.on_no_reply,
+                "on_error": self.on_error, "retries": self.retries}

@@ -98,6 +98,15 @@ class MachineResult(TrialResult):
     learned : ndarray of bool, shape (trial,)
         Whether the law learned from each trial.
     faults : tuple of Fault
+    aborted : ndarray of bool, shape (trial,)
+        Whether each trial was aborted (stopped before its end).
+    status : str
+        How the campaign ended: ``"completed"`` (every trial ran; some may
+        have been aborted), ``"stopped"`` (a fault policy ended it: ``"stop"``),
+        ``"failed"`` (an error ended it: the log could not be written, the
+        law failed) or ``"interrupted"`` (the process was asked to stop).
+    reason : str
+        Why it ended early (empty when completed).
     """
 
     latency: np.ndarray = None
@@ -107,9 +116,12 @@ class MachineResult(TrialResult):
     reset_resends: np.ndarray = None
     learned: np.ndarray = None
     faults: tuple = ()
+    aborted: np.ndarray = None
+    status: str = "completed"
+    reason: str = ""
 
     @classmethod
-    def from_trials(cls, reference, trials, dt=None, label="", metadata=None):
+    def from_trials(cls, reference, trials, dt=None, label="", metadata=None, status="completed", reason=""):
         """A result from :class:`MachineTrial` records in trial order."""
         def stack(name, dtype=None):
             return np.stack([np.asarray(getattr(trial, name), dtype=dtype) for trial in trials])
@@ -118,7 +130,13 @@ class MachineResult(TrialResult):
         return cls(reference, stack("outputs"), stack("true_outputs"), stack("inputs"), dt=dt, label=label,
                    metadata=dict(metadata or {}), latency=stack("latency"), slack=stack("slack"),
                    resends=stack("resends", np.int64), fault_codes=stack("fault_codes", np.int64),
-                   reset_resends=stack("reset_resends", np.int64), learned=stack("learned", bool), faults=faults)
+                   reset_resends=stack("reset_resends", np.int64), learned=stack("learned", bool), faults=faults,
+                   aborted=stack("aborted", bool), status=status, reason=reason)
+
+    @property
+    def completed(self):
+        """Trials that ran to their end (not aborted)."""
+        return int(np.sum(~self.aborted))
 
     @property
     def total_resends(self):
@@ -139,8 +157,13 @@ class MachineResult(TrialResult):
                 "max": float(values.max()), "count": int(values.size)}
 
     def to_dict(self):
-        """``{"E", "resends", "deadline_misses", "faults", "learned", "latency_ms"}`` as JSON types (E null where NaN)."""
+        """``{"status", "reason", "trials", "completed", "E", "resends", "deadline_misses", "faults", "learned",
+        "latency_ms"}`` as JSON types (E null where NaN)."""
         return {
+            "status": self.status,
+            "reason": self.reason,
+            "trials": int(self.outputs.shape[0]),
+            "completed": self.completed,
             "E": [float(e) if np.isfinite(e) else None for e in self.E],
             "resends": self.total_resends,
             "deadline_misses": self.deadline_misses,

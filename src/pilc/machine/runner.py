@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc._validation import as_float, as_int, as_signal
-from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
+from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.laws.base import ILCLaw
 from pilc.machine.faults import FAULT_BITS, Fault, FaultPolicy
 from pilc.machine.plant_io import PlantIO
@@ -66,13 +66,28 @@ class _Trial:
         return action == "abort"
 
 
+_PLANT_FAULTS = {PlantNotAnsweringError: "no_reply", PlantProtocolError: "error"}
+"""What a failed request of the plant I/O is, as a fault kind (its action: the policy's on_no_reply / on_error)."""
+
+
+def _plant_fault(exc):
+    return next(kind for error, kind in _PLANT_FAULTS.items() if isinstance(exc, error))
+
+
 def _run_trial(index, law, plant_io, reference, dt, policy):
+    """One trial; returns ``(record, kind)``, ``kind`` the plant fault that ended it (``None``: none did)."""
     n_samples, m_y = reference.shape
     m_u = law.n_inputs
     trial = _Trial(index, n_samples, m_u, m_y, policy)
     record = trial.record
-    reply = plant_io.reset(index)
+    try:
+        reply = plant_io.reset(index)
+    except (PlantNotAnsweringError, PlantProtocolError) as exc:
+        kind = _plant_fault(exc)
+        trial.fault(0, kind, "abort", str(exc))
+        return record, kind
     record.reset_resends = reply.resends
+    failed = None
     law.start_trial()
     last_good = np.zeros(m_y)
     latency = None
@@ -107,9 +122,10 @@ def _run_trial(index, law, plant_io, reference, dt, policy):
         sent = time.monotonic()
         try:
             reply = plant_io.exchange(p, u)
-        except PlantNotAnsweringError as exc:
+        except (PlantNotAnsweringError, PlantProtocolError) as exc:
             record.inputs[p] = u
-            trial.fault(p, "no_reply", "abort", str(exc))
+            failed = _plant_fault(exc)
+            trial.fault(p, failed, "abort", str(exc))
             break
         finished = time.monotonic()
         record.inputs[p] = u
@@ -127,7 +143,37 @@ def _run_trial(index, law, plant_io, reference, dt, policy):
     else:
         law.end_trial()
         record.learned = True
-    return record
+    return record, failed
+
+
+def _run_with_policy(index, law, plant_io, reference, dt, policy):
+    """Trial ``index`` under the policy for plant faults (:mod:`pilc.machine.faults`).
+
+    Returns ``(record, stop)``: ``stop`` is the reason the campaign ends here, or ``None``.
+    """
+    earlier = []
+    for attempt in range(policy.retries + 1):
+        record, kind = _run_trial(index, law, plant_io, reference, dt, policy)
+        if kind is None:
+            break
+        action = policy.on_no_reply if kind == "no_reply" else policy.on_error
+        last = record.faults[-1]
+        if action == "retry" and attempt < policy.retries:
+            earlier.append(Fault(last.trial, last.sample, last.kind, "retry",
+                                 f"attempt {attempt + 1} of {policy.retries + 1}: {last.detail}"))
+            continue
+        if action == "stop":
+            record.faults[-1] = Fault(last.trial, last.sample, last.kind, "stop", last.detail)
+            record.faults[:0] = earlier
+            for fault in earlier:
+                record.fault_codes[fault.sample] |= FAULT_BITS[fault.kind]
+            return record, f"trial {index + 1}: {last.kind} at sample {last.sample} (on_{last.kind} = stop): " \
+                           f"{last.detail}"
+        break
+    record.faults[:0] = earlier
+    for fault in earlier:
+        record.fault_codes[fault.sample] |= FAULT_BITS[fault.kind]
+    return record, None
 
 
 def _campaign(law, reference, n_trials, dt, policy, plant_io, label):
@@ -178,9 +224,19 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
 
     Raises
     ------
-    PlantNotAnsweringError
-        The plant did not answer a RESET (or HELLO): no trial can start.
-        Completed trials are in the log.
+    PlantNotAnsweringError, PlantProtocolError
+        The plant did not answer its HELLO, or refused it: no trial can start.
+        (A RESET or STEP that fails is a fault: ``policy.on_no_reply`` and
+        ``policy.on_error`` decide.)
+    PilcFileError
+        The log could not be written (full disk, read-only folder); every
+        trial before is in it.
+
+    Any exception raised once the campaign has started carries the result so
+    far as its ``result`` attribute (a :class:`MachineResult` with status
+    ``"failed"`` or ``"interrupted"`` and the reason; ``None`` before the
+    first trial ends); a campaign a policy stops returns its result with
+    status ``"stopped"``.
     """
     if not isinstance(law, ILCLaw):
         raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
@@ -220,12 +276,22 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
     trials, trial_log = [], None
     if log is not None:
         trial_log = TrialLog.resume(log, campaign) if resume else TrialLog.create(log, campaign, log_format)
+    try:
+        return _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label,
+                              progress, info)
+    finally:
+        if trial_log is not None:
+            trial_log.close()
+
+
+def _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label, progress, info):
     if trial_log is not None and trial_log.n_logged:
         logged = read_log(trial_log.folder)
         if not np.array_equal(logged.reference, reference):
-            raise PilcValueError(f"log {str(log)!r} was run with another reference")
+            raise PilcValueError(f"log {str(trial_log.folder)!r} was run with another reference")
         if trial_log.n_logged > n_trials:
-            raise PilcValueError(f"log {str(log)!r} holds {trial_log.n_logged} trials, more than n_trials={n_trials}")
+            raise PilcValueError(f"log {str(trial_log.folder)!r} holds {trial_log.n_logged} trials, more than "
+                                 f"n_trials={n_trials}")
         law.load_state(logged.law_state)
         trials = list(logged.trials)
     elif reset:
@@ -234,18 +300,31 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
                 "engine": "machine"}
     sample_interval = dt if dt > 0 else info.dt
 
-    def result_so_far():
-        return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata)
+    def result_so_far(status="completed", reason=""):
+        if not trials:
+            return None
+        return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata,
+                                         status=status, reason=reason)
 
-    for index in range(len(trials), n_trials):
-        try:
-            record = _run_trial(index, law, plant_io, reference, dt, policy)
-        except BaseException:
-            law.abort_trial()
-            raise
-        trials.append(record)
-        if trial_log is not None:
-            trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
-        if progress is not None:
-            progress(record, result_so_far())
-    return result_so_far()
+    status, reason = "completed", ""
+    try:
+        for index in range(len(trials), n_trials):
+            try:
+                record, stop = _run_with_policy(index, law, plant_io, reference, dt, policy)
+            except BaseException:
+                law.abort_trial()
+                raise
+            trials.append(record)
+            if trial_log is not None:
+                trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
+            if progress is not None:
+                progress(record, result_so_far())
+            if stop is not None:
+                status, reason = "stopped", stop
+                break
+    except BaseException as exc:
+        # Every exit path has its result: the trials so far ride on the exception (None before the first).
+        exc.result = result_so_far("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                                   f"{type(exc).__name__}: {exc}" if isinstance(exc, KeyboardInterrupt) else str(exc))
+        raise
+    return result_so_far(status, reason)

@@ -2,17 +2,36 @@
 
 A log is a folder::
 
-    campaign.json        what runs: the law's description, trial length, format (written once)
+    campaign.json        what runs: the law's description, trial length, dt, policy, format (written once)
+    checksums.json       the SHA-256 of campaign.json and of every trial file
+    pilc.lock            held (flock) by the one runner writing the folder
     trial_0001.nc        trial 1: a one-trial pilc result file, closed before the next trial starts
     trial_0002.nc        ...
 
-Each trial file is written complete under a temporary name (``.tmp-...``),
-closed, flushed to disk (``fsync``) and then renamed to its final name
-(:func:`pilc.results.atomic.atomic_write`, as every pilc results writer), which
-is atomic: a reader sees a trial file whole or not at all, never waits for
-the writer (no file is open for writing under a name a reader uses), and a
-run killed at any moment loses at most the trial in progress (its temporary
-file is removed when the log is opened again).
+Each trial file is made in memory (:func:`pilc.results.io.result_bytes`), its
+SHA-256 added to ``checksums.json``, and then written under a temporary name
+(``.tmp-<pid>-trial_0001.nc``), flushed to disk (``fsync``) and renamed to its
+final name (:func:`pilc.results.atomic.atomic_write`, as every pilc results
+writer), which is atomic: a reader sees a trial file whole or not at all,
+never waits for the writer, and a run killed at any moment loses at most the
+trial in progress. Reading a log (:func:`read_log`, and so every resume)
+checks every file against its checksum first and names a file that does not
+match; a checksum whose file never arrived (a kill between the two writes) is
+dropped.
+
+Safety of the folder:
+
+* **One writer**: ``pilc.lock`` is locked (``flock``, released by the system
+  when the process ends, even killed) by the runner writing the log; a second
+  runner on the folder is refused before it does any work.
+* **Only pilc's files are removed**: opening a log removes the temporary
+  files a killed pilc writer left (``.tmp-<pid>-`` + a log file's name), and
+  nothing else.
+* **No links followed**: a log folder that is a symbolic link, or a log file
+  name that is one, is refused.
+* **A full disk or a read-only folder** is one :class:`~pilc.errors.PilcFileError`
+  naming the file, the reason and the trials kept; every trial written before
+  stays, whole and checked.
 
 Each trial file is a :meth:`pilc.TrialResult.save` file of one trial, so
 :func:`pilc.load` reads it, with more arrays beside the result:
@@ -29,30 +48,39 @@ it is installed, else ``.npz`` (numpy only), chosen when the log is created
 and kept by ``resume``; the content is the same.
 """
 
+import errno
+import hashlib
 import importlib.util
 import json
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from pilc.errors import PilcTypeError, PilcValueError
-from pilc.results.atomic import atomic_write, remove_temporaries
-from pilc.results.io import load, load_extra, save
+from pilc.errors import PilcFileError, PilcTypeError, PilcValueError, PilcWarning
+from pilc.results.atomic import TEMPORARY_PREFIX, atomic_write
+from pilc.results.io import load, load_extra, result_bytes
 from pilc.laws.base import _same_description
 from pilc.results.trial_result import TrialResult
 from pilc.machine.result import MachineResult, MachineTrial, faults_from_dicts
 
 __all__ = ["TrialLog", "LoggedRun", "read_log", "LOG_FORMATS", "LOG_FORMAT_VERSION"]
 
-LOG_FORMAT_VERSION = 1
+LOG_FORMAT_VERSION = 2
+"""Version 2: checksums.json and pilc.lock (version 1 logs have neither and are refused)."""
 LOG_FORMATS = ("auto", "nc", "npz")
 """``file_format`` choices: netCDF when installed (auto), netCDF, or npz."""
 
 CAMPAIGN_FILE = "campaign.json"
+CHECKSUM_FILE = "checksums.json"
+LOCK_FILE = "pilc.lock"
 _TRIAL_FILE = re.compile(r"^trial_(\d{4,})\.(nc|npz)$")
+_OUR_TEMPORARY = re.compile(r"^(" + re.escape(TEMPORARY_PREFIX) + r"\d+-)+(trial_\d{4,}\.(nc|npz)|campaign\.json"
+                            r"|checksums\.json)$")
+"""Names of the temporary files a pilc log writer makes (atomic_write's prefix and a log file's name)."""
 _PER_SAMPLE = ("latency", "slack", "resends", "fault_codes")
 _PER_TRIAL = ("reset_resends", "learned")
 
@@ -78,6 +106,7 @@ def _trial_files(folder):
     for path in folder.iterdir():
         match = _TRIAL_FILE.match(path.name)
         if match:
+            _refuse_link(folder, path)
             number = int(match[1])
             if number in found:
                 raise PilcValueError(f"log {str(folder)!r} holds trial {number} twice ({found[number].name}, {path.name})")
@@ -111,8 +140,74 @@ def _state_arrays(encoded):
     return [value["array"] for value in encoded["learned"].values() if isinstance(value, dict)]
 
 
+def _refuse_campaign(folder):
+    existing = _trial_files(folder)
+    if existing or (folder / CAMPAIGN_FILE).exists():
+        raise PilcValueError(f"log {str(folder)!r} already holds a campaign ({len(existing)} trial(s)); "
+                             "resume it (resume=True, --resume) or give an empty folder")
+
+
+def _refuse_link(folder, path):
+    if path.is_symlink():
+        raise PilcValueError(f"log {str(folder)!r}: {path.name} is a symbolic link; pilc does not follow links in a "
+                             "log (put the real file there, or give another folder)")
+
+
+def _sha256(data):
+    return hashlib.sha256(data).hexdigest()
+
+
+def _file_sha256(path):
+    # O_NOFOLLOW: a file swapped for a link is refused, not read through
+    descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    digest = hashlib.sha256()
+    with open(descriptor, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_failed(folder, name, exc, n_logged):
+    reason = getattr(exc, "strerror", None) or str(exc)
+    kept = f"trials 1-{n_logged} are in the log, whole" if n_logged else "no trial was logged yet"
+    hint = {errno.ENOSPC: "free some space", errno.EDQUOT: "free some space",
+            errno.EROFS: "make the folder writable", errno.EACCES: "make the folder writable",
+            errno.EPERM: "make the folder writable"}.get(getattr(exc, "errno", None), "fix the cause")
+    return PilcFileError(f"log {str(folder)!r}: cannot write {name}: {reason}; {kept}: {hint}, then continue the "
+                         "campaign with resume (--resume)")
+
+
+class _FolderLock:
+    """An exclusive ``flock`` on ``folder/pilc.lock``, released by :meth:`release` or when the process ends."""
+
+    def __init__(self, folder):
+        import fcntl
+
+        self.path = folder / LOCK_FILE
+        _refuse_link(folder, self.path)
+        try:
+            self.descriptor = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o644)
+        except OSError as exc:
+            raise _write_failed(folder, LOCK_FILE, exc, 0) from None
+        try:
+            fcntl.flock(self.descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(self.descriptor, 64, 0).decode("ascii", "replace").strip() or "another process"
+            os.close(self.descriptor)
+            raise PilcValueError(f"log {str(folder)!r} is being written by another runner (process {holder} holds "
+                                 f"{LOCK_FILE}); wait for it to end, or give another folder") from None
+        os.ftruncate(self.descriptor, 0)
+        os.pwrite(self.descriptor, str(os.getpid()).encode(), 0)
+
+    def release(self):
+        if self.descriptor is not None:
+            os.close(self.descriptor)   # closing the descriptor releases the flock
+            self.descriptor = None
+
+
 class TrialLog:
-    """A trial log being written (module docstring). Make one with :meth:`create` or :meth:`resume`.
+    """A trial log being written (module docstring). Make one with :meth:`create` or :meth:`resume`; it holds
+    the folder's lock until :meth:`close` (a ``with`` block closes it).
 
     Attributes
     ----------
@@ -123,17 +218,22 @@ class TrialLog:
         Trials in the log.
     """
 
-    def __init__(self, folder, campaign, n_logged):
+    def __init__(self, folder, campaign, n_logged, checksums, lock):
         self.folder = folder
         self.campaign = campaign
         self.n_logged = n_logged
         self.suffix = "." + campaign["file_format"]
+        self._checksums = checksums
+        self._lock = lock
 
     @staticmethod
     def _folder(folder):
         if not isinstance(folder, (str, os.PathLike)):
             raise PilcTypeError(f"log must be a folder path, got {type(folder).__name__}")
         folder = Path(folder)
+        if folder.is_symlink():
+            raise PilcValueError(f"log {str(folder)!r} is a symbolic link; pilc does not follow links in a log "
+                                 "(give the real folder)")
         if folder.exists() and not folder.is_dir():
             raise PilcValueError(f"log {str(folder)!r} exists and is not a folder")
         return folder
@@ -142,6 +242,9 @@ class TrialLog:
     def check(cls, folder, resume=False):
         """Raise now if ``folder`` cannot take a new log (``resume=False``) or be resumed: before any work.
 
+        Checks the folder (not a link, not a file), that no other runner holds
+        its lock, and, to resume, ``campaign.json`` and every file's checksum.
+
         Parameters
         ----------
         folder : str or pathlib.Path
@@ -149,17 +252,21 @@ class TrialLog:
         """
         folder = cls._folder(folder)
         if folder.exists():
-            existing = _trial_files(folder)
-            if not resume and (existing or (folder / CAMPAIGN_FILE).exists()):
-                raise PilcValueError(f"log {str(folder)!r} already holds a campaign ({len(existing)} trial(s)); "
-                                     "resume it (resume=True, --resume) or give an empty folder")
+            if not resume:
+                _refuse_campaign(folder)
+            if (folder / LOCK_FILE).exists():
+                _FolderLock(folder).release()
             if resume and (folder / CAMPAIGN_FILE).exists():
                 _read_campaign(folder)
+                _verified(folder)
         return folder
 
     @staticmethod
     def _remove_partial(folder):
-        remove_temporaries(folder)
+        """Remove what a killed pilc writer left: its temporary files, and nothing else."""
+        for path in folder.iterdir():
+            if _OUR_TEMPORARY.match(path.name) and not path.is_symlink() and path.is_file():
+                path.unlink(missing_ok=True)
 
     @classmethod
     def create(cls, folder, campaign, file_format="auto"):
@@ -178,15 +285,26 @@ class TrialLog:
             raise PilcValueError("campaign must be a dict with at least 'law' and 'n_samples'")
         file_format = _file_format(file_format)
         cls.check(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        cls._remove_partial(folder)
-        from pilc._version import __version__
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _write_failed(folder, "the folder", exc, 0) from None
+        lock = _FolderLock(folder)
+        try:
+            _refuse_campaign(folder)    # again, under the lock: nobody started a campaign here meanwhile
+            cls._remove_partial(folder)
+            from pilc._version import __version__
 
-        campaign = {"format": "pilc trial log", "format_version": LOG_FORMAT_VERSION, "file_format": file_format,
-                    "pilc_version": __version__, **campaign}
-        text = json.dumps(campaign)
-        atomic_write(folder / CAMPAIGN_FILE, text)
-        return cls(folder, campaign, 0)
+            campaign = {"format": "pilc trial log", "format_version": LOG_FORMAT_VERSION,
+                        "file_format": file_format, "pilc_version": __version__, **campaign}
+            text = json.dumps(campaign).encode("utf-8")
+            log = cls(folder, campaign, 0, {CAMPAIGN_FILE: _sha256(text)}, lock)
+            log._write(CHECKSUM_FILE, json.dumps({"algorithm": "sha256", "files": log._checksums}).encode())
+            log._write(CAMPAIGN_FILE, text)
+        except BaseException:
+            lock.release()
+            raise
+        return log
 
     @classmethod
     def resume(cls, folder, campaign):
@@ -198,28 +316,57 @@ class TrialLog:
         campaign : dict
             As for :meth:`create`; the law's description and the trial length
             must match the log's.
+
+        Raises
+        ------
+        PilcValueError
+            Another law or trial length, a file that does not match its
+            checksum (named, with what to do), another runner holding the log.
         """
         folder = cls._folder(folder)
         if not (folder / CAMPAIGN_FILE).exists():
             if folder.exists() and _trial_files(folder):
                 raise PilcValueError(f"log {str(folder)!r} has trial files but no {CAMPAIGN_FILE}")
             return cls.create(folder, campaign)
-        logged = _read_campaign(folder)
-        if not _same_description(logged.get("law"), campaign.get("law")):
-            raise PilcValueError(f"log {str(folder)!r} was written by another law (its description differs); "
-                                 "resume it with the same case and law")
-        if logged.get("n_samples") != campaign.get("n_samples"):
-            raise PilcValueError(f"log {str(folder)!r} has trials of {logged.get('n_samples')} samples, this run "
-                                 f"{campaign.get('n_samples')}")
-        cls._remove_partial(folder)
-        return cls(folder, logged, len(_trial_files(folder)))
+        lock = _FolderLock(folder)
+        try:
+            logged = _read_campaign(folder)
+            if not _same_description(logged.get("law"), campaign.get("law")):
+                raise PilcValueError(f"log {str(folder)!r} was written by another law (its description differs); "
+                                     "resume it with the same case and law")
+            if logged.get("n_samples") != campaign.get("n_samples"):
+                raise PilcValueError(f"log {str(folder)!r} has trials of {logged.get('n_samples')} samples, this "
+                                     f"run {campaign.get('n_samples')}")
+            changed = [f"{name} {logged.get(name)!r} -> {campaign.get(name)!r}" for name in ("dt", "policy")
+                       if name in campaign and logged.get(name) != campaign.get(name)]
+            if changed:
+                warnings.warn(f"log {str(folder)!r} is resumed with another {'; '.join(changed)} (the logged trials "
+                              "keep theirs; each trial file records its own)", PilcWarning, stacklevel=3)
+            cls._remove_partial(folder)
+            checksums, files = _verified(folder)
+            log = cls(folder, logged, len(files), checksums, lock)
+        except BaseException:
+            lock.release()
+            raise
+        return log
 
     def path(self, trial_number):
         """Path of trial ``trial_number`` (1-based)."""
         return self.folder / f"trial_{trial_number:04d}{self.suffix}"
 
+    def _write(self, name, data):
+        """``data`` to ``folder/name``, atomically, refusing links; a failure is :func:`_write_failed`'s error."""
+        target = self.folder / name
+        temporary = self.folder / f"{TEMPORARY_PREFIX}{os.getpid()}-{name}"
+        for path in (target, temporary):
+            _refuse_link(self.folder, path)
+        try:
+            atomic_write(target, data)
+        except OSError as exc:
+            raise _write_failed(self.folder, name, exc, self.n_logged) from None
+
     def append(self, trial, reference, law_state, dt=None, label="", metadata=None):
-        """Write one trial (crash-safe, module docstring); returns its path.
+        """Write one trial (crash-safe and checked, module docstring); returns its path.
 
         Parameters
         ----------
@@ -232,9 +379,17 @@ class TrialLog:
         label : str
         metadata : dict, optional
             Run metadata stored with the trial.
+
+        Raises
+        ------
+        PilcFileError
+            The trial cannot be written (full disk, read-only folder): the
+            message names the file, the reason and the trials kept.
         """
         if not isinstance(trial, MachineTrial):
             raise PilcTypeError(f"trial must be a MachineTrial, got {type(trial).__name__}")
+        if self._lock is None:
+            raise PilcValueError(f"log {str(self.folder)!r} is closed")
         if trial.index != self.n_logged:
             raise PilcValueError(f"the log holds {self.n_logged} trial(s); the next must have index {self.n_logged}, "
                                  f"got {trial.index}")
@@ -248,20 +403,73 @@ class TrialLog:
         extra["learned"] = (("trial",), np.array([1 if trial.learned else 0], dtype=np.int8))
         extra.update(state_arrays)
         path = self.path(trial.index + 1)
-        save(result, path, extra)  # atomic (pilc.results.atomic)
+        data = result_bytes(result, self.suffix, extra)
+        # The checksum goes to disk first: a kill between the two writes leaves a checksum without its file
+        # (dropped on resume), never a trial file without its checksum.
+        checksums = {**self._checksums, path.name: _sha256(data)}
+        self._write(CHECKSUM_FILE, json.dumps({"algorithm": "sha256", "files": checksums}).encode())
+        self._checksums = checksums
+        self._write(path.name, data)
         self.n_logged += 1
         return path
 
+    def close(self):
+        """Release the folder's lock (the log can be resumed by another runner)."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
 
 def _read_campaign(folder):
+    _refuse_link(folder, folder / CAMPAIGN_FILE)
     try:
         campaign = json.loads((folder / CAMPAIGN_FILE).read_text())
     except (OSError, ValueError) as exc:
         raise PilcValueError(f"log {str(folder)!r}: cannot read {CAMPAIGN_FILE}: {exc}") from exc
-    if campaign.get("format_version") != LOG_FORMAT_VERSION:
-        raise PilcValueError(f"log {str(folder)!r} has format version {campaign.get('format_version')!r}; this pilc "
-                             f"reads {LOG_FORMAT_VERSION}")
+    if not isinstance(campaign, dict) or campaign.get("format_version") != LOG_FORMAT_VERSION:
+        version = campaign.get("format_version") if isinstance(campaign, dict) else None
+        raise PilcValueError(f"log {str(folder)!r} has format version {version!r}; this pilc reads "
+                             f"{LOG_FORMAT_VERSION} (a log with checksums)")
     return campaign
+
+
+def _verified(folder):
+    """``(checksums, trial files)`` of the log in ``folder``, campaign.json and every trial file checked first.
+
+    The trial files are listed before the checksums are read: the writer adds a checksum before its file, so
+    every file listed has its checksum even while a trial is being written.
+    """
+    files = _trial_files(folder)
+    path = folder / CHECKSUM_FILE
+    _refuse_link(folder, path)
+    try:
+        manifest = json.loads(path.read_text())
+        checksums = dict(manifest["files"])
+        if manifest.get("algorithm") != "sha256" or not all(isinstance(v, str) for v in checksums.values()):
+            raise ValueError("not a sha256 manifest")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PilcValueError(f"log {str(folder)!r}: {CHECKSUM_FILE} cannot be read ({exc}): the log cannot be "
+                             "checked; restore the file from a copy, or start a new log") from None
+    for name in [CAMPAIGN_FILE] + [files[number].name for number in sorted(files)]:
+        expected = checksums.get(name)
+        if expected is None:
+            raise PilcValueError(f"log {str(folder)!r}: {name} has no checksum in {CHECKSUM_FILE}; pilc did not "
+                                 f"write it as it stands: move it out of the folder (with every later trial file) "
+                                 "to run those trials again")
+        if _file_sha256(folder / name) != expected:
+            what = ("restore it from a copy, or start a new log" if name == CAMPAIGN_FILE else
+                    f"move it out of the folder, with every later trial file, to run those trials again (resume), "
+                    "or restore it from a copy")
+            raise PilcValueError(f"log {str(folder)!r}: {name} does not match its checksum (changed or corrupted "
+                                 f"since pilc wrote it); {what}")
+    names = {CAMPAIGN_FILE} | {path.name for path in files.values()}
+    return {name: digest for name, digest in checksums.items() if name in names}, files
 
 
 @dataclass(frozen=True)
@@ -291,6 +499,9 @@ class LoggedRun:
 def read_log(folder):
     """Read a trial log (complete trials only; a reader never blocks the writer).
 
+    Every file is checked against its checksum first (:func:`_verified`): a
+    changed or corrupted file is refused, named, with what to do.
+
     Parameters
     ----------
     folder : str or pathlib.Path
@@ -303,7 +514,7 @@ def read_log(folder):
     if not (folder / CAMPAIGN_FILE).exists():
         raise PilcValueError(f"{str(folder)!r} is not a trial log (no {CAMPAIGN_FILE})")
     campaign = _read_campaign(folder)
-    files = _trial_files(folder)
+    _, files = _verified(folder)
     trials, reference, state, metadata, dt, label = [], None, None, {}, None, ""
     for number in sorted(files):
         path = files[number]

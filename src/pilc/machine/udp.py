@@ -1,6 +1,7 @@
 """A plant at the other end of a UDP socket (:mod:`pilc.machine.protocol`, version 2).
 
-Each request waits ``timeout`` seconds for its reply and is sent again at most
+Each request waits ``timeout`` seconds (default: the plant's dt, at least
+20 ms, :func:`default_timeout`) for its reply and is sent again at most
 ``resends`` times, with the same type, session, trial, sample and values but
 a new sequence number (and tag); the plant answers a repeated request from
 its cache without moving, so a lost request or a lost reply costs time, never
@@ -25,10 +26,26 @@ from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, P
 from pilc.machine import protocol
 from pilc.machine.plant_io import PlantInfo, PlantIO, Reply
 
-__all__ = ["UDPPlantIO", "parse_udp_url"]
+__all__ = ["UDPPlantIO", "parse_udp_url", "default_timeout"]
 
 _BUSY_POLL = 0.05
 """Seconds between RESET attempts while the plant is held by another session."""
+
+MIN_TIMEOUT = 0.02
+"""Shortest default timeout, s (a loopback round trip of ``pilc serve-plant`` is well under 1 ms)."""
+
+HELLO_TIMEOUT = 0.1
+"""Seconds each HELLO attempt waits when the timeout is derived from dt (the plant's dt is not known yet)."""
+
+
+def default_timeout(dt):
+    """The timeout of one attempt when none is given: ``max(dt, 20 ms)`` (20 ms for ``dt`` None or 0).
+
+    A plant answers within its sample period or the loop misses its deadline
+    anyway; waiting at least one period keeps a slow but working plant from
+    counting as dead.
+    """
+    return MIN_TIMEOUT if not dt else max(float(dt), MIN_TIMEOUT)
 
 
 def parse_udp_url(url, name="plant"):
@@ -69,8 +86,10 @@ class UDPPlantIO(PlantIO):
         Address of the plant. Without ``key`` only a loopback address.
     port : int
         Its UDP port (1-65535).
-    timeout : float, default 0.02
+    timeout : float, optional
         Seconds to wait for a reply before sending the request again.
+        Default: :func:`default_timeout` of the dt the plant's HELLO announces
+        (``max(dt, 20 ms)``; each HELLO attempt waits 0.1 s).
     resends : int, default 5
         Times a request is sent again before the plant counts as not answering.
     key : bytes, optional
@@ -91,14 +110,15 @@ class UDPPlantIO(PlantIO):
         Datagrams received and dropped: bad tags, other versions, malformed.
     """
 
-    def __init__(self, host, port, timeout=0.02, resends=5, *, key=None, busy_wait=None):
+    def __init__(self, host, port, timeout=None, resends=5, *, key=None, busy_wait=None):
         if not isinstance(host, str) or not host:
             raise PilcTypeError(f"host must be a non-empty string, got {host!r}")
         self.port = as_int(port, "port", 1)
         if self.port > 65535:
             raise PilcValueError(f"port must be an integer 1-65535, got {port}")
         self.host = host
-        self.timeout = as_positive(timeout, "timeout")
+        self.timeout = None if timeout is None else as_positive(timeout, "timeout")
+        self._derived = timeout is None
         self.resends = as_int(resends, "resends", 0)
         self.key = protocol.as_key(key)
         self.busy_wait = None if busy_wait is None else as_float(busy_wait, "busy_wait", 0.0)
@@ -124,6 +144,7 @@ class UDPPlantIO(PlantIO):
         self._trial = None
         self._serial = 0
         self._notes = set()
+        self._late = 0
 
     @classmethod
     def from_url(cls, url, **options):
@@ -174,7 +195,8 @@ class UDPPlantIO(PlantIO):
                 self._socket.send(datagram)
             except ConnectionRefusedError:
                 refused = True
-            give_up = time.monotonic() + self.timeout
+            timeout = HELLO_TIMEOUT if self.timeout is None else self.timeout
+            give_up = time.monotonic() + timeout
             while (remaining := give_up - time.monotonic()) > 0:
                 self._socket.settimeout(remaining)
                 try:
@@ -185,7 +207,11 @@ class UDPPlantIO(PlantIO):
                     refused = True  # nothing listens (yet): wait out the attempt, then resend
                     continue
                 reply = self._decode(data)
-                if reply is None or not any(reply.answers(request) for request in sent):
+                if reply is None:
+                    continue
+                if not any(reply.answers(request) for request in sent):
+                    if reply.session == self.session and reply.kind != protocol.ERROR:
+                        self._late += 1   # a reply to an earlier request: the plant answers slower than the timeout
                     continue  # a late duplicate of an earlier reply, a replay, or not a reply
                 if reply.kind == protocol.ERROR and reply.status == protocol.error_code("REPLAYED"):
                     continue  # an earlier attempt arrived after a later one: that one's reply comes
@@ -198,10 +224,14 @@ class UDPPlantIO(PlantIO):
                 return reply, attempt
         self.resends_total += self.resends
         hint = " (connection refused: is a plant server running there?)" if refused else ""
-        notes = "".join(f"; {note}" for note in sorted(self._notes))
+        notes = sorted(self._notes)
+        if self._late:
+            notes.append(f"{self._late} reply(ies) to earlier requests came after their attempts had timed out: "
+                         "the plant may answer slower than the timeout (raise it: timeout=, --timeout-ms)")
+        notes = "".join(f"; {note}" for note in notes)
         raise PlantNotAnsweringError(
             f"the plant at {self.url} did not answer {protocol.type_name(kind)} (trial index {trial}, sample "
-            f"{sample}) in {self.resends + 1} attempt(s) of {self.timeout * 1e3:g} ms{hint}{notes}"
+            f"{sample}) in {self.resends + 1} attempt(s) of {timeout * 1e3:g} ms{hint}{notes}"
         )
 
     def info(self):
@@ -209,6 +239,8 @@ class UDPPlantIO(PlantIO):
             reply, _ = self._request(protocol.HELLO, 0, 0)
             hello = protocol.parse_hello(reply.values, f"the plant at {self.url}")
             self._hello, self._seq = hello, hello.next_seq
+            if self._derived:
+                self.timeout = default_timeout(hello.dt)
             self._info = PlantInfo(hello.n_inputs, hello.n_outputs, hello.n_samples, hello.dt)
         return self._info
 
@@ -258,7 +290,7 @@ class UDPPlantIO(PlantIO):
         seq = self._next_seq(protocol.RELEASE)
         try:
             self._socket.send(protocol.encode(protocol.RELEASE, self.session, 0, 0, seq=seq, key=self.key))
-            self._socket.settimeout(min(self.timeout, 0.05))
+            self._socket.settimeout(min(self.timeout or MIN_TIMEOUT, 0.05))
             self._socket.recv(65536)
         except OSError:
             pass

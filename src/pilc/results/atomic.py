@@ -74,7 +74,10 @@ def atomic_write(path, content):
             _fsync_file(temporary)
         else:
             data = content.encode("utf-8") if isinstance(content, str) else bytes(content)
-            with open(temporary, "wb") as handle:
+            # O_NOFOLLOW: a symbolic link planted at the temporary name is refused (ELOOP), not written through.
+            descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0),
+                                 0o666)
+            with open(descriptor, "wb") as handle:
                 handle.write(data)
                 handle.flush()
                 os.fsync(handle.fileno())

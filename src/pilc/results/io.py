@@ -18,6 +18,7 @@ Format version 1: variables ``reference (time, output)``, ``outputs``,
 ``format_version``.
 """
 
+import io
 import json
 import os
 import zipfile
@@ -28,7 +29,7 @@ import numpy as np
 from pilc.errors import PilcError, PilcFileError, PilcTypeError, PilcValueError
 from pilc.results.atomic import atomic_write
 
-__all__ = ["save", "load", "load_extra", "to_xarray", "from_xarray", "FORMAT_VERSION"]
+__all__ = ["save", "result_bytes", "load", "load_extra", "to_xarray", "from_xarray", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
@@ -76,8 +77,10 @@ def _suffix(path):
 def save(result, path, extra=None):
     """Write ``result`` (a TrialResult) to ``path`` (``.npz`` or ``.nc``), atomically.
 
-    The file is replaced whole (:func:`pilc.results.atomic.atomic_write`):
-    a crash while writing leaves the previous file, if any, intact.
+    The file is made in memory (:func:`result_bytes`) and replaced whole
+    (:func:`pilc.results.atomic.atomic_write`): a crash while writing leaves
+    the previous file, if any, intact, and a full disk is one ``OSError`` of
+    a plain write, never a failure inside the HDF5 library.
 
     Parameters
     ----------
@@ -88,36 +91,55 @@ def save(result, path, extra=None):
         array)`` (the names of the netCDF dimensions; ``.npz`` keeps the
         array under ``name``). :func:`load` ignores them; :func:`load_extra`
         reads them.
-    """
-    from pilc.results.trial_result import TrialResult
 
-    if not isinstance(result, TrialResult):
-        raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
+    Raises
+    ------
+    PilcFileError
+        The file cannot be written (its folder is missing, the disk is full,
+        the folder is read-only); the message says which and why.
+    """
     path, suffix = _suffix(path)
     folder = path.parent
     if not folder.is_dir():
         raise PilcFileError(f"path {str(path)!r} cannot be written: the folder {str(folder)!r} does not exist or is "
                             "not a folder")
+    data = result_bytes(result, suffix, extra)
+    try:
+        atomic_write(path, data)
+    except OSError as exc:
+        raise PilcFileError(f"path {str(path)!r} cannot be written: {exc.strerror or exc}") from exc
+
+
+def result_bytes(result, suffix, extra=None):
+    """The bytes of the file :func:`save` writes for ``result`` (``suffix`` ``".npz"`` or ``".nc"``).
+
+    Parameters
+    ----------
+    result : TrialResult
+    suffix : {".npz", ".nc"}
+    extra : dict, optional
+        As for :func:`save`.
+    """
+    from pilc.results.trial_result import TrialResult
+
+    if not isinstance(result, TrialResult):
+        raise PilcTypeError(f"result must be a pilc.TrialResult, got {type(result).__name__}")
+    if suffix not in (".npz", ".nc"):
+        raise PilcValueError(f"suffix must be '.npz' or '.nc', got {suffix!r}")
     extra = {} if extra is None else dict(extra)
     taken = set(_ARRAYS) | {"E", "E_true", "attributes"}
     if taken & set(extra):
         raise PilcValueError(f"extra array names must not be any of {sorted(taken)}, got {sorted(taken & set(extra))}")
     if suffix == ".npz":
-        def write(temporary):
-            np.savez(temporary, **{name: getattr(result, name) for name in _ARRAYS},
-                     attributes=np.array(json.dumps(_attributes(result))),
-                     **{name: np.asarray(array) for name, (_, array) in extra.items()})
-    else:
-        dataset = to_xarray(result)
-        for name, (dims, array) in extra.items():
-            dataset[name] = (tuple(dims), np.asarray(array))
-
-        def write(temporary):
-            dataset.to_netcdf(temporary, engine="h5netcdf")
-    try:
-        atomic_write(path, write)
-    except OSError as exc:
-        raise PilcFileError(f"path {str(path)!r} cannot be written: {exc.strerror or exc}") from exc
+        buffer = io.BytesIO()
+        np.savez(buffer, **{name: getattr(result, name) for name in _ARRAYS},
+                 attributes=np.array(json.dumps(_attributes(result))),
+                 **{name: np.asarray(array) for name, (_, array) in extra.items()})
+        return buffer.getvalue()
+    dataset = to_xarray(result)
+    for name, (dims, array) in extra.items():
+        dataset[name] = (tuple(dims), np.asarray(array))
+    return bytes(dataset.to_netcdf(engine="h5netcdf"))
 
 
 def load_extra(path, names):
