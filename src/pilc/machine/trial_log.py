@@ -338,7 +338,7 @@ class TrialLog:
                 raise PilcValueError(f"log {str(folder)!r} has trials of {logged.get('n_samples')} samples, this "
                                      f"run {campaign.get('n_samples')}")
             changed = [f"{name} {logged.get(name)!r} -> {campaign.get(name)!r}" for name in ("dt", "policy")
-                       if name in campaign and logged.get(name) != campaign.get(name)]
+                       if name in campaign and name in logged and logged[name] != campaign[name]]
             if changed:
                 warnings.warn(f"log {str(folder)!r} is resumed with another {'; '.join(changed)} (the logged trials "
                               "keep theirs; each trial file records its own)", PilcWarning, stacklevel=3)
