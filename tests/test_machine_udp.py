@@ -312,3 +312,57 @@ def test_the_c_plant_of_the_docs_speaks_the_protocol(tmp_path):
     np.testing.assert_allclose(result.E, expected.E, rtol=1e-12, atol=0)
     assert result.learned.all() and result.total_resends == 0
     assert expected.E[-1] < 1e-6 * expected.E[0]
+
+
+def test_no_completed_trial_is_a_non_zero_exit_with_the_json_result(capsys):
+    """30% drops and no resends: every trial aborts; the run says so and exits 1 (it exited 0)."""
+    # Fault seed 1: its first two draws (0.51, 0.95) pass the HELLO and its reply, so the campaign starts.
+    lossy = Server("--drop", "0.3", "--fault-seed", "1").wait_listening()
+    try:
+        status = main(["machine", "run", "chemical", "--plant", lossy.url, "--trials", "2", "--dt", "0",
+                       "--seed", str(SEED), "--resends", "0", "--timeout-ms", "20", "--json"])
+    finally:
+        lossy.stop()
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert status == 1 and payload["completed"] == 0 and payload["trials"] == 2
+    assert payload["status"] == "completed" and {f["kind"] for f in payload["faults"]} == {"no_reply"}
+    assert "pilc: no trial completed" in captured.err
+
+
+def test_a_terminated_run_prints_its_json_result(servers, tmp_path):
+    """SIGTERM mid-campaign: the trials so far as JSON (status interrupted), exit 1, the log intact."""
+    command = [sys.executable, "-m", "pilc.cli.main", "machine", "run", "chemical", "--plant", servers["clean"].url,
+               "--trials", "50", "--dt", "0.002", "--seed", str(SEED), "--json", "--log", str(tmp_path / "log")]
+    client = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((tmp_path / "log").glob("trial_0002.*")) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        client.send_signal(signal.SIGTERM)
+        out, err = client.communicate(timeout=60)
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    payload = json.loads(out)
+    assert client.returncode == 1 and payload["status"] == "interrupted" and "SIGTERM" in payload["reason"]
+    logged = machine.read_log(tmp_path / "log")
+    assert 2 <= len(logged.trials) == payload["trials"] < 50
+    assert logged.result.E.tolist() == payload["E"]
+    assert err.strip().splitlines()[-1].startswith("pilc: error: SIGTERM") or "SIGTERM" in err
+
+
+def test_the_default_timeout_is_derived_from_dt(case):
+    server = machine.PlantServer(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1))
+    thread.start()
+    try:
+        with UDPPlantIO.from_url(server.url) as plant:
+            assert plant.timeout is None
+            plant.info()
+            assert plant.timeout == machine.udp.default_timeout(case.dt) == max(case.dt, 0.02)
+    finally:
+        thread.join(timeout=10)
+        server.close()
+    assert machine.udp.default_timeout(None) == machine.udp.default_timeout(0) == 0.02
