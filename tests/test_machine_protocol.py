@@ -140,7 +140,8 @@ def test_every_exception_in_handling_becomes_an_internal_error_reply():
         seq = _next_seq(sock)
         _ask(sock, protocol.encode(protocol.RESET, 3, 0, 1, seq=seq))
         answer = _ask(sock, protocol.encode(protocol.STEP, 3, 0, 0, [0.5], seq=seq + 1))
-        assert protocol.error_name(answer.status) == "INTERNAL" and "ZeroDivisionError: the drive tripped" in answer.text
+        assert protocol.error_name(answer.status) == "INTERNAL"
+        assert "ZeroDivisionError: the drive tripped" in answer.text
         assert _ask(sock, protocol.encode(protocol.HELLO, 3, 0, 0)).kind == protocol.HELLO | protocol.REPLY
         assert server.counts["internal"] == 1
 
@@ -270,7 +271,8 @@ def test_a_foreign_reset_during_a_campaign_is_refused_and_the_campaign_is_unchan
 
     def intruder(record, result):
         with UDPPlantIO.from_url(url, timeout=0.5, busy_wait=0) as stranger:
-            with pytest.raises(PlantProtocolError, match=r"refused RESET .*BUSY: the plant is held by session") as caught:
+            busy = r"refused RESET .*BUSY: the plant is held by session"
+            with pytest.raises(PlantProtocolError, match=busy) as caught:
                 stranger.reset(0)
             refusals.append(caught.value.name)
             stranger._trial = record.index             # a forged STEP for the running trial: u = 1000

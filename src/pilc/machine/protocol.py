@@ -336,7 +336,8 @@ def parse_hello(values, source="the plant"):
     n_samples = integer(3, 0, 2**32 - 1) or None
     dt = values[4]
     if not (math.isnan(dt) or (math.isfinite(dt) and dt > 0)):
-        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: dt = {float(dt):g} (must be > 0, or NaN: unknown)")
+        raise PlantProtocolError(f"{source} sent an invalid HELLO reply: dt = {float(dt):g} "
+                                 "(must be > 0, or NaN: unknown)")
     trial_limit = integer(5, 0, 2**32) or None
     lease = values[6]
     if not (math.isfinite(lease) and lease > 0):
