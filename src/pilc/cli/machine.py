@@ -184,31 +184,25 @@ def _machine_run(args):
             result = run_trials(law, plant, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
                                 resume=args.resume, label=label, log_format=args.log_format, progress=progress)
     except (PilcError, OSError, KeyboardInterrupt) as exc:
-        # Every exit path reports: the trials so far (status, reason) as JSON, the reason as one line.
-        started = hasattr(exc, "result")
+        # Every exit path reports: the trials so far (status, reason) as JSON or as the summary, the reason as
+        # one line.
+        result = getattr(exc, "result", None)
         reason = str(exc) or type(exc).__name__
         if args.json:
-            status = exc.result.status if started and exc.result is not None else "failed"
-            summary = exc.result.to_dict() if started and exc.result is not None else _no_trials(status, reason)
+            summary = result.to_dict() if result is not None else _no_trials("failed", reason)
             print(json.dumps({"case": case.name, "law": label, **summary, "reason": reason}), flush=True)
-        if not started:
-            raise
+        elif result is not None:
+            _print_summary(result, case.name, label, dt, plant.url)
+        if not hasattr(exc, "result") and not isinstance(exc, KeyboardInterrupt):
+            raise                                    # before the campaign: main's one line, exit 2
         print(f"pilc: error: {reason}", file=sys.stderr, flush=True)
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
-    summary = result.to_dict()
     if args.json:
-        print(json.dumps({"case": case.name, "law": label, **summary}))
+        print(json.dumps({"case": case.name, "law": label, **result.to_dict()}))
     else:
-        print(f"{case.name}, law {label}, {result.n_trials} trial(s) at dt = {dt or 0:g} s against {plant.url}")
-        for k, E in enumerate(summary["E"]):
-            print(f"  E_{k + 1} = {'-' if E is None else f'{E:.10g}'}")
-        latency = summary["latency_ms"]
-        if latency["count"]:
-            print(f"round trip: median {latency['median']:.3g} ms, p99 {latency['p99']:.3g} ms, "
-                  f"max {latency['max']:.3g} ms; resends {summary['resends']}, deadline misses "
-                  f"{summary['deadline_misses']}, faults {len(summary['faults'])}")
+        _print_summary(result, case.name, label, dt, plant.url)
     if result.status != "completed":
         print(f"pilc: campaign {result.status}: {result.reason}", file=sys.stderr, flush=True)
         return 1
@@ -217,6 +211,19 @@ def _machine_run(args):
               f"{result.faults[0].kind}: {result.faults[0].detail})", file=sys.stderr, flush=True)
         return 1
     return 0
+
+
+def _print_summary(result, case_name, label, dt, url):
+    summary = result.to_dict()
+    print(f"{case_name}, law {label}, {result.n_trials} trial(s) at dt = {dt or 0:g} s against {url}: "
+          f"{summary['status']}, {summary['completed']} completed")
+    for k, E in enumerate(summary["E"]):
+        print(f"  E_{k + 1} = {'-' if E is None else f'{E:.10g}'}")
+    latency = summary["latency_ms"]
+    if latency["count"]:
+        print(f"round trip: median {latency['median']:.3g} ms, p99 {latency['p99']:.3g} ms, "
+              f"max {latency['max']:.3g} ms; resends {summary['resends']}, deadline misses "
+              f"{summary['deadline_misses']}, faults {len(summary['faults'])}")
 
 
 def _no_trials(status, reason):
