@@ -16,7 +16,7 @@ import pytest
 
 import pilc
 from pilc import machine
-from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError, PlantNotAnsweringError
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.machine import FaultPolicy, SimulatedPlantIO, run_trials
 from pilc.machine.plant_io import PlantIO, Reply
 
@@ -191,6 +191,49 @@ def test_abort_stops_the_trial_and_learn_from_faulty_lets_a_completed_trial_coun
     learning = run_trials(LAWS["predictive_stored"](), Faulty(chemical_like(), values={(0, 10): 0.5}), REFERENCE, 2,
                           0.0, policy=FaultPolicy(output_range=(-0.4, 0.45), learn_from_faulty=True))
     assert learning.learned.tolist() == [True, True] and learning.faults[0].kind == "range"
+
+
+class Refusing(Faulty):
+    """Refuses the STEP of the given (trial, sample) pairs once each with an ERROR reply, or RESETs of trials."""
+
+    def __init__(self, inner, steps=(), resets=()):
+        super().__init__(inner)
+        self.steps, self.resets = set(steps), set(resets)
+
+    def reset(self, trial_index):
+        if trial_index in self.resets:
+            self.resets.discard(trial_index)
+            error = PlantProtocolError("refused RESET (test): BUSY")
+            error.code, error.name = 8, "BUSY"
+            raise error
+        return super().reset(trial_index)
+
+    def exchange(self, sample, u):
+        if (self.trial, sample) in self.steps:
+            self.steps.discard((self.trial, sample))
+            raise PlantProtocolError("refused STEP (test): INTERNAL")
+        return super().exchange(sample, u)
+
+
+@pytest.mark.parametrize("action", ["retry", "abort", "stop"])
+def test_a_refused_request_is_handled_by_the_on_error_policy(action):
+    clean = clean_run(4)
+    io = Refusing(chemical_like(), steps={(1, 12)}, resets={3})
+    result = run_trials(LAWS["predictive_stored"](), io, REFERENCE, 4, 0.0, policy=FaultPolicy(on_error=action))
+    faults = [(f.trial, f.sample, f.kind, f.action) for f in result.faults]
+    if action == "retry":        # each refusal happens once: the second attempt of trials 2 and 4 is clean
+        assert faults == [(2, 12, "error", "retry"), (4, 0, "error", "retry")]
+        np.testing.assert_array_equal(result.E, clean.E)
+        assert result.completed == 4 and result.learned.all()
+        assert result.fault_codes[1, 12] == result.fault_codes[3, 0] == machine.FAULT_BITS["error"]
+    elif action == "abort":
+        assert faults == [(2, 12, "error", "abort"), (4, 0, "error", "abort")]
+        assert result.learned.tolist() == [True, False, True, False] and result.completed == 2
+        np.testing.assert_array_equal(result.outputs[2], clean.outputs[1])   # trial 2 not learned from
+        assert np.all(np.isnan(result.outputs[3])) and result.status == "completed"
+    else:
+        assert faults == [(2, 12, "error", "stop")] and result.n_trials == 2
+        assert result.status == "stopped" and result.reason.startswith("trial 2: error at sample 12 (on_error = stop)")
 
 
 def test_a_late_measurement_is_a_fault_and_a_dead_plant_aborts_the_trial():
@@ -460,6 +503,10 @@ def test_fault_policy_rejects_bad_input():
         (dict(late_limit=0.0), PilcValueError, "late_limit must be positive"),
         (dict(error_limit="big"), PilcTypeError, "error_limit must be a real number"),
         (dict(learn_from_faulty=1), PilcTypeError, "learn_from_faulty must be True or False"),
+        (dict(on_no_reply="hold"), PilcValueError, r"on_no_reply must be one of \['retry', 'abort', 'stop'\]"),
+        (dict(on_error="ignore"), PilcValueError, r"on_error must be one of \['retry', 'abort', 'stop'\]"),
+        (dict(retries=-1), PilcValueError, "retries must be an integer >= 0"),
+        (dict(retries=1.5), PilcTypeError, "retries must be an integer"),
     ]
     for changes, error, pattern in cases:
         with pytest.raises(error, match=pattern):

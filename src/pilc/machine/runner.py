@@ -22,6 +22,7 @@ only cross a socket (float64, unchanged).
 """
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -151,7 +152,7 @@ def _run_with_policy(index, law, plant_io, reference, dt, policy):
 
     Returns ``(record, stop)``: ``stop`` is the reason the campaign ends here, or ``None``.
     """
-    earlier = []
+    earlier, stop = [], None
     for attempt in range(policy.retries + 1):
         record, kind = _run_trial(index, law, plant_io, reference, dt, policy)
         if kind is None:
@@ -159,21 +160,17 @@ def _run_with_policy(index, law, plant_io, reference, dt, policy):
         action = policy.on_no_reply if kind == "no_reply" else policy.on_error
         last = record.faults[-1]
         if action == "retry" and attempt < policy.retries:
-            earlier.append(Fault(last.trial, last.sample, last.kind, "retry",
-                                 f"attempt {attempt + 1} of {policy.retries + 1}: {last.detail}"))
+            earlier.append(replace(last, action="retry",
+                                   detail=f"attempt {attempt + 1} of {policy.retries + 1}: {last.detail}"))
             continue
         if action == "stop":
-            record.faults[-1] = Fault(last.trial, last.sample, last.kind, "stop", last.detail)
-            record.faults[:0] = earlier
-            for fault in earlier:
-                record.fault_codes[fault.sample] |= FAULT_BITS[fault.kind]
-            return record, f"trial {index + 1}: {last.kind} at sample {last.sample} (on_{last.kind} = stop): " \
-                           f"{last.detail}"
-        break
+            record.faults[-1] = replace(last, action="stop")
+            stop = f"trial {index + 1}: {kind} at sample {last.sample} (on_{kind} = stop): {last.detail}"
+        break   # "abort", or retries used up: the trial stays aborted
     record.faults[:0] = earlier
     for fault in earlier:
         record.fault_codes[fault.sample] |= FAULT_BITS[fault.kind]
-    return record, None
+    return record, stop
 
 
 def _campaign(law, reference, n_trials, dt, policy, plant_io, label):
