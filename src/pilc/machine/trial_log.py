@@ -181,8 +181,11 @@ class _FolderLock:
     """An exclusive ``flock`` on ``folder/pilc.lock``, released by :meth:`release` or when the process ends."""
 
     def __init__(self, folder):
-        import fcntl
-
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock (documented in docs/machine.md, Limits)
+            self.descriptor = None
+            return
         self.path = folder / LOCK_FILE
         _refuse_link(folder, self.path)
         try:
