@@ -55,11 +55,9 @@ class Threaded:
         return self.server
 
     def __exit__(self, *exc_info):
-        # A datagram the server does not answer wakes it; then closing the socket ends serve().
-        self.server._socket.settimeout(0.01)
-        self.thread.join(timeout=0.5)
-        self.server.close()
+        self.server.stop()
         self.thread.join(timeout=5)
+        self.server.close()
 
 
 def _raw(url):

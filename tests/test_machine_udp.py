@@ -132,10 +132,19 @@ def test_a_dead_plant_is_a_clean_error_within_the_timeout(case, capsys):
     assert len(err) == 1 and "did not answer HELLO" in err[0] and err[0].startswith("pilc: error:")
 
 
+class _Dying(machine.PlantServer):
+    """A served plant that stops answering at sample 150 of trial 2 (trial index 1) and for good after it."""
+
+    def _step(self, request, peer):
+        return None if request.trial >= 1 and request.sample >= 150 else super()._step(request, peer)
+
+    def _reset(self, request, peer):
+        return None if request.trial >= 2 else super()._reset(request, peer)
+
+
 def _dying_server(case):
-    """A served plant that stops answering after trial 1 and 150 samples of trial 2 (its thread ends then)."""
-    server = machine.PlantServer(case.plant())
-    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 1 + 400 + 1 + 150))
+    server = _Dying(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(duration=60), daemon=True)
     thread.start()
     return server, thread
 
@@ -144,11 +153,12 @@ def _dying_server(case):
 def test_a_plant_that_dies_mid_trial_aborts_it_and_the_policy_decides_the_rest(case, action):
     server, thread = _dying_server(case)
     try:
-        with UDPPlantIO.from_url(server.url, timeout=0.01, resends=1) as plant:
+        with UDPPlantIO.from_url(server.url, timeout=0.1, resends=1) as plant:
             result = run_trials(case.law(), plant, case.reference, 3, 0.0,
                                 policy=machine.FaultPolicy(on_no_reply=action))
     finally:
-        thread.join()
+        server.stop()
+        thread.join(timeout=10)
         server.close()
     expected = [(2, 150, "no_reply", action)] + ([(3, 0, "no_reply", "abort")] if action == "abort" else [])
     assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == expected

@@ -171,6 +171,7 @@ class PlantServer:
         # an earlier run of this server below it (no run accepts a request per nanosecond).
         self._floor = time.time_ns()
         self._clock = time.monotonic
+        self._stopping = False
         self._holder = None       # (sender, session) holding the plant
         self._seen = 0.0          # self._clock() of the holder's last accepted request
         self._current = None      # (holder, trial, serial) of the last RESET
@@ -341,7 +342,11 @@ class PlantServer:
             except TimeoutError:
                 return
             except OSError:
+                if self._socket.fileno() < 0:
+                    return
                 continue      # e.g. ICMP port unreachable of an earlier reply
+            if self._stopping:
+                return
             self.counts["requests"] += 1
             if self.key is None and not protocol.is_loopback(sender[0]):
                 self.counts["foreign_dropped"] += 1
@@ -363,6 +368,13 @@ class PlantServer:
                 self.counts["replies"] += 1
             except OSError:
                 continue
+
+    def stop(self):
+        """End :meth:`serve` running in another thread (it returns at once, before answering anything more;
+        the server does not serve again)."""
+        self._stopping = True
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as waker:   # wakes the blocked receive
+            waker.sendto(b"", self.address)
 
     def close(self):
         """Close the socket."""
