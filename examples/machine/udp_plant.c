@@ -140,8 +140,10 @@ int main(int argc, char **argv) {
             }
         } else {                                                            /* RELEASE */
             make_reply(&reply, &h, 0x84, 0, NULL, 0, NULL);
-            if (from_holder) { held = 0; have_reset = 0; have_step = 0; from_holder = 0; }
-            if (h.seq >= floor_seq) floor_seq = h.seq + 1;
+            if (from_holder) {                      /* only the holder's RELEASE moves the floor (rule 3) */
+                held = 0; have_reset = 0; have_step = 0; from_holder = 0;
+                if (h.seq >= floor_seq) floor_seq = h.seq + 1;
+            }
         }
         if (from_holder) { seen = now(); if (h.seq >= floor_seq) floor_seq = h.seq + 1; }
         sendto(s, reply.bytes, reply.length, 0, (struct sockaddr *)&from, from_length);
