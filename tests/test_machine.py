@@ -8,6 +8,7 @@ disturbance repeats the next trial repeats the faulty trial's clean
 counterpart sample for sample.
 """
 
+import json
 import time
 
 import control
@@ -353,7 +354,11 @@ def test_resume_gives_the_uninterrupted_campaign(tmp_path):
     np.testing.assert_array_equal(resumed.inputs, full.inputs)
     assert [path.name for path in tmp_path.glob(".tmp-*")] == [".tmp-notes.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == [".tmp-notes.txt", "campaign.json", "checksums.json",
-                                                          "pilc.lock"] + [f"trial_000{k}.npz" for k in range(1, 6)]
+                                                          "pilc.lock", "result.json"] + [f"trial_000{k}.npz"
+                                                                                         for k in range(1, 6)]
+    summary = json.loads((tmp_path / "result.json").read_text())
+    assert (summary["status"], summary["trials"], summary["completed"]) == ("completed", 5, 5)
+    assert summary["E"] == full.E.tolist()
     assert pilc.load(tmp_path / "trial_0004.npz").E[0] == full.E[3]
     again = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                        resume=True)

@@ -133,6 +133,8 @@ def test_a_full_disk_or_read_only_folder_is_one_error_and_every_trial_before_is_
     partial = caught.value.result
     assert (partial.status, partial.n_trials, partial.completed) == ("failed", 3, 3)   # trial 3 ran, in memory
     np.testing.assert_array_equal(partial.E, full.E[:3])
+    summary = json.loads((tmp_path / "result.json").read_text())     # written on this exit path too
+    assert (summary["status"], summary["trials"]) == ("failed", 3) and "trials 1-2 are in the log" in summary["reason"]
     monkeypatch.setattr(trial_log, "atomic_write", real)
     np.testing.assert_array_equal(read_log(tmp_path).result.E, full.E[:2])
     resumed = _campaign(tmp_path, 5, resume=True)                     # space freed: the campaign goes on

@@ -359,6 +359,8 @@ def test_a_terminated_run_prints_its_json_result(servers, tmp_path):
     assert client.returncode == 1 and payload["status"] == "interrupted" and "SIGTERM" in payload["reason"]
     logged = machine.read_log(tmp_path / "log")
     assert 2 <= len(logged.trials) == payload["trials"] < 50
+    summary = json.loads((tmp_path / "log" / "result.json").read_text())
+    assert summary["status"] == "interrupted" and summary["E"] == payload["E"]
     assert logged.result.E.tolist() == payload["E"]
     assert err.strip().splitlines()[-1].startswith("pilc: error: SIGTERM") or "SIGTERM" in err
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc._validation import as_float, as_int, as_signal
-from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
+from pilc.errors import PilcFileError, PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.laws.base import ILCLaw
 from pilc.machine.faults import FAULT_BITS, Fault, FaultPolicy
 from pilc.machine.plant_io import PlantIO
@@ -273,12 +273,28 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
     trials, trial_log = [], None
     if log is not None:
         trial_log = TrialLog.resume(log, campaign) if resume else TrialLog.create(log, campaign, log_format)
+    result = None
     try:
-        return _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label,
-                              progress, info)
+        result = _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label,
+                                progress, info)
+        return result
+    except BaseException as exc:
+        result = getattr(exc, "result", None)
+        raise
     finally:
         if trial_log is not None:
+            _write_result(trial_log, result)
             trial_log.close()
+
+
+def _write_result(trial_log, result):
+    """``result.json`` in the log on every exit (best effort: a full disk already raised its own error)."""
+    if result is None:
+        return
+    try:
+        trial_log.write_result(result.to_dict())
+    except PilcFileError:
+        pass
 
 
 def _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label, progress, info):

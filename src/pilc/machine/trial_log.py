@@ -5,6 +5,7 @@ A log is a folder::
     campaign.json        what runs: the law's description, trial length, dt, policy, format (written once)
     checksums.json       the SHA-256 of campaign.json and of every trial file
     pilc.lock            held (flock) by the one runner writing the folder
+    result.json          how the campaign ended: status, reason, trials, completed, E, faults (every exit)
     trial_0001.nc        trial 1: a one-trial pilc result file, closed before the next trial starts
     trial_0002.nc        ...
 
@@ -77,9 +78,10 @@ LOG_FORMATS = ("auto", "nc", "npz")
 CAMPAIGN_FILE = "campaign.json"
 CHECKSUM_FILE = "checksums.json"
 LOCK_FILE = "pilc.lock"
+RESULT_FILE = "result.json"
 _TRIAL_FILE = re.compile(r"^trial_(\d{4,})\.(nc|npz)$")
 _OUR_TEMPORARY = re.compile(r"^(" + re.escape(TEMPORARY_PREFIX) + r"\d+-)+(trial_\d{4,}\.(nc|npz)|campaign\.json"
-                            r"|checksums\.json)$")
+                            r"|checksums\.json|result\.json)$")
 """Names of the temporary files a pilc log writer makes (atomic_write's prefix and a log file's name)."""
 _PER_SAMPLE = ("latency", "slack", "resends", "fault_codes")
 _PER_TRIAL = ("reset_resends", "learned")
@@ -415,6 +417,22 @@ class TrialLog:
         self._write(path.name, data)
         self.n_logged += 1
         return path
+
+    def write_result(self, summary):
+        """Write the campaign's summary (``MachineResult.to_dict()`` and more, JSON types) as ``result.json``.
+
+        Rewritten on every exit of a campaign (the runner calls it, even when
+        the campaign failed or was interrupted); not checksummed, since
+        nothing is resumed from it.
+
+        Raises
+        ------
+        PilcFileError
+            It cannot be written (full disk, read-only folder).
+        """
+        if self._lock is None:
+            raise PilcValueError(f"log {str(self.folder)!r} is closed")
+        self._write(RESULT_FILE, json.dumps(summary).encode("utf-8"))
 
     def close(self):
         """Release the folder's lock (the log can be resumed by another runner)."""
