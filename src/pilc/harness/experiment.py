@@ -46,7 +46,7 @@ __all__ = ["Experiment", "LawSpec", "ExperimentResult", "run_experiment", "LAW_K
 
 @dataclass(frozen=True)
 class LawSpec:
-    """A law to build for an experiment: a kind of :data:`LAW_KINDS` and its parameters.
+    """A law to build for an experiment: a kind of :data:`~pilc.harness.experiment.LAW_KINDS` and its parameters.
 
     Attributes
     ----------
@@ -244,8 +244,9 @@ class ExperimentResult:
 
     @property
     def diverged(self):
-        """``label ->`` divergence message per seed (``None`` for a run that completed)."""
-        return {label: [result.diverged for result in results] for label, results in self.runs.items()}
+        """``label ->`` divergence message per seed: ``None`` for a run that completed within the divergence rule
+        (:attr:`pilc.TrialResult.divergence`: stopped, or E above 100x ``sum r^2`` or 10x the previous trial)."""
+        return {label: [result.divergence for result in results] for label, results in self.runs.items()}
 
     def trials_to_within(self, label, fraction=0.02):
         """First trial (1-based) with E_k within ``fraction`` of the law's own best E (``None`` if diverged)."""
@@ -497,10 +498,35 @@ def _robust(experiment, design, **overrides):
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
+def _tuned(experiment, uncertainty=None, seed=0, constraints=None):
+    """:func:`pilc.robust.tune.tune` on the experiment's model and reference; ``uncertainty`` an
+    :class:`~pilc.robust.Uncertainty`, a table in the user's words (:meth:`~pilc.robust.Uncertainty.from_words`)
+    or ``None`` (the default set); the experiment's ``noise_std`` is the expected noise."""
+    from pilc.robust.tune import tune
+    from pilc.robust.uncertainty import Uncertainty
+
+    if uncertainty is None or isinstance(uncertainty, dict):
+        from pathlib import Path
+
+        from pilc.harness.files import read_uncertainty
+
+        file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
+        folder = Path(file).parent if file else Path.cwd()
+        uncertainty = read_uncertainty(uncertainty or {}, experiment.model, experiment.dt, folder,
+                                       "tuned: uncertainty")
+    elif not isinstance(uncertainty, Uncertainty):
+        raise PilcTypeError(f"tuned: uncertainty must be a pilc.robust.Uncertainty, a table or None, "
+                            f"got {type(uncertainty).__name__}")
+    noise = 0.0 if experiment.noise_std is None else experiment.noise_std
+    law, _ = tune(experiment.model, experiment.reference, uncertainty, noise_std=noise, constraints=constraints,
+                  seed=seed)
+    return law
+
+
 for _kind, _build in {"predictive": _predictive, "norm_optimal": _norm_optimal,
                       "phase_lead": _phase_lead_kind(PhaseLeadILC), "d_type": _phase_lead_kind(DTypeILC),
                       "q_filter": _phase_lead_kind(QFilterILC), "warm_start": _composite(PredictiveWarmStartILC),
-                      "serial": _composite(SerialPredictiveILC), "robust": _robust}.items():
+                      "serial": _composite(SerialPredictiveILC), "robust": _robust, "tuned": _tuned}.items():
     law_kinds.register(_kind, _build)
 
 LAW_KINDS = law_kinds
@@ -522,7 +548,11 @@ def build_law(kind, experiment, **parameters):
     or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
     ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
-    :class:`pilc.robust.RobustPredictiveILC`. The others take their
+    :class:`pilc.robust.RobustPredictiveILC`. ``"tuned"`` runs
+    :func:`pilc.robust.tune.tune` on the experiment's model and reference:
+    ``uncertainty`` (a table in the user's words, see
+    :meth:`pilc.robust.Uncertainty.from_words`; default: the file's
+    ``[uncertainty]``, else the default set), ``seed``, ``constraints``. The others take their
     class's parameters. With ``weights = "normalised"`` the experiment's
     reference (and model) are passed on.
 
