@@ -267,14 +267,19 @@ def test_law_kind_tuned_uses_the_files_uncertainty_and_learns(tmp_path):
     assert result.diverged["tuned"] == [None] and E[9] <= 0.05 * E[0]
 
 
-def test_suggest_says_on_stderr_that_it_will_not_learn_and_it_does_not(capsys):
-    """The note is true on the case it cites: 1/(s+1)^2 with +10% gain, sine + ramp, E_10 > 0.5 E_1."""
+def test_suggest_says_on_stderr_that_it_will_not_learn_and_it_does_not(capsys, monkeypatch):
+    """The note is true on the case it cites: 1/(s+1)^2 with +10% gain, sine + ramp, E_10 > 0.5 E_1;
+    it is printed once per process."""
+    from pilc.laws import predictive
     from pilc.laws.predictive import SUGGEST_NOTE
 
+    monkeypatch.setattr(predictive, "_suggest_noted", [])  # as in a fresh process
     internal_model = pilc.InternalModel.constant()
     suggestion = pilc.PredictiveILC.suggest(MODEL, internal_model)
     err = capsys.readouterr().err
     assert SUGGEST_NOTE in err and "pilc.tune" in err
+    pilc.PredictiveILC.suggest(MODEL, internal_model)
+    assert SUGGEST_NOTE not in capsys.readouterr().err
     t = np.arange(201) * DT
     reference = (np.sin(2 * np.pi * t / 5.0) + 0.1 * t)[:, None]
     law = pilc.PredictiveILC(MODEL, internal_model, **suggestion.parameters)

@@ -35,7 +35,9 @@ SUGGEST_NOTE = ("pilc: note: PredictiveILC.suggest sets the loop along the trial
                 "the error away when the model is wrong (1/(s+1)^2 with +10% gain: E_10/E_1 = 0.99). "
                 "For a law that learns on a set of plants use pilc.tune(model, reference, uncertainty) "
                 "or `pilc tune FILE.toml`.")
-"""What :meth:`PredictiveILC.suggest` prints on standard error."""
+"""What :meth:`PredictiveILC.suggest` prints on standard error, the first time it runs in a process."""
+
+_suggest_noted = []
 
 
 MAX_HORIZON = 1_000_000
@@ -311,12 +313,14 @@ class PredictiveILC(LinearILCLaw):
         The suggestion sets the along-the-trial loop only; nothing in it
         makes the law learn when the model is wrong, and it usually does not:
         on ``1/(s+1)^2`` (dt 0.05 s) with +10% gain and a sine-plus-ramp
-        reference, E_10 / E_1 = 0.99. It says so on standard error
+        reference, E_10 / E_1 = 0.99. It says so on standard error, once per process
         (:data:`SUGGEST_NOTE`), pointing to :func:`pilc.tune`, which designs
         a law that learns on a whole set of plants.
         """
         suggestion = suggest_design(model, internal_model, settling_time=settling_time, dt=dt, Q=Q, R=R)
-        print(SUGGEST_NOTE, file=sys.stderr)
+        if not _suggest_noted:  # once per process: a script that designs many laws is told once
+            _suggest_noted.append(True)
+            print(SUGGEST_NOTE, file=sys.stderr)
         return suggestion
 
     # Design quantities -------------------------------------------------
