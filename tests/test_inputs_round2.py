@@ -492,7 +492,6 @@ def test_a_phase_lead_law_is_checked_against_the_experiment_when_built():
 
 
 def _constraints():
-    pilc.PhaseLeadILC  # the laws first: main's import cycle when InputConstraints resolves first (test_startup)
     return pilc.InputConstraints(-1, 1)
 
 

@@ -35,7 +35,9 @@ SUGGEST_NOTE = ("pilc: note: PredictiveILC.suggest sets the loop along the trial
                 "the error away when the model is wrong (1/(s+1)^2 with +10% gain: E_10/E_1 = 0.99). "
                 "For a law that learns on a set of plants use pilc.tune(model, reference, uncertainty) "
                 "or `pilc tune FILE.toml`.")
-"""What :meth:`PredictiveILC.suggest` prints on standard error."""
+"""What :meth:`PredictiveILC.suggest` prints on standard error, the first time it runs in a process."""
+
+_suggest_noted = []
 
 
 MAX_HORIZON = 1_000_000
@@ -50,11 +52,6 @@ def _settling_time(pole_radius, dt):
 
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
 """The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
-
-CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
-                           enforce="qp", on_infeasible="raise")
-"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.constrained.predictive`)."""
-CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
 
 
 class PredictiveILC(LinearILCLaw):
@@ -115,13 +112,6 @@ class PredictiveILC(LinearILCLaw):
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
         sentence before (16).
-    constraints : InputConstraints, optional
-        Hard bounds on the plant input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`
-        of this design, which solves a QP at every sample and takes the
-        further keyword arguments ``constraint_horizon``, ``anti_windup``,
-        ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
-        (docs/constraints.md).
 
     Attributes
     ----------
@@ -172,15 +162,7 @@ class PredictiveILC(LinearILCLaw):
         state_weight=None,
         weights="absolute",
         reference=None,
-        *,
-        constraints=None,
-        **constraint_options,
     ):
-        if constraint_options and type(self) is PredictiveILC:
-            raise PilcTypeError(
-                f"PredictiveILC got unexpected keyword arguments {sorted(constraint_options)}; the options "
-                f"{list(CONSTRAINT_OPTIONS)} need constraints="
-            )
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
                 f"internal_model must be a pilc.InternalModel, got {type(internal_model).__name__}"
@@ -250,40 +232,6 @@ class PredictiveILC(LinearILCLaw):
         self._K_eta_modal = K_eta
         self._reset()
 
-    def __new__(cls, *args, constraints=None, **kwargs):
-        if constraints is not None and cls is PredictiveILC:
-            from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-            cls = ConstrainedPredictiveILC
-        return super().__new__(cls)
-
-    def with_constraints(self, constraints, reference=None, **options):
-        """This design under input constraints: a new :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`.
-
-        The design (gains, observer) is shared, not recomputed; the new law
-        starts from a first trial.
-
-        Parameters
-        ----------
-        constraints : InputConstraints
-        reference : array_like, optional
-            One trial of the reference (for ``preview=True``).
-        **options
-            ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
-            ``preview``, ``enforce``, ``on_infeasible``.
-        """
-        from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
-        if unknown:
-            raise PilcTypeError(f"with_constraints got unexpected options {unknown}; allowed: {list(CONSTRAINT_OPTIONS)}")
-        checked = ConstrainedPredictiveILC._check_options(reference, **{**CONSTRAINT_DEFAULTS, **options})
-        law = object.__new__(ConstrainedPredictiveILC)
-        law.__dict__.update({key: value for key, value in self.__dict__.items() if not key.startswith("_description")})
-        law.trials_completed, law.trial_length, law._in_trial, law._sample = 0, None, False, 0
-        law._configure(constraints, reference, **checked)
-        return law
-
     @staticmethod
     def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
         """Suggested ``a``, ``N``, ``Np``, ``pole_radius``, ``alpha`` (:func:`pilc.design.suggest.suggest_design`).
@@ -311,12 +259,14 @@ class PredictiveILC(LinearILCLaw):
         The suggestion sets the along-the-trial loop only; nothing in it
         makes the law learn when the model is wrong, and it usually does not:
         on ``1/(s+1)^2`` (dt 0.05 s) with +10% gain and a sine-plus-ramp
-        reference, E_10 / E_1 = 0.99. It says so on standard error
+        reference, E_10 / E_1 = 0.99. It says so on standard error, once per process
         (:data:`SUGGEST_NOTE`), pointing to :func:`pilc.tune`, which designs
         a law that learns on a whole set of plants.
         """
         suggestion = suggest_design(model, internal_model, settling_time=settling_time, dt=dt, Q=Q, R=R)
-        print(SUGGEST_NOTE, file=sys.stderr)
+        if not _suggest_noted:  # once per process: a script that designs many laws is told once
+            _suggest_noted.append(True)
+            print(SUGGEST_NOTE, file=sys.stderr)
         return suggestion
 
     # Design quantities -------------------------------------------------
@@ -515,17 +465,45 @@ class PredictiveILC(LinearILCLaw):
         ``eta_k(p) = -K_eta x(p) + (this trial's coefficient feedforward)``
         with the state (7) recorded by the controller (``x^s = V xi``).
         """
-        n_x = self._K_eta_modal.shape[1]
-        eta = -(record.signals[..., :n_x] @ self._K_eta_modal.T)
+        eta = self.state_coefficients(record.signals)
         if self._coefficient_feedforward is not None:
             eta += self._coefficient_feedforward
         self._eta_previous = eta
+        self._coefficient_feedforward, self._feedforward = self.next_feedforward(
+            eta, record.signals[..., self._K_eta_modal.shape[1]:])
+
+    def state_coefficients(self, signals):
+        """``-K_eta x`` of (20) from the controller's recorded signals (state (7) with ``xi``, then ``u^s``).
+
+        Parameters
+        ----------
+        signals : ndarray, shape (..., n_s)
+            Recorded signals of :attr:`controller` at one or more samples.
+        """
+        return -(signals[..., : self._K_eta_modal.shape[1]] @ self._K_eta_modal.T)
+
+    def next_feedforward(self, eta, filtered_inputs):
+        """The next trial's learning term of (22) from this trial's coefficients ``eta_k(p)`` (20).
+
+        Parameters
+        ----------
+        eta : ndarray, shape (..., T, N_tot)
+            The optimal coefficients at every sample of the finished trial.
+        filtered_inputs : ndarray, shape (..., T, m_u)
+            The filtered inputs ``u^s`` of that trial (for ``previous_trial="projected"``).
+
+        Returns
+        -------
+        coefficient_feedforward : ndarray, shape (..., T, N_tot)
+            ``Omega^-1 R_L eta_k(p)`` (or its projected reading).
+        feedforward : ndarray, shape (..., T, m_u)
+            ``L^T(0)`` times it: the feedforward input of :attr:`controller`.
+        """
         if self.previous_trial == "stored":
             coefficient_feedforward = eta @ self.gains.learn.T
         else:
-            coefficient_feedforward = self._projected_feedforward(record.signals[..., n_x:])
-        self._coefficient_feedforward = coefficient_feedforward
-        self._feedforward = coefficient_feedforward @ self.laguerre.L0
+            coefficient_feedforward = self._projected_feedforward(filtered_inputs)
+        return coefficient_feedforward, coefficient_feedforward @ self.laguerre.L0
 
     def _projected_feedforward(self, filtered_inputs):
         """``Omega^-1 sum_m L_blk(m) R alpha^-m u^s_k(p+m)`` for every ``p`` (reading (b)).

@@ -72,11 +72,6 @@ class PredictiveWarmStartILC(LinearILCLaw):
     smoothing : float, optional
         Cutoff (fraction of Nyquist) of the zero-phase low-pass applied to
         the trial-1 input before learning starts (``None``: none).
-    constraints : InputConstraints, optional
-        Hard input bounds (beyond the paper): the constructor then returns a
-        :class:`~pilc.constrained.warm_start.ConstrainedWarmStartILC`
-        (trial 1 by the constrained predictive law, then constrained
-        norm-optimal learning). Also when ``feedback`` is constrained.
     method : {"riccati", "lifted"}
         Norm-optimal implementation.
     weights : {"absolute", "normalised"}
@@ -95,17 +90,8 @@ class PredictiveWarmStartILC(LinearILCLaw):
     _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
     _learned = ("_input", "watchdog_fired")
 
-    def __new__(cls, feedback=None, *args, constraints=None, **kwargs):
-        if cls is PredictiveWarmStartILC and (constraints is not None or getattr(feedback, "constraints", None)
-                                              is not None):
-            from pilc.constrained.warm_start import ConstrainedWarmStartILC
-
-            cls = ConstrainedWarmStartILC
-        return super().__new__(cls)
-
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
-                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None, *,
-                 constraints=None):
+                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
         if fallback not in FALLBACKS:
@@ -138,6 +124,34 @@ class PredictiveWarmStartILC(LinearILCLaw):
         """The feedforward input of the next trial, or ``None`` before trial 1 has ended."""
         return None if self._input is None else self._input.copy()
 
+    def first_trial_data(self, applied, errors, feasible=None):
+        """The input and error of trial 1 that learning starts from.
+
+        Without ``smoothing`` the trial as it ran. With it, the input low-passed
+        (then made ``feasible``, e.g. clipped to input bounds) and the error the
+        learning model says it would have given: ``e + G (u - u_smooth)``
+        (``e = r - y`` and ``y = G u`` on the model).
+
+        Parameters
+        ----------
+        applied : ndarray, shape (..., T, m_u)
+            Input applied on trial 1.
+        errors : ndarray, shape (..., T, m_y)
+            Its error ``r - y``.
+        feasible : callable, optional
+            Maps the smoothed input to the one to learn from.
+
+        Returns
+        -------
+        applied, errors : ndarray
+        """
+        if self.smoothing is None:
+            return applied, errors
+        smooth = self.smoothing(applied, axis=-2)
+        if feasible is not None:
+            smooth = feasible(smooth)
+        return smooth, errors + forced_response(self.learning.model, applied - smooth)
+
     def _plan(self, n_samples):
         if self._input is not None:
             return TrialPlan(self._feedforward_controller, self._input)
@@ -151,11 +165,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
             self._input = self.learning.update(record.inputs, record.errors)
             return
         tripped = np.asarray(record.tripped_at if record.tripped_at is not None else -1) >= 0
-        applied, errors = record.inputs, record.errors
-        if self.smoothing is not None:
-            smooth = self.smoothing(applied, axis=-2)
-            applied, errors = smooth, errors + forced_response(self.learning.model, record.inputs - smooth)
-        learned = self.learning.update(applied, errors)
+        learned = self.learning.update(*self.first_trial_data(record.inputs, record.errors))
         fallback = record.reference if self.fallback == "reference" else np.zeros_like(record.inputs)
         if np.any(tripped):
             self.watchdog_fired = True
