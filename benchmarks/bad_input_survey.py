@@ -514,7 +514,7 @@ def _api_cases():
         return lambda: _load_tampered(change), keyword
 
     changes = [
-        ("nan outputs", lambda a: {"outputs": _with_nan(a["outputs"])}, "outputs"),
+        ("inf outputs", lambda a: {"outputs": a["outputs"] * np.inf}, "outputs"),
         ("inf inputs", lambda a: {"inputs": np.full_like(a["inputs"], np.inf)}, "inputs"),
         ("nan reference", lambda a: {"reference": _with_nan(a["reference"])}, "reference"),
         ("complex reference", lambda a: {"reference": a["reference"] + 1j}, "complex"),
@@ -524,7 +524,7 @@ def _api_cases():
         ("wrong input trials", lambda a: {"inputs": a["inputs"][:1]}, "shape"),
         ("string outputs", lambda a: {"outputs": np.array(["a"])}, "outputs"),
         ("object outputs", None, "outputs"),
-        ("nan true_outputs", lambda a: {"true_outputs": _with_nan(a["true_outputs"])}, "true_outputs"),
+        ("-inf true_outputs", lambda a: {"true_outputs": a["true_outputs"] - np.inf}, "true_outputs"),
         ("4-D outputs", lambda a: {"outputs": a["outputs"][None]}, "outputs"),
         ("extra channel", lambda a: {"reference": np.hstack([a["reference"]] * 2)}, "shape"),
     ]

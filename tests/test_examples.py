@@ -15,7 +15,8 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _run(capsys, name, *options):
-    assert main(["run", str(EXAMPLES / name), "--json", *options]) == 0
+    # an example writes into its [output] folder, which holds the previous run: replacing it is the point here
+    assert main(["run", str(EXAMPLES / name), "--json", "--overwrite", *options]) == 0
     return json.loads(capsys.readouterr().out)
 
 

@@ -268,9 +268,10 @@ def _tampered(tmp_path, change):
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda a: {"outputs": np.where(np.arange(a["outputs"].size).reshape(a["outputs"].shape) == 3, np.nan, a["outputs"])},
-     "'outputs' holds NaN or inf, but the run is not flagged"),
-    (lambda a: {"inputs": np.full_like(a["inputs"], np.inf)}, "'inputs' holds NaN or inf"),
+    (lambda a: {"outputs": np.where(np.arange(a["outputs"].size).reshape(a["outputs"].shape) == 3, np.inf, a["outputs"])},
+     "'outputs' holds inf, but the run is not flagged"),
+    (lambda a: {"inputs": np.full_like(a["inputs"], -np.inf)}, "'inputs' holds inf"),
+    (lambda a: {"reference": np.full_like(a["reference"], np.nan)}, "'reference' holds NaN or inf"),
     (lambda a: {"reference": a["reference"] + 1j}, "must be real, got complex"),
     (lambda a: {"true_outputs": a["true_outputs"][:, :-1]}, "mismatched shapes"),
     (lambda a: {"reference": a["reference"][:, 0]}, "reference \\(time, output\\)"),
@@ -279,6 +280,12 @@ def test_load_refuses_non_finite_complex_and_mismatched_arrays(tmp_path, change,
     path = _tampered(tmp_path, change)
     with pytest.raises(PilcValueError, match=message):
         pilc.load(path)
+
+
+def test_load_keeps_nan_as_a_missing_sample(tmp_path):
+    """A machine's log stores NaN where it has no sample (no noise-free output, an aborted trial)."""
+    path = _tampered(tmp_path, lambda a: {"true_outputs": np.full_like(a["true_outputs"], np.nan)})
+    assert np.all(np.isnan(pilc.load(path).true_outputs))
 
 
 def test_load_still_reads_an_untouched_result(tmp_path):

@@ -78,7 +78,12 @@ def _result(arrays, attributes):
 
 
 def _checked_arrays(arrays, diverged):
-    """The stored arrays as real floats of consistent shapes; NaN or inf only in a run flagged as diverged.
+    """The stored arrays as real floats of consistent shapes; inf only in a run flagged as diverged.
+
+    The reference must be finite. NaN in the other signals marks samples
+    that do not exist: a result recorded on a machine (:mod:`pilc.machine`)
+    has no noise-free output, and NaN where a trial was aborted or the plant
+    sent NaN.
 
     ``reference (time, m_y)``, ``outputs`` and ``true_outputs (trial, time, m_y)``, ``inputs
     (trial, time, m_u)``; complex, object or string data is refused rather than converted.
@@ -97,10 +102,10 @@ def _checked_arrays(arrays, diverged):
                              + ", ".join(f"{n} {checked[n].shape}" for n in _ARRAYS))
     if not np.all(np.isfinite(reference)):
         raise PilcValueError("stored array 'reference' holds NaN or inf")
-    if diverged is None:
+    if diverged is None:  # NaN marks a missing sample (a machine's aborted trial, a NaN it sent); inf is corrupt
         for name in _ARRAYS[1:]:
-            if not np.all(np.isfinite(checked[name])):
-                raise PilcValueError(f"stored array {name!r} holds NaN or inf, but the run is not flagged as diverged")
+            if np.any(np.isinf(checked[name])):
+                raise PilcValueError(f"stored array {name!r} holds inf, but the run is not flagged as diverged")
     return checked
 
 
