@@ -383,3 +383,72 @@ def test_a_controller_is_immutable_so_law_copies_can_share_it(chem):
     assert copy.deepcopy(law).controller is controller
     with pytest.raises(ValueError):
         controller.A[0, 0] = 1.0
+
+
+def _small_case():
+    A = np.array([[0.9, 0.2], [0.0, 0.7]])
+    model = (A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.5]]), 0.1)
+    reference = np.sin(np.linspace(0.0, 2.0 * np.pi, 60))[:, None]
+    return model, reference
+
+
+def test_a_changed_plant_never_runs_its_old_compiled_form():
+    """A plant changed after it ran (the only way: replace) runs as a fresh plant on every path."""
+    model, reference = _small_case()
+
+    def E(plant, engine):
+        return pilc.simulate_trials(plant, pilc.NormOptimalILC(model, Q=1.0, R=0.1), reference, 3,
+                                    engine=engine).E
+
+    plant = pilc.PerturbedPlant(model, gain_error=0.3)
+    before = E(plant, "compiled")
+    with pytest.raises(AttributeError, match=r"replace\(delay="):
+        plant.delay = 3
+    assert plant.delay == 0
+    changed = plant.replace(delay=3)
+    compiled, steps = E(changed, "compiled"), E(changed, "steps")
+    fresh = E(pilc.PerturbedPlant(model, gain_error=0.3, delay=3), "compiled")
+    np.testing.assert_allclose(compiled, steps, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(compiled, fresh, rtol=1e-10, atol=1e-10)
+    assert abs(compiled[1] - before[1]) > 1.0  # the delay matters: a stale form would be caught
+    np.testing.assert_array_equal(E(plant, "compiled"), before)
+
+
+def test_equal_plants_and_controllers_share_one_compiled_entry():
+    from pilc.engine import simulate
+    from pilc.engine.cache import COMPILED
+
+    model, reference = _small_case()
+    law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
+    first = pilc.PerturbedPlant(model, gain_error=0.3, delay=2)
+    second = pilc.PerturbedPlant(tuple(np.array(m, copy=True) if np.ndim(m) else m for m in model),
+                                 gain_error=0.3, delay=2)
+    assert first is not second
+    assert simulate._plant_structure(first) is simulate._plant_structure(second)
+    run = pilc.simulate_trials(first, law, reference, 2, engine="compiled")
+    entries = len(COMPILED)
+    again = pilc.simulate_trials(second, pilc.NormOptimalILC(model, Q=1.0, R=0.1), reference, 2, engine="compiled")
+    assert len(COMPILED) == entries
+    np.testing.assert_array_equal(run.E, again.E)
+    other = first.replace(gain_error=0.2)
+    assert simulate._plant_structure(other) is not simulate._plant_structure(first)
+    controller = law.trial_plan(reference.shape[0]).controller
+    twin = LTIController(controller.A.copy(), controller.B.copy(), controller.B_u.copy(), controller.C.copy(),
+                         controller.D.copy(), controller.C_s.copy(), controller.D_s.copy(), controller.n_outputs)
+    assert twin is not controller and twin.content_key == controller.content_key
+    nudged = twin.with_feedforward(twin.B[:, 2:], twin.D[:, 2:] * 2.0)
+    assert nudged.content_key != controller.content_key
+
+
+def test_the_content_cache_is_bounded_and_keeps_the_most_recently_used():
+    from pilc.engine.cache import ContentCache, content_key
+
+    cache = ContentCache(2)
+    made = []
+    for name in ("a", "b", "a", "c"):
+        cache.get(content_key(name), lambda name=name: made.append(name) or name)
+    assert made == ["a", "b", "c"] and len(cache) == 2
+    assert content_key("a") in cache and content_key("b") not in cache
+    assert content_key(1) != content_key(1.0) != content_key(True)
+    assert content_key(np.zeros((2, 3))) != content_key(np.zeros((3, 2)))
+    assert content_key(np.zeros(2)) == content_key(np.zeros(2))

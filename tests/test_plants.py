@@ -108,3 +108,69 @@ def test_as_linear_reproduces_the_perturbed_plant():
     assert plant.as_linear().n_states == 2 + 3 * 2
     with pytest.raises(pilc.PilcValueError, match="quantis"):
         PerturbedPlant((A, B, C, 0.05), quantisation=0.1).as_linear()
+
+
+def test_a_plant_is_frozen_and_replace_makes_a_validated_changed_copy():
+    model = (A, B, C, 0.05)
+    plant = PerturbedPlant(model, gain_error=[0.1, -0.2], delay=1, quantisation=0.01, input_limits=(-2.0, 3.0))
+    for name, value in [("delay", 3), ("gain_error", 0.0), ("model", model), ("lower", -1.0), ("dt", 0.1)]:
+        with pytest.raises(pilc.PilcError, match=r"frozen.*replace\(") as caught:
+            setattr(plant, name, value)
+        assert isinstance(caught.value, AttributeError)
+    with pytest.raises(AttributeError, match="frozen"):
+        del plant.delay
+    for array in (plant.model.A, plant.gain_error, plant.lower, plant.upper):
+        with pytest.raises(ValueError):
+            array[0] = 1.0
+    changed = plant.replace(delay=3)
+    assert type(changed) is PerturbedPlant and changed is not plant
+    assert (changed.delay, plant.delay) == (3, 1)
+    np.testing.assert_array_equal(changed.gain_error, plant.gain_error)
+    np.testing.assert_array_equal(changed.input_limits[0], [-2.0, -2.0])
+    assert changed.quantisation == 0.01
+    assert np.all(np.isinf(plant.replace(input_limits=None).upper))
+    with pytest.raises(pilc.PilcValueError, match="delay"):
+        plant.replace(delay=-1)
+    with pytest.raises(pilc.PilcTypeError, match=r"replace\(\) takes .*got lag"):
+        plant.replace(lag=2)
+
+
+def test_a_plant_keeps_its_own_copy_of_the_model():
+    A_mine = A.copy()
+    plant = pilc.LinearPlant((A_mine, B, C, 0.05))
+    A_mine[0, 0] = 0.0
+    assert plant.model.A[0, 0] == 0.9
+    with pytest.raises(AttributeError, match=r"replace\(model="):
+        plant.model = (A_mine, B, C, 0.05)
+    assert plant.replace(model=(A_mine, B, C, 0.05)).model.A[0, 0] == 0.0
+
+
+def test_the_limited_actuator_is_frozen_and_keeps_only_its_trial_state():
+    actuator = pilc.LimitedActuator((A, B, C, 0.05), pilc.InputConstraints(-0.5, 0.5, rate=0.1))
+    with pytest.raises(AttributeError, match="frozen"):
+        actuator.constraints = pilc.InputConstraints(-1.0, 1.0)
+    with pytest.raises(AttributeError, match="frozen"):
+        actuator.saturated = 0
+    actuator.advance(np.array([1.0, 1.0]))
+    assert actuator.saturated == 1
+    actuator.reset()
+    assert actuator.saturated == 0
+    looser = actuator.replace(constraints=pilc.InputConstraints(-1.0, 1.0))
+    assert looser.constraints.rate is None and actuator.constraints.rate is not None
+
+
+def test_a_subclass_may_add_attributes_while_it_is_made():
+    class Counting(pilc.LinearPlant):
+        def __init__(self, model):
+            super().__init__(model)
+            self.calls = []
+
+        def advance(self, u):
+            self.calls.append(1)
+            super().advance(u)
+
+    plant = Counting((A, B, C, 0.05))
+    plant.advance(np.zeros(2))
+    assert plant.calls == [1]
+    with pytest.raises(AttributeError, match="frozen"):
+        plant.calls = []

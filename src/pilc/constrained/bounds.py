@@ -18,7 +18,8 @@ import numpy as np
 from pilc._validation import as_real_array, as_signal
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw
-from pilc.lti.plants import Plant, as_plant
+from pilc._content import read_only
+from pilc.lti.plants import FrozenPlant, as_plant
 
 __all__ = ["InputConstraints", "LimitedActuator", "ClippedILC", "as_constraints", "reject_constraints"]
 
@@ -223,14 +224,16 @@ def reject_constraints(law, constraints, why):
         )
 
 
-class LimitedActuator(Plant):
+class LimitedActuator(FrozenPlant):
     """A plant behind an actuator that saturates in amplitude and rate.
 
     ``advance(u)`` applies ``constraints.clip(u, previous)`` (plus
     ``input_disturbance`` after the actuator, when given); the law is not
     told. For amplitude limits alone :class:`pilc.PerturbedPlant`
     (``input_limits=``) does the same and runs in the compiled engine; this
-    wrapper adds the rate limit and runs sample by sample.
+    wrapper adds the rate limit and runs sample by sample. Frozen
+    (:class:`~pilc.lti.plants.FrozenPlant`): ``actuator.replace(constraints=...)``
+    for other limits.
 
     Parameters
     ----------
@@ -247,6 +250,9 @@ class LimitedActuator(Plant):
         Samples of the current trial at which the actuator changed its input.
     """
 
+    _PARAMETERS = ("plant", "constraints", "input_disturbance")
+    _STATE = ("_previous", "_sample", "_saturated")
+
     def __init__(self, plant, constraints, input_disturbance=None):
         self.plant = as_plant(plant)
         self.constraints = as_constraints(constraints, self.plant.n_inputs)
@@ -256,21 +262,28 @@ class LimitedActuator(Plant):
         self.dt = getattr(self.plant, "dt", None)
         self.input_disturbance = None
         if input_disturbance is not None:
-            self.input_disturbance = as_signal(input_disturbance, "input_disturbance", self.n_inputs)
+            self.input_disturbance = read_only(as_signal(input_disturbance, "input_disturbance", self.n_inputs))
         self.reset()
+
+    def parameters(self):
+        return {"plant": self.plant, "constraints": self.constraints, "input_disturbance": self.input_disturbance}
+
+    @property
+    def saturated(self):
+        return self._saturated
 
     def reset(self):
         self.plant.reset()
         self._previous = np.zeros(self.n_inputs)
         self._sample = 0
-        self.saturated = 0
+        self._saturated = 0
 
     def output(self):
         return self.plant.output()
 
     def advance(self, u):
         applied = self.constraints.clip(np.asarray(u, dtype=float), self._previous)
-        self.saturated += int(np.any(applied != u))
+        self._saturated += int(np.any(applied != u))
         self._previous = applied
         if self.input_disturbance is not None:
             if self._sample >= self.input_disturbance.shape[0]:

@@ -34,18 +34,19 @@ so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 import math
 import numbers
 import threading
-import weakref
 
 import numpy as np
 
+from pilc._content import content_key
 from pilc.engine import kernels
+from pilc.engine.cache import COMPILED
 from pilc._validation import as_int, as_real_array, as_signal, require_memory
 from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw, LinearILCLaw
 from pilc.laws.description import TrialRecord
 from pilc.lti.models import modal_form
 from pilc.engine.packing import pack, structure
-from pilc.lti.plants import LinearPlant, as_plant
+from pilc.lti.plants import as_plant
 from pilc.results.trial_result import TrialResult
 
 __all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
@@ -196,7 +197,7 @@ class _Run:
         self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
         self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
         self.std = _noise_std(noise_std, self.plant.n_outputs)
-        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) and law.linear else None
+        form = self.plant.engine_form() if isinstance(law, LinearILCLaw) and law.linear else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
                 "engine='compiled' needs a law linear along the trial (pilc.LinearILCLaw) and a plant with "
@@ -387,80 +388,43 @@ def _run_steps(run, law, noise):
 
 
 class _PlantStructure:
-    """A plant's engine form with its matrices stored for the kernel (modal when safe); cached per plant."""
+    """A plant's matrices stored for the kernel (modal when safe), prepared from ``(A, B, C)`` alone."""
 
-    def __init__(self, form):
-        model = form.model
+    def __init__(self, model):
         modal = modal_form(model.A)
         if modal is None:
             A, B, C = model.A, model.B, model.C
         else:
             T, A = modal
             B, C = np.linalg.solve(T, model.B), model.C @ T
-        self.form = form
         self.modal = modal is not None
         self.matrices = (structure(C), structure(np.hstack([A, B])))
 
 
-_PLANT_CACHE = weakref.WeakKeyDictionary()
-_CONTROLLER_CACHE = weakref.WeakKeyDictionary()
-_PACK_CACHE = weakref.WeakKeyDictionary()
-
-
-# A plain model given as the plant is wrapped in a new LinearPlant on every call, so its
-# structure is cached by the model's content (a few microseconds to key, against a
-# millisecond or more for the modal form and the packing).
-_MODEL_CACHE = {}
-_MODEL_CACHE_SIZE = 32
-
-
-def _model_key(model):
-    return (model.A.shape, model.B.shape, model.dt, model.A.tobytes(), model.B.tobytes(), model.C.tobytes())
+def _form_structure(form):
+    """``(key, structure)`` of a :class:`~pilc.lti.plants.PlantForm`, from the engine's content-keyed cache."""
+    key = form.structure_key
+    return key, COMPILED.get(key, lambda: _PlantStructure(form.model))
 
 
 def _plant_structure(plant):
-    if type(plant) is LinearPlant:
-        key = _model_key(plant.model)
-        cached = _MODEL_CACHE.get(key)
-        if cached is None:
-            if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
-                _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
-            cached = _MODEL_CACHE[key] = _PlantStructure(plant.engine_form())
-        return cached
-    cached = _PLANT_CACHE.get(plant)
-    if cached is None:
-        cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
-    return cached
-
-
-def _engine_form(plant):
-    """The plant's :class:`~pilc.lti.plants.PlantForm` (cached with its structure), or ``None``."""
-    if type(plant) is LinearPlant:
-        return _plant_structure(plant).form
-    cached = _PLANT_CACHE.get(plant)
-    if cached is not None:
-        return cached.form
-    return None if plant.engine_form() is None else _plant_structure(plant).form
+    """The prepared structure of ``plant``'s engine form (which it must have)."""
+    return _form_structure(plant.engine_form())[1]
 
 
 def _controller_structure(controller):
-    cached = _CONTROLLER_CACHE.get(controller)
-    if cached is None:
+    def prepare():
         outputs = np.block([[controller.C_s, controller.D_s], [controller.C, controller.D]])
         state = np.hstack([controller.A, controller.B, controller.B_u])
-        cached = _CONTROLLER_CACHE[controller] = (structure(outputs), structure(state))
-    return cached
+        return structure(outputs), structure(state)
+
+    return COMPILED.get(controller.content_key, prepare)
 
 
-def _packed(controller, plant_structure):
+def _packed(controller, plant_key, plant_structure):
     """``(ints, floats)`` of plant and controller for :func:`pilc.engine.kernels.closed_loop_trial`, cached."""
-    per_controller = _PACK_CACHE.get(controller)
-    if per_controller is None:
-        per_controller = _PACK_CACHE[controller] = weakref.WeakKeyDictionary()
-    packed = per_controller.get(plant_structure)
-    if packed is None:
-        packed = per_controller[plant_structure] = pack(plant_structure.matrices + _controller_structure(controller))
-    return packed
+    key = content_key("packed", plant_key, controller.content_key)
+    return COMPILED.get(key, lambda: pack(plant_structure.matrices + _controller_structure(controller)))
 
 
 def engine_flops(plant, controller):
@@ -497,8 +461,8 @@ def _run_compiled(run, law, noise):
     """
     K, S, T, m_y = noise.shape
     m_u = run.plant.n_inputs
-    plant_structure = _plant_structure(run.plant)
-    form = plant_structure.form
+    form = run.form
+    plant_key, plant_structure = _form_structure(form)
     inputs = np.empty((S, K, T, m_u))
     true_outputs = np.empty((S, K, T, m_y))
     measured = np.empty((S, K, T, m_y))
@@ -509,7 +473,7 @@ def _run_compiled(run, law, noise):
     for k in range(K):
         plan = law.trial_plan(T)
         controller = plan.controller
-        ints, floats = _packed(controller, plant_structure)
+        ints, floats = _packed(controller, plant_key, plant_structure)
         m_f = controller.n_feedforward
         feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
         error_limit, fallback = np.inf, zeros_u

@@ -22,6 +22,7 @@ from functools import cached_property
 
 import numpy as np
 
+from pilc._content import content_key
 from pilc._validation import (
     as_choice,
     as_finite_array,
@@ -78,7 +79,7 @@ class LTIController:
     def __post_init__(self):
         for name in ("A", "B", "B_u", "C", "D", "C_s", "D_s"):
             matrix = np.array(as_real_matrix(getattr(self, name), f"LTIController.{name}"))
-            matrix.setflags(write=False)  # shared by law copies and cached by identity in the engine
+            matrix.setflags(write=False)  # shared by law copies; content_key is taken once
             object.__setattr__(self, name, matrix)
         object.__setattr__(self, "n_outputs", as_int(self.n_outputs, "LTIController.n_outputs", 1))
         n_c, m_u = self.A.shape[0], self.C.shape[0]
@@ -105,9 +106,14 @@ class LTIController:
         )
 
     def __deepcopy__(self, memo):
-        # Immutable, so a copied law may share it: the engine caches its packed form by identity
-        # (pilc.engine.simulate), and a copy that shared nothing would repack it on every batch.
+        # Immutable, so a copied law may share it (and its content_key, taken once).
         return self
+
+    @cached_property
+    def content_key(self):
+        """Digest of the matrices (read-only, so taken once): the engine's cache key (:mod:`pilc.engine.cache`)."""
+        return content_key("controller", self.A, self.B, self.B_u, self.C, self.D, self.C_s, self.D_s,
+                           self.n_outputs)
 
     @property
     def n_states(self):

@@ -14,17 +14,34 @@
 Plants of the last two kinds describe themselves to the engine
 (:meth:`Plant.engine_form`), which then runs whole trials in one compiled
 kernel.
+
+pilc's plants are frozen (:class:`FrozenPlant`): what a plant *is* (its
+model, gain error, delay, ...) is fixed when it is made, and
+``plant.replace(delay=3)`` returns a new, validated plant with a change.
+Only the state of the running trial changes (``reset``, ``advance``). So a
+plant the engine has prepared (:mod:`pilc.engine.cache`) cannot change under
+the prepared form.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from pilc._content import content_key, read_only
 from pilc._validation import as_float, as_int, as_real_array
-from pilc.errors import PilcTypeError, PilcValueError
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError
 from pilc.lti.models import DiscreteModel, as_discrete_model
 
-__all__ = ["Plant", "LinearPlant", "PerturbedPlant", "PlantForm", "as_plant"]
+__all__ = ["Plant", "FrozenPlant", "FrozenPlantError", "LinearPlant", "PerturbedPlant", "PlantForm", "as_plant"]
+
+
+def _read_only_model(model):
+    """``model`` with read-only copies of its matrices."""
+    frozen = DiscreteModel(model.A, model.B, model.C, model.dt)  # DiscreteModel copies the matrices
+    for matrix in (frozen.A, frozen.B, frozen.C):
+        matrix.setflags(write=False)
+    return frozen
 
 
 @dataclass(frozen=True)
@@ -54,10 +71,14 @@ class PlantForm:
 
     def __post_init__(self):
         m_u = self.model.n_inputs
-        if self.lower is None:
-            object.__setattr__(self, "lower", np.full(m_u, -np.inf))
-        if self.upper is None:
-            object.__setattr__(self, "upper", np.full(m_u, np.inf))
+        object.__setattr__(self, "model", _read_only_model(self.model))
+        object.__setattr__(self, "lower", read_only(np.full(m_u, -np.inf) if self.lower is None else self.lower))
+        object.__setattr__(self, "upper", read_only(np.full(m_u, np.inf) if self.upper is None else self.upper))
+
+    @cached_property
+    def structure_key(self):
+        """Content key of ``(A, B, C)``, what the engine prepares the plant from (:mod:`pilc.engine.cache`)."""
+        return content_key("plant", self.model.A, self.model.B, self.model.C)
 
 
 class Plant:
@@ -94,22 +115,98 @@ class Plant:
         return None
 
 
-class LinearPlant(Plant):
+class FrozenPlantError(PilcUsageError, AttributeError):
+    """A frozen plant's description was assigned to; make a changed copy with ``plant.replace(...)``."""
+
+
+class _FrozenAfterInit(type):
+    """Freezes an instance when its construction has finished, so a subclass's ``__init__`` may still set."""
+
+    def __call__(cls, *args, **kwargs):
+        plant = super().__call__(*args, **kwargs)
+        object.__setattr__(plant, "_frozen", True)
+        return plant
+
+
+class FrozenPlant(Plant, metaclass=_FrozenAfterInit):
+    """A plant whose description is fixed once it is made; only the running trial's state changes.
+
+    A subclass lists its constructor parameters in ``_PARAMETERS`` (returned
+    by :meth:`parameters`) and the attributes of the per-trial state, which
+    ``reset`` and ``advance`` assign, in ``_STATE``. Once the constructor
+    has returned, assigning or deleting any other attribute raises
+    :class:`FrozenPlantError`; :meth:`replace` makes a changed plant through
+    the constructor, so the change is validated.
+    """
+
+    _PARAMETERS = ()
+    _STATE = ()
+
+    def __setattr__(self, name, value):
+        if name not in self._STATE and self.__dict__.get("_frozen", False):
+            raise FrozenPlantError(self._frozen_message(name))
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name):
+        if name not in self._STATE and self.__dict__.get("_frozen", False):
+            raise FrozenPlantError(self._frozen_message(name))
+        object.__delattr__(self, name)
+
+    def _frozen_message(self, name):
+        kind = type(self).__name__
+        if name in self._PARAMETERS:
+            hint = f"plant.replace({name}=...)"
+        else:
+            hint = f"plant.replace(...) with any of {', '.join(self._PARAMETERS)}"
+        return (f"{kind} is frozen: its {name!r} cannot be assigned after it is made (a prepared plant would "
+                f"go on running its old self); make a changed plant with {hint}")
+
+    def parameters(self):
+        """The constructor arguments that make this plant again, ``{name: value}``."""
+        raise NotImplementedError
+
+    def replace(self, **changes):
+        """A new plant equal to this one except for ``changes`` (constructor parameters), validated anew.
+
+        Like :func:`dataclasses.replace`: ``plant.replace(delay=3)``.
+
+        Raises
+        ------
+        PilcTypeError
+            For a name that is not a constructor parameter.
+        """
+        unknown = sorted(set(changes) - set(self._PARAMETERS))
+        if unknown:
+            raise PilcTypeError(f"{type(self).__name__}.replace() takes the constructor parameters "
+                                f"{', '.join(self._PARAMETERS)}; got {', '.join(unknown)}")
+        return type(self)(**{**self.parameters(), **changes})
+
+
+class LinearPlant(FrozenPlant):
     """A discrete LTI plant ``x(p+1) = A x + B u``, ``y = C x``, reset to zero.
+
+    Frozen (:class:`FrozenPlant`): ``plant.replace(model=...)`` for another model.
 
     Parameters
     ----------
     model : control.StateSpace or (A, B, C[, dt])
         Discrete, strictly proper model. It may differ from the model a law
-        was designed with (model mismatch).
+        was designed with (model mismatch). The plant keeps a read-only copy.
     """
 
+    _PARAMETERS = ("model",)
+    _STATE = ("_state",)
+
     def __init__(self, model):
-        self.model = as_discrete_model(model, name="plant")
+        self.model = _read_only_model(as_discrete_model(model, name="plant"))
         self.n_inputs = self.model.n_inputs
         self.n_outputs = self.model.n_outputs
         self.dt = self.model.dt
+        self._form = PlantForm(self.model)
         self._state = np.zeros(self.model.n_states)
+
+    def parameters(self):
+        return {"model": self.model}
 
     def reset(self):
         self._state = np.zeros(self.model.n_states)
@@ -121,7 +218,7 @@ class LinearPlant(Plant):
         self._state = self.model.A @ self._state + self.model.B @ u
 
     def engine_form(self):
-        return PlantForm(self.model)
+        return self._form
 
     def __repr__(self):
         return f"LinearPlant(n={self.model.n_states}, inputs={self.n_inputs}, outputs={self.n_outputs})"
@@ -152,13 +249,16 @@ MAX_DELAY = 1_000_000
 """Longest input delay (samples) a :class:`PerturbedPlant` accepts."""
 
 
-class PerturbedPlant(Plant):
+class PerturbedPlant(FrozenPlant):
     """An LTI plant with per-input gain error, input delay, input limits and output quantisation.
 
     ``x(p+1) = A x(p) + B diag(1 + gain_error) sat(w(p - delay))``,
     ``y(p) = Q_q(C x(p))`` where ``w`` is what the plant receives, ``sat``
     clips each channel to ``input_limits`` and ``Q_q`` rounds to multiples of
     ``quantisation``.
+
+    Frozen (:class:`FrozenPlant`): ``plant.replace(delay=3)`` makes the plant
+    with another delay; assigning ``plant.delay = 3`` raises.
 
     Parameters
     ----------
@@ -176,8 +276,11 @@ class PerturbedPlant(Plant):
         law does not know.
     """
 
+    _PARAMETERS = ("model", "gain_error", "delay", "quantisation", "input_limits")
+    _STATE = ("_state", "_pending")
+
     def __init__(self, model, gain_error=0.0, delay=0, quantisation=0.0, input_limits=None):
-        self.model = as_discrete_model(model, name="model")
+        self.model = _read_only_model(as_discrete_model(model, name="model"))
         self.n_inputs = self.model.n_inputs
         self.n_outputs = self.model.n_outputs
         self.dt = self.model.dt
@@ -187,7 +290,7 @@ class PerturbedPlant(Plant):
                 f"gain_error must be one value or {self.n_inputs} values (one per input), each above -1, "
                 f"got {gain_error!r}"
             )
-        self.gain_error = gains
+        self.gain_error = read_only(gains)
         self.delay = as_int(delay, "delay", 0, maximum=MAX_DELAY)
         self.quantisation = as_float(quantisation, "quantisation")
         if self.quantisation < 0:
@@ -198,12 +301,19 @@ class PerturbedPlant(Plant):
             if not isinstance(input_limits, (tuple, list)) or len(input_limits) != 2:
                 raise PilcTypeError(f"input_limits must be a pair (lower, upper), got {input_limits!r}")
             lower, upper = input_limits
-        self.lower = _per_input(lower, self.n_inputs, "input_limits lower", -np.inf)
-        self.upper = _per_input(upper, self.n_inputs, "input_limits upper", np.inf)
+        self.lower = read_only(_per_input(lower, self.n_inputs, "input_limits lower", -np.inf))
+        self.upper = read_only(_per_input(upper, self.n_inputs, "input_limits upper", np.inf))
         if np.any(self.lower >= self.upper):
             raise PilcValueError(f"input_limits need lower < upper per input, got {input_limits!r}")
-        self._input_matrix = self.model.B * (1.0 + self.gain_error)
+        self._input_matrix = read_only(self.model.B * (1.0 + self.gain_error))
+        model = DiscreteModel(self.model.A, self._input_matrix, self.model.C, self.dt)
+        self._form = PlantForm(model, self.delay, self.lower, self.upper, self.quantisation)
         self.reset()
+
+    def parameters(self):
+        limits = (self.lower, self.upper) if self._saturates else None
+        return {"model": self.model, "gain_error": self.gain_error, "delay": self.delay,
+                "quantisation": self.quantisation, "input_limits": limits}
 
     @property
     def input_limits(self):
@@ -228,8 +338,7 @@ class PerturbedPlant(Plant):
         self._state = self.model.A @ self._state + self._input_matrix @ u
 
     def engine_form(self):
-        model = DiscreteModel(self.model.A, self._input_matrix, self.model.C, self.dt)
-        return PlantForm(model, self.delay, self.lower, self.upper, self.quantisation)
+        return self._form
 
     @property
     def _saturates(self):
