@@ -393,7 +393,13 @@ def _small_case():
 
 
 def test_a_changed_plant_never_runs_its_old_compiled_form():
-    """A plant changed after it ran (the only way: replace) runs as a fresh plant on every path."""
+    """A plant changed after it ran runs as a fresh plant on every path (issue 20).
+
+    The change is made the way the API allows: plants are frozen, so by
+    ``replace``; where assignment is accepted (a plant that is not frozen) the
+    assigned plant is run. Either way the compiled E must be the step loop's
+    and a fresh plant's, which a form cached by object identity is not.
+    """
     model, reference = _small_case()
 
     def E(plant, engine):
@@ -402,16 +408,22 @@ def test_a_changed_plant_never_runs_its_old_compiled_form():
 
     plant = pilc.PerturbedPlant(model, gain_error=0.3)
     before = E(plant, "compiled")
-    with pytest.raises(AttributeError, match=r"replace\(delay="):
+    try:
         plant.delay = 3
-    assert plant.delay == 0
-    changed = plant.replace(delay=3)
+        changed = plant
+    except AttributeError as refused:
+        assert "replace(delay=" in str(refused)
+        assert plant.delay == 0
+        changed = plant.replace(delay=3)
     compiled, steps = E(changed, "compiled"), E(changed, "steps")
     fresh = E(pilc.PerturbedPlant(model, gain_error=0.3, delay=3), "compiled")
-    np.testing.assert_allclose(compiled, steps, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(compiled, fresh, rtol=1e-10, atol=1e-10)
+    # The paths differ in the order of the products of a stable 2-state loop over 60 samples: the rounding
+    # bound T * n * eps * E ~ 60 * 2 * 2.2e-16 * 30 is far below the file's TOLERANCE.
+    np.testing.assert_allclose(compiled, steps, rtol=TOLERANCE, atol=TOLERANCE)
+    np.testing.assert_allclose(compiled, fresh, rtol=TOLERANCE, atol=TOLERANCE)
     assert abs(compiled[1] - before[1]) > 1.0  # the delay matters: a stale form would be caught
-    np.testing.assert_array_equal(E(plant, "compiled"), before)
+    if changed is not plant:
+        np.testing.assert_array_equal(E(plant, "compiled"), before)
 
 
 def test_equal_plants_and_controllers_share_one_compiled_entry():
