@@ -33,19 +33,20 @@ so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 
 import math
 import numbers
-import threading
 
 import numpy as np
 
 from pilc._content import content_key
 from pilc.engine import kernels
 from pilc.engine.cache import COMPILED
-from pilc._validation import as_int, as_real_array, as_signal, require_memory
+from pilc._validation import as_int, as_signal, require_memory
 from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw, LinearILCLaw
 from pilc.laws.description import TrialRecord
 from pilc.lti.models import modal_form
 from pilc.engine.packing import pack, structure
+from pilc.engine.steps import _generator  # noqa: F401  (tests compare its stream with default_rng)
+from pilc.engine.steps import TrialSignals, as_noise_std, run_steps, seed_value, trial_signal
 from pilc.lti.plants import as_plant
 from pilc.results.trial_result import TrialResult
 
@@ -56,32 +57,6 @@ ENGINES = ("auto", "compiled", "steps")
 
 ON_DIVERGENCE = ("raise", "flag")
 """``on_divergence=`` choices: raise :class:`~pilc.DivergenceError`, or return the trials so far, flagged."""
-
-
-def _per_trial(signal, name, n_trials, n_samples, n_channels):
-    """A disturbance as ``(trial, time, channel)``: repeated unless given per trial."""
-    if signal is None:
-        return np.zeros((1, n_samples, n_channels))
-    array = as_real_array(signal, name, "a real array shaped (time, channel) or (trial, time, channel)")
-    if array.ndim == 3:
-        if array.shape[0] != n_trials:
-            raise PilcValueError(f"{name} given per trial must have {n_trials} trials, got {array.shape[0]}")
-        return np.stack([as_signal(a, name, n_channels, n_samples) for a in array])
-    return as_signal(array, name, n_channels, n_samples)[None]
-
-
-def _noise_std(noise_std, n_outputs):
-    if noise_std is None:
-        return np.zeros(n_outputs)
-    if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
-        return np.full(n_outputs, noise_std)
-    message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
-    std = np.array(as_real_array(noise_std, "noise_std", f"a non-negative scalar or {n_outputs} values"))
-    if std.ndim == 0:
-        std = np.full(n_outputs, float(std))
-    if std.shape != (n_outputs,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-        raise PilcValueError(message)
-    return std
 
 
 _LARGEST_ENERGY = 1e300
@@ -105,51 +80,10 @@ def _divergence_limit(value):
     return float(value)
 
 
-def _seed(value):
-    """``seed``: ``None``, an integer >= 0 or a ``numpy.random.Generator``."""
-    if value is None or isinstance(value, np.random.Generator):
-        return value
-    allowed = "None, an integer >= 0 or a numpy.random.Generator"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise PilcTypeError(f"seed must be {allowed}, got {value!r}")
-    if value < 0:
-        raise PilcValueError(f"seed must be {allowed}, got {value!r}")
-    return int(value)
-
-
-_SEEDED = threading.local()
-_SEEDED_STATES = {}
-"""``PCG64`` states of ``numpy.random.default_rng(seed)`` for the integer seeds seen (at most 4096)."""
-
-
-def _generator(seed):
-    """``numpy.random.default_rng(seed)``, without hashing the seed again for an integer seen before.
-
-    Setting a cached bit-generator state gives the same stream as
-    ``default_rng(seed)`` (checked in the tests) at a tenth of its cost.
-    """
-    if not isinstance(seed, int):
-        return np.random.default_rng(seed)
-    state = _SEEDED_STATES.get(seed)
-    if state is None:
-        generator = np.random.default_rng(seed)
-        if len(_SEEDED_STATES) < 4096:
-            _SEEDED_STATES[seed] = generator.bit_generator.state
-        return generator
-    generator = getattr(_SEEDED, "generator", None)
-    if generator is None:
-        generator = _SEEDED.generator = np.random.Generator(np.random.PCG64(0))
-    generator.bit_generator.state = state
-    return generator
-
-
 def _noise(seed, std, n_trials, n_samples):
-    """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
-    if not std.any():
-        return np.zeros((n_trials, n_samples, std.size))
-    noise = _generator(seed).standard_normal((n_trials, n_samples, std.size))
-    noise *= std
-    return noise
+    """The run's measurement noise ``(trial, time, m_y)`` (the stream of :mod:`pilc.engine.steps`)."""
+    blank = np.zeros((1, n_samples, std.size))
+    return TrialSignals(blank, blank, std, seed).noise(n_trials)
 
 
 class _Run:
@@ -193,10 +127,11 @@ class _Run:
         self.limit = _divergence_limit(divergence_limit) * max(1.0, self.peak)
         if not math.isfinite(self.limit):
             self.limit = np.finfo(float).max
-        shape = (self.n_trials, self.n_samples)
-        self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
-        self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
-        self.std = _noise_std(noise_std, self.plant.n_outputs)
+        self.d_in = trial_signal(input_disturbance, "input_disturbance", self.n_samples, self.plant.n_inputs,
+                                 self.n_trials)
+        self.d_out = trial_signal(output_disturbance, "output_disturbance", self.n_samples, self.plant.n_outputs,
+                                  self.n_trials)
+        self.std = as_noise_std(noise_std, self.plant.n_outputs)
         form = self.plant.engine_form() if isinstance(law, LinearILCLaw) and law.linear else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
@@ -300,15 +235,17 @@ def simulate_trials(
     """
     run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
                divergence_limit, engine, on_divergence, label, reset)
-    seed = _seed(seed)
-    noise = _noise(seed, run.std, run.n_trials, run.n_samples)
+    seed = seed_value(seed)
+    signals = TrialSignals(run.d_in, run.d_out, run.std, seed)
+    noise = signals.noise(run.n_trials)
     if reset:
         law.reset()
     if run.form is not None:
         inputs, true_outputs, measured, stops = _run_compiled(run, law, noise[:, None])
         inputs, true_outputs, measured, stop = inputs[0], true_outputs[0], measured[0], stops[0]
     else:
-        inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
+        recorder = run_steps(law, run.plant, run.reference, run.n_trials, signals, run.limit)
+        inputs, true_outputs, measured, stop = recorder.inputs, recorder.true_outputs, recorder.outputs, recorder.stop
     diverged = None
     if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
             run.reference.size):
@@ -349,42 +286,6 @@ def _divergence_message(stop, limit):
         f"the plant output left the divergence limit {limit:.3g} (or stopped being finite) at trial "
         f"{trial + 1}, sample {sample}: the closed loop is unstable"
     )
-
-
-def _run_steps(run, law, noise):
-    """Sample by sample through the step API; returns the arrays and ``(trial, sample, reason)`` or ``None``."""
-    plant, r, limit = run.plant, run.reference, run.limit
-    K, T = run.n_trials, run.n_samples
-    outputs = np.full((K, T, plant.n_outputs), np.nan)
-    true_outputs = np.full_like(outputs, np.nan)
-    inputs = np.full((K, T, plant.n_inputs), np.nan)
-    for k in range(K):
-        disturbance_in = run.d_in[k % run.d_in.shape[0]]
-        disturbance_out = run.d_out[k % run.d_out.shape[0]]
-        plant.reset()
-        law.start_trial()
-        for p in range(T):
-            y = plant.output() + disturbance_out[p]
-            if not np.all(np.abs(y) <= limit):
-                law.abort_trial()
-                return inputs, true_outputs, outputs, (k, p, kernels.STOP_OUTPUT)
-            measured = y + noise[k, p]
-            u = np.asarray(law.step(measured, r[p]), dtype=float)
-            true_outputs[k, p] = y
-            outputs[k, p] = measured
-            if u.shape != (plant.n_inputs,):
-                law.abort_trial()
-                raise PilcValueError(
-                    f"the law returned an input of shape {u.shape} at trial {k + 1}, sample {p}; "
-                    f"expected ({plant.n_inputs},)"
-                )
-            if not np.all(np.isfinite(u)):
-                law.abort_trial()
-                return inputs, true_outputs, outputs, (k, p, kernels.STOP_INPUT)
-            inputs[k, p] = u
-            plant.advance(u + disturbance_in[p])
-        law.end_trial()
-    return inputs, true_outputs, outputs, None
 
 
 class _PlantStructure:
@@ -636,4 +537,3 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     if batched:
         return [result for chunk in outputs for result in chunk]
     return outputs
-

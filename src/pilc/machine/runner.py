@@ -1,6 +1,8 @@
 """The real-time trial runner: a law's step API against a plant, paced to a deadline.
 
-One sample ``p`` of a trial::
+One sample ``p`` of a trial (the loop is the simulator's,
+:func:`pilc.engine.steps.run_trial`; the runner adds pacing, timing and its
+fault policy)::
 
     wait until t_0 + p dt                      (monotonic clock, no drift)
     check y(p)                                 (NaN, range, late: pilc.machine.faults)
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from pilc._validation import as_float, as_int, as_signal
+from pilc.engine.steps import run_trial
 from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
 from pilc.laws.base import ILCLaw
 from pilc.machine.faults import FAULT_BITS, Fault, FaultPolicy
@@ -44,14 +47,17 @@ def _wait_until(deadline):
 
 
 class _Trial:
-    """The state of one running trial: what was recorded and what the faults decided."""
+    """The runner's monitor of one trial for :func:`pilc.engine.steps.run_trial`: pacing, timing, faults."""
 
-    def __init__(self, index, n_samples, n_inputs, n_outputs, policy):
+    def __init__(self, index, reference, n_inputs, dt, policy):
+        n_samples, n_outputs = reference.shape
         self.record = MachineTrial.empty(index, n_samples, n_inputs, n_outputs)
-        self.policy = policy
+        self.reference, self.n_inputs, self.dt, self.policy = reference, n_inputs, dt, policy
         self.fallback = False
         self.tainted = False
         self.watchdog_fired = False
+        self.last_good = np.zeros(n_outputs)
+        self.latency = None
 
     def fault(self, sample, kind, action, detail):
         """Record a fault; returns whether the trial stops here."""
@@ -65,69 +71,70 @@ class _Trial:
             self.record.aborted = True
         return action == "abort"
 
+    def begin(self, reply):
+        self.record.reset_resends = reply.resends
+        self.start = time.monotonic()
 
-def _run_trial(index, law, plant_io, reference, dt, policy):
-    n_samples, m_y = reference.shape
-    m_u = law.n_inputs
-    trial = _Trial(index, n_samples, m_u, m_y, policy)
-    record = trial.record
-    reply = plant_io.reset(index)
-    record.reset_resends = reply.resends
-    law.start_trial()
-    last_good = np.zeros(m_y)
-    latency = None
-    start = time.monotonic()
-    for p in range(n_samples):
-        if dt > 0:
-            _wait_until(start + p * dt)
+    def measurement(self, p, reply):
+        policy, record = self.policy, self.record
+        if self.dt > 0:
+            _wait_until(self.start + p * self.dt)
         y = np.asarray(reply.output, dtype=float)
         record.outputs[p] = y
         if reply.true_output is not None:
             record.true_outputs[p] = reply.true_output
-        problem = policy.measurement_fault(y, latency)
+        problem = policy.measurement_fault(y, self.latency)
         if problem is not None:
             kind, detail = problem
-            if trial.fault(p, kind, policy.on_measurement, detail):
-                break
-            y_law = last_good
-        else:
-            y_law = last_good = y
-            if (policy.error_limit is not None and not trial.watchdog_fired
-                    and np.max(np.abs(reference[p] - y)) > policy.error_limit):
-                trial.watchdog_fired = True
-                detail = f"max |r - y| = {np.max(np.abs(reference[p] - y)):.4g} > {policy.error_limit:g}"
-                if trial.fault(p, "watchdog", policy.on_watchdog, detail):
-                    break
-        u = np.asarray(law.step(y_law, reference[p]), dtype=float)
-        if u.shape != (m_u,) or not np.all(np.isfinite(u)):
-            trial.fault(p, "input", "abort", f"the law returned {np.array2string(u, precision=4)}")
-            break
-        if trial.fallback:
-            u = policy.fallback_input(p, reference, m_u)
+            if self.fault(p, kind, policy.on_measurement, detail):
+                return None
+            return self.last_good
+        self.last_good = y
+        error = np.max(np.abs(self.reference[p] - y))
+        if policy.error_limit is not None and not self.watchdog_fired and error > policy.error_limit:
+            self.watchdog_fired = True
+            if self.fault(p, "watchdog", policy.on_watchdog, f"max |r - y| = {error:.4g} > {policy.error_limit:g}"):
+                return None
+        return y
+
+    def input(self, p, u):
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.n_inputs,) or not np.all(np.isfinite(u)):
+            self.fault(p, "input", "abort", f"the law returned {np.array2string(u, precision=4)}")
+            return None
+        if self.fallback:
+            u = self.policy.fallback_input(p, self.reference, self.n_inputs)
+        return u
+
+    def exchange(self, plant_io, p, u):
+        record = self.record
         sent = time.monotonic()
         try:
             reply = plant_io.exchange(p, u)
         except PlantNotAnsweringError as exc:
             record.inputs[p] = u
-            trial.fault(p, "no_reply", "abort", str(exc))
-            break
+            self.fault(p, "no_reply", "abort", str(exc))
+            return None
         finished = time.monotonic()
         record.inputs[p] = u
-        record.latency[p] = latency = finished - sent
+        record.latency[p] = self.latency = finished - sent
         record.resends[p] = reply.resends
-        if dt > 0:
-            record.slack[p] = slack = start + (p + 1) * dt - finished
-            if slack < 0 and policy.on_deadline != "ignore":
+        if self.dt > 0:
+            record.slack[p] = slack = self.start + (p + 1) * self.dt - finished
+            if slack < 0 and self.policy.on_deadline != "ignore":
                 detail = f"finished {-slack * 1e3:.3g} ms after the next deadline"
-                if trial.fault(p, "deadline", policy.on_deadline, detail):
-                    break
-    if record.aborted or (trial.tainted and not policy.learn_from_faulty):
-        law.abort_trial()
-        record.learned = False
-    else:
-        law.end_trial()
-        record.learned = True
-    return record
+                if self.fault(p, "deadline", self.policy.on_deadline, detail):
+                    return None
+        return reply
+
+    def learn(self):
+        return not (self.record.aborted or (self.tainted and not self.policy.learn_from_faulty))
+
+
+def _run_trial(index, law, plant_io, reference, dt, policy):
+    trial = _Trial(index, reference, law.n_inputs, dt, policy)
+    trial.record.learned = run_trial(law, plant_io, reference, index, trial)
+    return trial.record
 
 
 def _campaign(law, reference, n_trials, dt, policy, plant_io, label):

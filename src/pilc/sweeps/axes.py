@@ -183,14 +183,14 @@ def _check_values(axis, experiment):
     """Apply every value alone to the experiment; a value the field refuses is an error naming the axis."""
     import warnings
 
-    from pilc.engine.simulate import _noise_std
+    from pilc.engine.steps import as_noise_std
 
     for value in axis.values:
         try:
             if axis.kind == "plant":
                 _perturbed(experiment.plant, {axis.name: value})
             elif axis.kind == "experiment":
-                _noise_std(value, experiment.plant.n_outputs)
+                as_noise_std(value, experiment.plant.n_outputs)
             else:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
