@@ -82,11 +82,12 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
     def _start_trial(self):
         self._outputs, self._references, self._applied = [], [], []
         self._tripped_at = -1
+        self._trial_watchdog = self._watchdog()
         if self._input is None:
             self.feedback.start_trial()
 
-    def _fallback(self, r, previous):
-        target = r if self.fallback == "reference" else np.zeros(self.n_inputs)
+    def _fallback(self, p, r, previous):
+        target = self._trial_watchdog.fallback_input(p, r, self.n_inputs)
         return self.constraints.clip(target, previous)  # reached within the rate limit
 
     def _step(self, p, y, r):
@@ -95,11 +96,12 @@ class ConstrainedWarmStartILC(PredictiveWarmStartILC):
                 raise PilcValueError(f"the trial is longer than the {self._input.shape[0]} samples of the stored input")
             u = self._input[p].copy()
         else:
-            if self._tripped_at < 0 and np.max(np.abs(r - y)) > self.error_limit:
+            watchdog = self._trial_watchdog
+            if self._tripped_at < 0 and watchdog is not None and watchdog.tripped(y, r):
                 self._tripped_at = p
                 self.feedback.abort_trial()
             if self._tripped_at >= 0:
-                u = self._fallback(r, self._applied[-1] if self._applied else np.zeros(self.n_inputs))
+                u = self._fallback(p, r, self._applied[-1] if self._applied else np.zeros(self.n_inputs))
             else:
                 u = self.feedback.step(y, r)
         self._outputs.append(y)

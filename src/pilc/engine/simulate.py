@@ -24,7 +24,8 @@ Two ways to run a trial, with the same result to rounding
   (:mod:`pilc.engine.packing`); several noise seeds of one law run in one call
   (:func:`simulate_seeds`);
 * **steps** - otherwise, sample by sample through the law's step API and the
-  plant's ``output``/``advance``.
+  plant's ``output``/``advance``, in the step protocol's one trial loop
+  (:func:`pilc.engine.steps.run_trial`, which the machine runner runs too).
 
 Measurement noise: all noise of a run is drawn before the first trial,
 ``numpy.random.default_rng(seed).standard_normal((n_trials, T, m_y)) * std``,

@@ -395,16 +395,10 @@ class LinearILCLaw(ILCLaw):
         u = out[: self.n_inputs].copy()
         watchdog = self._active_plan.watchdog
         if watchdog is not None:
-            if self._tripped_at < 0 and np.max(np.abs(r - y)) > watchdog.error_limit:
+            if self._tripped_at < 0 and watchdog.tripped(y, r):
                 self._tripped_at = p
             if self._tripped_at >= 0:
-                fallback = watchdog.fallback
-                if fallback is None:
-                    u = np.zeros(self.n_inputs)
-                elif isinstance(fallback, str):
-                    u = np.array(r, dtype=float)
-                else:
-                    u = np.array(fallback[p], dtype=float)
+                u = watchdog.fallback_input(p, r, self.n_inputs)
                 self._log_outputs[p, : self.n_inputs] = u
         return u
 

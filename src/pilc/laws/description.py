@@ -193,6 +193,14 @@ class Watchdog:
     until the end of the trial the plant receives ``fallback(p)``. The
     controller's own state keeps running on its output.
 
+    This is pilc's one watchdog: the step API
+    (:meth:`~pilc.laws.base.LinearILCLaw.step`) and the machine runner
+    (:attr:`pilc.machine.FaultPolicy.watchdog`) call :meth:`tripped` and
+    :meth:`fallback_input`; the compiled kernel
+    (:func:`pilc.engine.kernels.closed_loop_trial`) applies the same rule to
+    the plan's ``error_limit`` and ``fallback`` in compiled form (both paths
+    trip at the same sample, ``tests/test_engine.py``).
+
     Attributes
     ----------
     error_limit : float
@@ -212,6 +220,33 @@ class Watchdog:
         elif fallback is not None:
             object.__setattr__(self, "fallback", as_finite_array(fallback, "fallback", (None, None),
                                                                   'None, "reference" or a (time, m_u) array'))
+
+    def tripped(self, y, r):
+        """Whether the error of one sample leaves the bound: ``max_i |r_i - y_i| > error_limit``.
+
+        Parameters
+        ----------
+        y, r : ndarray, shape (m_y,)
+            The measured output and the reference at the sample.
+        """
+        return bool(np.max(np.abs(r - y)) > self.error_limit)
+
+    def fallback_input(self, p, r, n_inputs):
+        """The plant input ``fallback(p)`` once tripped, shape ``(n_inputs,)`` (``r``: the sample's reference)."""
+        return fallback_input(self.fallback, p, r, n_inputs)
+
+
+def fallback_input(fallback, p, r, n_inputs):
+    """A fallback input at sample ``p``: zeros (``None``), the reference ``r`` (``"reference"``) or ``fallback[p]``.
+
+    The one reading of a fallback, for :class:`Watchdog` and for the machine
+    runner's fault actions (:class:`pilc.machine.FaultPolicy`).
+    """
+    if fallback is None:
+        return np.zeros(n_inputs)
+    if isinstance(fallback, str):
+        return np.array(r, dtype=float)
+    return np.array(fallback[p], dtype=float)
 
 
 @dataclass(frozen=True)

@@ -138,13 +138,16 @@ class PredictiveWarmStartILC(LinearILCLaw):
         """The feedforward input of the next trial, or ``None`` before trial 1 has ended."""
         return None if self._input is None else self._input.copy()
 
+    def _watchdog(self):
+        """The :class:`~pilc.laws.description.Watchdog` guarding trial 1 (``None`` without ``error_limit``)."""
+        if not np.isfinite(self.error_limit):
+            return None
+        return Watchdog(self.error_limit, "reference" if self.fallback == "reference" else None)
+
     def _plan(self, n_samples):
         if self._input is not None:
             return TrialPlan(self._feedforward_controller, self._input)
-        watchdog = None
-        if np.isfinite(self.error_limit):
-            watchdog = Watchdog(self.error_limit, "reference" if self.fallback == "reference" else None)
-        return TrialPlan(self.feedback.controller, None, watchdog)
+        return TrialPlan(self.feedback.controller, None, self._watchdog())
 
     def _learn(self, record):
         if self._input is not None:

@@ -11,7 +11,7 @@ kind            bit   detected when
 ``late``        4     a measurement came more than ``late_limit`` s after its request
 ``no_reply``    8     the plant did not answer, resends included
 ``deadline``    16    a sample finished after the next sample's deadline
-``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit``
+``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit`` (:class:`~pilc.Watchdog`)
 ``input``       64    the law returned a non-finite input
 ==============  ====  ==========================================================
 
@@ -36,11 +36,13 @@ applied).
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from pilc._validation import as_finite_array, as_float, as_signal
 from pilc.errors import PilcTypeError, PilcValueError
+from pilc.laws.description import Watchdog, fallback_input
 
 __all__ = ["FAULT_KINDS", "FAULT_BITS", "ACTIONS", "Fault", "FaultPolicy"]
 
@@ -169,13 +171,18 @@ class FaultPolicy:
                     raise PilcValueError(f"output_range bounds must be numbers or {n_outputs} values (one per "
                                          f"output), got {bound.size}")
 
+    @cached_property
+    def watchdog(self):
+        """The policy's :class:`~pilc.Watchdog` (``error_limit`` and ``fallback``), or ``None`` without ``error_limit``.
+
+        The runner trips it as a law's plan trips its own; what then happens is
+        ``on_watchdog``.
+        """
+        return None if self.error_limit is None else Watchdog(self.error_limit, self.fallback)
+
     def fallback_input(self, p, reference, n_inputs):
-        """The fallback input at sample ``p``."""
-        if self.fallback is None:
-            return np.zeros(n_inputs)
-        if isinstance(self.fallback, str):
-            return np.array(reference[p], dtype=float)
-        return np.array(self.fallback[p], dtype=float)
+        """The fallback input at sample ``p`` (``reference``: the whole trial's)."""
+        return fallback_input(self.fallback, p, reference[p], n_inputs)
 
     def measurement_fault(self, y, latency):
         """``(kind, detail)`` of what is wrong with a measurement, or ``None``."""

@@ -90,10 +90,11 @@ class _Trial:
                 return None
             return self.last_good
         self.last_good = y
-        error = np.max(np.abs(self.reference[p] - y))
-        if policy.error_limit is not None and not self.watchdog_fired and error > policy.error_limit:
+        watchdog = policy.watchdog
+        if watchdog is not None and not self.watchdog_fired and watchdog.tripped(y, self.reference[p]):
             self.watchdog_fired = True
-            if self.fault(p, "watchdog", policy.on_watchdog, f"max |r - y| = {error:.4g} > {policy.error_limit:g}"):
+            detail = f"max |r - y| = {np.max(np.abs(self.reference[p] - y)):.4g} > {watchdog.error_limit:g}"
+            if self.fault(p, "watchdog", policy.on_watchdog, detail):
                 return None
         return y
 
