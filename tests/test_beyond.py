@@ -107,8 +107,8 @@ def test_robot_trial_three_and_noise_floor_targets(robot_runs, arm):
 def test_chemical_trial_three_target(chem):
     comparison = pilc.run_experiment(chemical.experiment("compare", n_trials=3, disturbance="input"))
     baselines = [label for label in comparison.labels if label not in ("predictive_warm_start", "predictive_serial")]
-    best_third = min(comparison.E(label)[2] for label in baselines)
-    assert comparison.E("predictive_warm_start")[2] <= 2.0 * best_third
+    best_third = min(comparison.E[label][2] for label in baselines)
+    assert comparison.E["predictive_warm_start"][2] <= 2.0 * best_third
 
 
 def test_watchdog_falls_back_and_learning_recovers_under_an_unmodelled_delay():
@@ -138,16 +138,16 @@ def test_serial_law_learns_far_below_the_paper_law_on_the_chemical_study(chem):
     ],
 )
 def test_warm_start_rejects_bad_parameters(chem, kwargs, match):
-    with pytest.raises(pilc.PilcValueError, match=match):
+    with pytest.raises(pilc.errors.PilcValueError, match=match):
         pilc.PredictiveWarmStartILC(chemical.design(chem, 2), **kwargs)
 
 
 def test_both_laws_need_a_predictive_feedback():
-    with pytest.raises(pilc.PilcTypeError, match="feedback"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="feedback"):
         pilc.PredictiveWarmStartILC(pilc.PhaseLeadILC(0.5))
-    with pytest.raises(pilc.PilcTypeError, match="feedback"):
+    with pytest.raises(pilc.errors.PilcTypeError, match="feedback"):
         pilc.SerialPredictiveILC(pilc.PhaseLeadILC(0.5))
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", pilc.PoleRadiusWarning)
-        with pytest.raises(pilc.PilcValueError, match="injection"):
+        warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
+        with pytest.raises(pilc.errors.PilcValueError, match="injection"):
             pilc.SerialPredictiveILC(chemical.design(chemical.build(0), 2), injection="output")

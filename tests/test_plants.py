@@ -6,6 +6,9 @@ import scipy.signal
 
 import pilc
 from pilc.design.internal_model import harmonic_energy_fraction, harmonics_for_energy
+import pilc.laws  # noqa: F401  (before constrained.bounds: laws import it until the constrained branch lands)
+from pilc.constrained.bounds import LimitedActuator
+from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.plants import PerturbedPlant
 
 A = np.array([[0.9, 0.1], [0.0, 0.8]])
@@ -13,7 +16,7 @@ B = np.array([[1.0, 0.0], [0.5, 1.0]])
 C = np.array([[1.0, 0.0], [0.0, 1.0]])
 
 
-class OpenLoop(pilc.ILCLaw):
+class OpenLoop(pilc.laws.ILCLaw):
     """Applies a fixed input sequence; learns nothing."""
 
     def __init__(self, inputs):
@@ -75,7 +78,7 @@ def test_reset_clears_the_delay_line():
     ],
 )
 def test_bad_mismatch_parameters_are_rejected(kwargs, match):
-    with pytest.raises(pilc.PilcValueError, match=match):
+    with pytest.raises(pilc.errors.PilcValueError, match=match):
         PerturbedPlant((A, B, C, 0.05), **kwargs)
 
 
@@ -95,7 +98,7 @@ def test_harmonic_energy_fraction_of_a_known_signal():
 
 
 def test_harmonics_for_energy_rejects_bad_fraction():
-    with pytest.raises(pilc.PilcValueError, match="energy_fraction"):
+    with pytest.raises(pilc.errors.PilcValueError, match="energy_fraction"):
         harmonics_for_energy(np.ones(10), 1.0)
 
 
@@ -106,7 +109,7 @@ def test_as_linear_reproduces_the_perturbed_plant():
     plant = PerturbedPlant((A, B, C, 0.05), gain_error=[0.2, -0.3], delay=3)
     np.testing.assert_allclose(simulate(plant.as_linear(), u), simulate(plant, u), atol=1e-12)
     assert plant.as_linear().n_states == 2 + 3 * 2
-    with pytest.raises(pilc.PilcValueError, match="quantis"):
+    with pytest.raises(pilc.errors.PilcValueError, match="quantis"):
         PerturbedPlant((A, B, C, 0.05), quantisation=0.1).as_linear()
 
 
@@ -129,9 +132,9 @@ def test_a_plant_is_frozen_and_replace_makes_a_validated_changed_copy():
     np.testing.assert_array_equal(changed.input_limits[0], [-2.0, -2.0])
     assert changed.quantisation == 0.01
     assert np.all(np.isinf(plant.replace(input_limits=None).upper))
-    with pytest.raises(pilc.PilcValueError, match="delay"):
+    with pytest.raises(PilcValueError, match="delay"):
         plant.replace(delay=-1)
-    with pytest.raises(pilc.PilcTypeError, match=r"replace\(\) takes .*got lag"):
+    with pytest.raises(PilcTypeError, match=r"replace\(\) takes .*got lag"):
         plant.replace(lag=2)
 
 
@@ -146,7 +149,7 @@ def test_a_plant_keeps_its_own_copy_of_the_model():
 
 
 def test_the_limited_actuator_is_frozen_and_keeps_only_its_trial_state():
-    actuator = pilc.LimitedActuator((A, B, C, 0.05), pilc.InputConstraints(-0.5, 0.5, rate=0.1))
+    actuator = LimitedActuator((A, B, C, 0.05), pilc.InputConstraints(-0.5, 0.5, rate=0.1))
     with pytest.raises(AttributeError, match="frozen"):
         actuator.constraints = pilc.InputConstraints(-1.0, 1.0)
     with pytest.raises(AttributeError, match="frozen"):

@@ -19,7 +19,7 @@ runner paces, times and applies its fault policy) and in the plant (a
 :class:`TrialPlant` here, any :class:`~pilc.machine.plant_io.PlantIO` there).
 
 :class:`TrialSignals` holds a run's input and output disturbances and its
-measurement noise; :class:`TrialPlant` is a :class:`~pilc.Plant` with them::
+measurement noise; :class:`TrialPlant` is a :class:`~pilc.lti.plants.Plant` with them::
 
     y(p)   = plant.output() + output_disturbance(p)        (Reply.true_output)
     ym(p)  = y(p) + noise_k(p)                            (Reply.output)
@@ -266,7 +266,7 @@ class TrialSignals:
 
 
 class TrialPlant:
-    """A :class:`~pilc.Plant` with a run's :class:`TrialSignals`, one trial at a time (module docstring).
+    """A :class:`~pilc.lti.plants.Plant` with a run's :class:`TrialSignals`, one trial at a time (module docstring).
 
     Parameters
     ----------

@@ -11,7 +11,7 @@ kind            bit   detected when
 ``late``        4     a measurement came more than ``late_limit`` s after its request
 ``no_reply``    8     the plant did not answer, resends included
 ``deadline``    16    a sample finished after the next sample's deadline
-``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit`` (:class:`~pilc.Watchdog`)
+``watchdog``    32    ``max |r(p) - y(p)|`` exceeded ``error_limit`` (:class:`~pilc.laws.description.Watchdog`)
 ``input``       64    the law returned a non-finite input
 ==============  ====  ==========================================================
 
@@ -173,7 +173,7 @@ class FaultPolicy:
 
     @cached_property
     def watchdog(self):
-        """The policy's :class:`~pilc.Watchdog` (``error_limit`` and ``fallback``), or ``None`` without ``error_limit``.
+        """The policy's :class:`~pilc.laws.description.Watchdog` (``error_limit`` and ``fallback``), or ``None`` without ``error_limit``.
 
         The runner trips it as a law's plan trips its own; what then happens is
         ``on_watchdog``.
