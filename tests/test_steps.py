@@ -132,3 +132,28 @@ def test_the_runners_watchdog_is_the_laws_watchdog():
     tripped = int(np.flatnonzero(np.max(np.abs(REFERENCE - law_run.outputs[0]), axis=1) > limit)[0])
     assert fault.sample == tripped
     np.testing.assert_array_equal(machine_run.inputs[0], law_run.inputs[0])
+
+
+class _Breaking(SimulatedPlantIO):
+    """A simulated plant whose exchange fails once, at one sample."""
+
+    def __init__(self, *args, at, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.at = at
+
+    def exchange(self, sample, u):
+        if sample == self.at:
+            self.at = None
+            raise RuntimeError("the plant I/O failed")
+        return super().exchange(sample, u)
+
+
+def test_a_machine_trial_that_raises_is_discarded_and_the_law_can_run_on():
+    law = pilc.PhaseLeadILC(0.5, lead=3)
+    plant = _Breaking(PLANT, T, at=7)
+    with pytest.raises(RuntimeError, match="the plant I/O failed"):
+        run_trials(law, plant, REFERENCE, 2, 0.0)
+    after = run_trials(law, plant, REFERENCE, 2, 0.0, reset=False)
+    fresh = run_trials(pilc.PhaseLeadILC(0.5, lead=3), SimulatedPlantIO(PLANT, T), REFERENCE, 2, 0.0)
+    np.testing.assert_array_equal(after.inputs, fresh.inputs)
+    assert after.learned.all()

@@ -246,11 +246,7 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
         return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata)
 
     for index in range(len(trials), n_trials):
-        try:
-            record = _run_trial(index, law, plant_io, reference, dt, policy)
-        except BaseException:
-            law.abort_trial()
-            raise
+        record = _run_trial(index, law, plant_io, reference, dt, policy)  # an error discards the trial (run_trial)
         trials.append(record)
         if trial_log is not None:
             trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
