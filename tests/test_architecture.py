@@ -16,7 +16,7 @@ SOURCE = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SOURCE / "pilc"
 
 LAYERS = (
-    ("pilc.errors", "pilc._validation", "pilc._version", "pilc._content", "pilc._compile"),
+    ("pilc.errors", "pilc._validation", "pilc._version", "pilc._content"),
     ("pilc.results", "pilc.viz"),
     ("pilc.lti", "pilc.signals"),
     ("pilc.design",),
@@ -40,6 +40,10 @@ KNOWN_VIOLATIONS = {
     ("pilc.laws.phase_lead", "pilc.constrained.bounds"),
     ("pilc.laws.qfilter", "pilc.constrained.bounds"),
     ("pilc.laws.serial", "pilc.constrained.bounds"),
+    # engine (the engine branch): compiled kernels that laws and constrained use live in engine/;
+    # they belong below laws (a kernels module of their own) or the callers keep their own.
+    ("pilc.laws.norm_optimal", "pilc.engine.kernels"),
+    ("pilc.constrained.box_lq", "pilc.engine.kernels"),
 }
 """Imports that break the contract today, each with the branch that removes it: delete an entry when it lands."""
 

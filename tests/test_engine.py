@@ -18,7 +18,6 @@ import pytest
 
 import pilc
 from pilc.engine import kernels
-from pilc.laws import kernels as law_kernels
 from pilc.laws.description import LTIController, TrialPlan
 from pilc.engine.packing import pack, structure
 from pilc.studies import chemical, robot
@@ -207,10 +206,8 @@ def test_compiled_kernels_equal_their_plain_python_form(chem, arm, monkeypatch):
         pilc.simulate_trials(arm.plant, law(), arm.reference, 1, noise_std=arm.noise_std, seed=1),
         pilc.simulate_trials(chem.plant, pilc.NormOptimalILC(chem.model, R=0.01), chem.reference, 2),
     ]
-    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch"):
+    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch", "riccati_sweep", "_dense_mv"):
         monkeypatch.setattr(kernels, name, getattr(kernels, name).py_func)
-    for name in ("riccati_sweep", "_dense_mv"):
-        monkeypatch.setattr(law_kernels, name, getattr(law_kernels, name).py_func)
     plain = [
         pilc.simulate_trials(chem.plant, chemical.design(chem, 2), chem.reference, 2, input_disturbance=chem.disturbance,
                              engine="compiled"),

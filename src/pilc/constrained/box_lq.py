@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from pilc.errors import PilcValueError
-from pilc._compile import jit as _compile
+from pilc.engine.kernels import _compile
 from pilc.lti.models import modal_form
 
 __all__ = ["BoxLQ", "rate_form"]

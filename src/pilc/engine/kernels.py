@@ -1,7 +1,10 @@
-"""Compiled loops of the engine: the closed-loop trial.
+"""Compiled loops: the closed-loop trial of the engine and the Riccati sweep.
 
-Written in numpy-style Python that numba compiles, or runs as plain Python
-with ``PILC_DISABLE_NUMBA=1`` (:mod:`pilc._compile`; the engine itself then
+Each loop is written once, in numpy-style Python that numba compiles
+(``numba.njit(cache=True)``: compiled on first use and cached on disk, so
+later processes start fast). Setting the environment variable
+``PILC_DISABLE_NUMBA=1`` before importing pilc turns compilation off: the same
+functions then run as plain Python (correct, slow; the engine itself then
 prefers the step protocol, see :func:`pilc.simulate_trials`). ``FAST`` tells
 which is in use, and every kernel keeps its uncompiled form as
 ``kernel.py_func`` so tests can compare the two.
@@ -14,14 +17,13 @@ matrix-vector product becomes a matrix-matrix product whose inner loop runs
 over contiguous seeds.
 """
 
+import os
+
 import numpy as np
 
-from pilc._compile import FAST
-from pilc._compile import jit as _compile
-from pilc._compile import jit_inline as _compile_inline
 from pilc.engine.packing import HEADER
 
-__all__ = ["FAST", "closed_loop_trial", "STOP_OUTPUT", "STOP_INPUT"]
+__all__ = ["FAST", "closed_loop_trial", "riccati_sweep", "STOP_OUTPUT", "STOP_INPUT"]
 
 PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE = 0, 1, 2, 3
 """The four packed products of one sample (:func:`pilc.engine.packing.pack`): ``C_p`` on ``x``;
@@ -31,6 +33,28 @@ STOP_OUTPUT = 1
 """Status reason: an output left the divergence limit or stopped being finite."""
 STOP_INPUT = 2
 """Status reason: the controller produced a non-finite input."""
+
+
+def _plain(function):
+    function.py_func = function
+    return function
+
+
+try:  # pragma: no cover - depends on the environment
+    if os.environ.get("PILC_DISABLE_NUMBA"):
+        raise ImportError("disabled by PILC_DISABLE_NUMBA")
+    import numba
+
+    # Reassociation lets the reductions vectorise; NaN and inf keep their meaning so the
+    # divergence checks still see them.
+    _compile = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+    # Inlined where it is called: a call between compiled functions costs about as much as a
+    # small product (the array arguments are reference counted).
+    _compile_inline = numba.njit(cache=True, nogil=True, inline="always", fastmath={"reassoc", "contract", "nsz", "arcp"})
+    FAST = True
+except ImportError:
+    _compile = _compile_inline = _plain
+    FAST = False
 
 
 # Indices are cast to unsigned integers in the inner loops: numba then needs no negative-index
@@ -255,3 +279,74 @@ def closed_loop_trial(
                     work[j * S + s] = 0.0
         if all_stopped:
             break
+
+
+@_compile
+def _dense_mv(out, matrix, x, S):
+    """``out += matrix x`` with ``x``, ``out`` seed-minor (``S`` columns)."""
+    rows, cols = matrix.shape
+    if S == 1:
+        for i in range(rows):
+            total = 0.0
+            for j in range(cols):
+                total += matrix[i, j] * x[j]
+            out[i] += total
+    else:
+        for i in range(rows):
+            for j in range(cols):
+                value = matrix[i, j]
+                for s in range(S):
+                    out[i * S + s] += value * x[j * S + s]
+
+
+@_compile
+def riccati_sweep(A, B, K, M_inv, closed_T, K_T, drive, s):
+    """Backward adjoint and forward passes of the Riccati norm-optimal update, ``S`` seeds at once.
+
+    ``K[j]``, ``M_inv[j]``, ``closed_T[j]`` (``(A - B K_j)^T``) and ``K_T[j]``
+    (``K_j^T``) belong to sample ``T - 1 - j``; the last entry stands for every
+    earlier sample. ``drive = e C^T Q`` and ``s = u_k S``, shapes
+    ``(S, T, n)`` and ``(S, T, m_u)``. Returns the input change ``(S, T, m_u)``.
+    """
+    S, T, n = drive.shape
+    m_u = B.shape[1]
+    last = K.shape[0] - 1
+    Bt = np.ascontiguousarray(B.T)
+    xi = np.zeros(n * S)
+    xi_next = np.zeros(n * S)
+    work = np.zeros(m_u * S)
+    step = np.zeros(m_u * S)
+    feedforward = np.zeros((T, m_u * S))
+    for t in range(T - 1, -1, -1):
+        j = min(T - 1 - t, last)
+        for i in range(m_u):
+            for k in range(S):
+                work[i * S + k] = -s[k, t, i]
+        _dense_mv(work, Bt, xi, S)
+        _dense_mv(feedforward[t], M_inv[j], work, S)
+        for i in range(n):
+            for k in range(S):
+                xi_next[i * S + k] = drive[k, t, i]
+        _dense_mv(xi_next, closed_T[j], xi, S)
+        for i in range(m_u):
+            for k in range(S):
+                step[i * S + k] = s[k, t, i]
+        _dense_mv(xi_next, K_T[j], step, S)
+        xi, xi_next = xi_next, xi
+    change = np.zeros((S, T, m_u))
+    z = np.zeros(n * S)
+    z_next = np.zeros(n * S)
+    for t in range(T):
+        j = min(T - 1 - t, last)
+        step[:] = 0.0
+        _dense_mv(step, K[j], z, S)
+        for i in range(m_u):
+            for k in range(S):
+                value = feedforward[t, i * S + k] - step[i * S + k]
+                change[k, t, i] = value
+                work[i * S + k] = value
+        z_next[:] = 0.0
+        _dense_mv(z_next, A, z, S)
+        _dense_mv(z_next, B, work, S)
+        z, z_next = z_next, z
+    return change

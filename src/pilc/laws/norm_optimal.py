@@ -22,7 +22,7 @@ Time ``O(T n^2)`` per trial after an ``O(n_conv n^3)`` set-up.
 import numpy as np
 import scipy.linalg
 
-from pilc.laws import kernels
+from pilc.engine import kernels
 from pilc._validation import as_weight, require_memory
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model, lifted_matrix
