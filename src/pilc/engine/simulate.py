@@ -81,12 +81,6 @@ def _divergence_limit(value):
     return float(value)
 
 
-def _noise(seed, std, n_trials, n_samples):
-    """The run's measurement noise ``(trial, time, m_y)`` (the stream of :mod:`pilc.engine.steps`)."""
-    blank = np.zeros((1, n_samples, std.size))
-    return TrialSignals(blank, blank, std, seed).noise(n_trials)
-
-
 class _Run:
     """Everything of one run that does not depend on the law's learning: validated once."""
 
@@ -144,6 +138,10 @@ class _Run:
 
     def dt(self):
         return getattr(self.plant, "dt", None)
+
+    def signals(self, seed):
+        """The run's disturbances with the measurement noise of ``seed`` (:class:`~pilc.engine.steps.TrialSignals`)."""
+        return TrialSignals(self.d_in, self.d_out, self.std, seed)
 
     def metadata(self, seed):
         """JSON types describing the run, stored with the result."""
@@ -237,7 +235,7 @@ def simulate_trials(
     run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
                divergence_limit, engine, on_divergence, label, reset)
     seed = seed_value(seed)
-    signals = TrialSignals(run.d_in, run.d_out, run.std, seed)
+    signals = run.signals(seed)
     noise = signals.noise(run.n_trials)
     if reset:
         law.reset()
@@ -441,7 +439,7 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
         raise PilcTypeError(f"simulate_seeds got unexpected options: {sorted(options)}")
     batch_law = copy.deepcopy(law)
     batch_law.reset()
-    noise = np.stack([_noise(seed, run.std, run.n_trials, run.n_samples) for seed in seeds], axis=1)
+    noise = np.stack([run.signals(seed).noise(run.n_trials) for seed in seeds], axis=1)
     inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
     results = []
     for s, stop in enumerate(stops):

@@ -260,10 +260,6 @@ class TrialSignals:
                   for _ in range(missing)]
         self._drawn = np.concatenate([self._drawn, np.stack(blocks)])
 
-    def largest_noise(self):
-        """``max |noise|`` drawn so far (0 before any)."""
-        return float(np.max(np.abs(self._drawn), initial=0.0))
-
 
 class TrialPlant:
     """A :class:`~pilc.lti.plants.Plant` with a run's :class:`TrialSignals`, one trial at a time (module docstring).

@@ -24,7 +24,7 @@ A simulated plant is the engine's :class:`~pilc.engine.steps.TrialPlant`
 from dataclasses import dataclass
 
 from pilc._validation import as_float, as_int
-from pilc.engine.steps import Reply, TrialPlant, TrialSignals, as_noise_std, trial_signal
+from pilc.engine.steps import Reply, TrialPlant, TrialSignals
 from pilc.errors import PilcTypeError
 from pilc.lti.plants import as_plant
 
@@ -107,12 +107,10 @@ class SimulatedPlantIO(TrialPlant, PlantIO):
                  seed=None, dt=None):
         plant = as_plant(plant)
         n_samples = as_int(n_samples, "n_samples", 1)
-        d_in = trial_signal(input_disturbance, "input_disturbance", n_samples, plant.n_inputs)
-        d_out = trial_signal(output_disturbance, "output_disturbance", n_samples, plant.n_outputs)
-        std = as_noise_std(noise_std, plant.n_outputs)
         if seed is not None:
             seed = as_int(seed, "seed", 0)
-        super().__init__(plant, TrialSignals(d_in, d_out, std, seed))
+        super().__init__(plant, TrialSignals.checked(n_samples, plant.n_inputs, plant.n_outputs, input_disturbance,
+                                                     output_disturbance, noise_std, seed))
         self.seed = seed
         plant_dt = getattr(self.plant, "dt", None)
         self.dt = as_float(dt, "dt") if dt is not None else (plant_dt if isinstance(plant_dt, float) else None)
