@@ -351,7 +351,7 @@ class Recorder:
 
     def measurement(self, p, reply):
         y = reply.true_output
-        if not np.all(np.abs(y) <= self.limit):
+        if not (np.abs(y) <= self.limit).all():  # NaN included
             self.stop = (self.trial, p, STOP_OUTPUT)
             return None
         self.true_outputs[self.trial, p] = y
@@ -363,7 +363,7 @@ class Recorder:
         if u.shape != (self.n_inputs,):
             raise PilcValueError(f"the law returned an input of shape {u.shape} at trial {self.trial + 1}, "
                                  f"sample {p}; expected ({self.n_inputs},)")
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             self.stop = (self.trial, p, STOP_INPUT)
             return None
         self.inputs[self.trial, p] = u
