@@ -256,9 +256,8 @@ class TrialSignals:
             self._rng = np.random.default_rng(self.seed)
             if isinstance(self.seed, int) and len(self._drawn):
                 self._rng.standard_normal((len(self._drawn), self.n_samples, self.std.size))
-        blocks = [self._rng.standard_normal((1, self.n_samples, self.std.size))[0] * self.std
-                  for _ in range(missing)]
-        self._drawn = np.concatenate([self._drawn, np.stack(blocks)])
+        blocks = self._rng.standard_normal((missing, self.n_samples, self.std.size)) * self.std
+        self._drawn = np.concatenate([self._drawn, blocks])
 
 
 class TrialPlant:
