@@ -32,8 +32,10 @@ Measurement noise: all noise of a run is drawn before the first trial,
 so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
 
+import copy
 import math
 import numbers
+import os
 
 import numpy as np
 
@@ -41,6 +43,7 @@ from pilc._content import content_key
 from pilc.engine import kernels
 from pilc.engine.cache import COMPILED
 from pilc._validation import as_int, as_signal, require_memory
+from pilc._version import __version__
 from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw, LinearILCLaw
 from pilc.laws.description import TrialRecord
@@ -145,8 +148,6 @@ class _Run:
 
     def metadata(self, seed):
         """JSON types describing the run, stored with the result."""
-        from pilc._version import __version__
-
         return {
             "law": self.law.describe(),
             "seed": seed if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None,
@@ -428,8 +429,6 @@ def _simulate_pending(index):
 
 def _seed_batch(plant, law, reference, n_trials, seeds, options):
     """One batched compiled run of ``law`` (a copy) over ``seeds``; a list of TrialResult."""
-    import copy
-
     label = options.pop("label", "")
     on_divergence = options.pop("on_divergence", "flag")
     run = _Run(plant, law, reference, n_trials, options.pop("input_disturbance", None),
@@ -492,8 +491,7 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     list of TrialResult
         In the order of ``seeds``.
     """
-    import multiprocessing
-    import os
+    import multiprocessing  # with the pool below: loaded only by a call that may need processes
     from concurrent.futures import ProcessPoolExecutor
 
     if "seed" in options:
@@ -511,8 +509,6 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     )
     options.pop("engine", None) if batched else None
     if isinstance(law, ILCLaw) and not batched:
-        import copy
-
         template = law
         law = lambda seed: copy.deepcopy(template)  # noqa: E731
     elif not isinstance(law, ILCLaw) and not callable(law):
