@@ -8,6 +8,7 @@ disturbance repeats the next trial repeats the faulty trial's clean
 counterpart sample for sample.
 """
 
+import json
 import time
 
 import control
@@ -16,7 +17,7 @@ import pytest
 
 import pilc
 from pilc import machine
-from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError, PlantNotAnsweringError
+from pilc.errors import PilcTypeError, PilcUsageError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.machine import FaultPolicy, SimulatedPlantIO, run_trials
 from pilc.machine.plant_io import PlantIO, Reply
 
@@ -193,6 +194,49 @@ def test_abort_stops_the_trial_and_learn_from_faulty_lets_a_completed_trial_coun
     assert learning.learned.tolist() == [True, True] and learning.faults[0].kind == "range"
 
 
+class Refusing(Faulty):
+    """Refuses the STEP of the given (trial, sample) pairs once each with an ERROR reply, or RESETs of trials."""
+
+    def __init__(self, inner, steps=(), resets=()):
+        super().__init__(inner)
+        self.steps, self.resets = set(steps), set(resets)
+
+    def reset(self, trial_index):
+        if trial_index in self.resets:
+            self.resets.discard(trial_index)
+            error = PlantProtocolError("refused RESET (test): BUSY")
+            error.code, error.name = 8, "BUSY"
+            raise error
+        return super().reset(trial_index)
+
+    def exchange(self, sample, u):
+        if (self.trial, sample) in self.steps:
+            self.steps.discard((self.trial, sample))
+            raise PlantProtocolError("refused STEP (test): INTERNAL")
+        return super().exchange(sample, u)
+
+
+@pytest.mark.parametrize("action", ["retry", "abort", "stop"])
+def test_a_refused_request_is_handled_by_the_on_error_policy(action):
+    clean = clean_run(4)
+    io = Refusing(chemical_like(), steps={(1, 12)}, resets={3})
+    result = run_trials(LAWS["predictive_stored"](), io, REFERENCE, 4, 0.0, policy=FaultPolicy(on_error=action))
+    faults = [(f.trial, f.sample, f.kind, f.action) for f in result.faults]
+    if action == "retry":        # each refusal happens once: the second attempt of trials 2 and 4 is clean
+        assert faults == [(2, 12, "error", "retry"), (4, 0, "error", "retry")]
+        np.testing.assert_array_equal(result.E, clean.E)
+        assert result.completed == 4 and result.learned.all()
+        assert result.fault_codes[1, 12] == result.fault_codes[3, 0] == machine.FAULT_BITS["error"]
+    elif action == "abort":
+        assert faults == [(2, 12, "error", "abort"), (4, 0, "error", "abort")]
+        assert result.learned.tolist() == [True, False, True, False] and result.completed == 2
+        np.testing.assert_array_equal(result.outputs[2], clean.outputs[1])   # trial 2 not learned from
+        assert np.all(np.isnan(result.outputs[3])) and result.status == "completed"
+    else:
+        assert faults == [(2, 12, "error", "stop")] and result.n_trials == 2
+        assert result.status == "stopped" and result.reason.startswith("trial 2: error at sample 12 (on_error = stop)")
+
+
 def test_a_late_measurement_is_a_fault_and_a_dead_plant_aborts_the_trial():
     io = Faulty(chemical_like(), slow={(0, 5)}, dead={(1, 7)}, slow_seconds=0.03)
     result = run_trials(LAWS["phase_lead"](), io, REFERENCE, 3, 0.0, policy=FaultPolicy(late_limit=0.02))
@@ -302,13 +346,19 @@ def test_resume_gives_the_uninterrupted_campaign(tmp_path):
     full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0)
     run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 2, 0.0, log=tmp_path,
                log_format="npz")
-    (tmp_path / ".tmp-trial_0003.npz").write_bytes(b"half a trial")          # a killed run's trial in progress
+    (tmp_path / ".tmp-4242-trial_0003.npz").write_bytes(b"half a trial")     # a killed run's trial in progress
+    (tmp_path / ".tmp-notes.txt").write_text("not pilc's")                     # someone else's file: kept
     resumed = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                          resume=True)
     np.testing.assert_array_equal(resumed.E, full.E)
     np.testing.assert_array_equal(resumed.inputs, full.inputs)
-    assert not list(tmp_path.glob(".tmp-*"))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.json"] + [f"trial_000{k}.npz" for k in range(1, 6)]
+    assert [path.name for path in tmp_path.glob(".tmp-*")] == [".tmp-notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".tmp-notes.txt", "campaign.json", "checksums.json",
+                                                          "pilc.lock", "result.json"] + [f"trial_000{k}.npz"
+                                                                                         for k in range(1, 6)]
+    summary = json.loads((tmp_path / "result.json").read_text())
+    assert (summary["status"], summary["trials"], summary["completed"]) == ("completed", 5, 5)
+    assert summary["E"] == full.E.tolist()
     assert pilc.load(tmp_path / "trial_0004.npz").E[0] == full.E[3]
     again = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
                        resume=True)
@@ -338,12 +388,14 @@ def test_log_refuses_a_second_campaign_another_law_and_gaps(tmp_path):
 def test_protocol_round_trip_and_header_layout():
     from pilc.machine import protocol
 
-    data = protocol.encode(protocol.STEP, 0xDEADBEEF, 3, 17, [1.5, -2.0])
-    assert len(data) == 24 + 16 and data[:4] == b"PILC" and data[4] == 1 and data[5] == 3
+    data = protocol.encode(protocol.STEP, 0xDEADBEEF, 3, 17, [1.5, -2.0], seq=2**40 + 5)
+    assert len(data) == 32 + 16 and data[:4] == b"PILC" and data[4] == 2 and data[5] == 3
     assert data[8:12] == (0xDEADBEEF).to_bytes(4, "little") and data[16:20] == (17).to_bytes(4, "little")
-    assert data[20:22] == (2).to_bytes(2, "little") and data[24:32] == np.float64(1.5).tobytes()
+    assert data[20:22] == (2).to_bytes(2, "little") and data[22:24] == bytes(2)
+    assert data[24:32] == (2**40 + 5).to_bytes(8, "little") and data[32:40] == np.float64(1.5).tobytes()
     message = protocol.decode(data)
-    assert (message.kind, message.session, message.trial, message.sample) == (3, 0xDEADBEEF, 3, 17)
+    assert (message.kind, message.session, message.trial, message.sample, message.seq) == (3, 0xDEADBEEF, 3, 17,
+                                                                                          2**40 + 5)
     np.testing.assert_array_equal(message.values, [1.5, -2.0])
     error = protocol.decode(protocol.encode(protocol.ERROR, 1, 2, 3, status=5, text="late"))
     assert (error.status, error.text, protocol.error_name(error.status)) == (5, "late", "OUT_OF_ORDER")
@@ -355,33 +407,42 @@ def test_server_answers_repeats_from_its_cache_and_never_advances_twice():
 
     io = chemical_like()
     with PlantServer(io) as server:
-        reset = protocol.encode(protocol.RESET, 7, 0, 0)
-        first = server.handle(reset)
-        assert server.handle(reset) == first
-        step = protocol.encode(protocol.STEP, 7, 0, 0, [0.3])
-        reply = server.handle(step)
-        assert server.handle(step) == reply and io.position == (0, 1)
-        assert server.handle(reset) == first and io.position == (0, 1)    # a late duplicate RESET does not reset
+        hello = protocol.decode(server.handle(protocol.encode(protocol.HELLO, 7, 0, 0)))
+        seq = iter(range(protocol.parse_hello(hello.values).next_seq, 2**64))
+
+        def request(kind, session, trial, sample, values=(), **options):
+            return protocol.encode(kind, session, trial, sample, values, seq=next(seq), **options)
+
+        def same_values(a, b):
+            a, b = protocol.decode(a), protocol.decode(b)
+            return (a.kind, a.values.tolist()) == (b.kind, b.values.tolist())
+
+        first = server.handle(request(protocol.RESET, 7, 0, 0))
+        assert same_values(server.handle(request(protocol.RESET, 7, 0, 0)), first)
+        reply = server.handle(request(protocol.STEP, 7, 0, 0, [0.3]))
+        assert same_values(server.handle(request(protocol.STEP, 7, 0, 0, [0.3])), reply) and io.position == (0, 1)
+        assert same_values(server.handle(request(protocol.RESET, 7, 0, 0)), first) and io.position == (0, 1)
         expected = chemical_like()
         expected.reset(0)
         np.testing.assert_array_equal(protocol.decode(reply).values, expected.exchange(0, [0.3]).output)
         codes = {
-            "OUT_OF_ORDER": protocol.encode(protocol.STEP, 7, 0, 5, [0.1]),
-            "WRONG_SIZE": protocol.encode(protocol.STEP, 7, 0, 1, [0.1, 0.2]),
-            "NOT_FINITE": protocol.encode(protocol.STEP, 7, 0, 1, [np.nan]),
-            "UNSUPPORTED_VERSION": protocol.encode(protocol.HELLO, 7, 0, 0, version=2),
-            "UNKNOWN_TYPE": protocol.encode(9, 7, 0, 0),
-            "BAD_MESSAGE": protocol.encode(protocol.STEP, 7, 0, 1, [0.1])[:-4],
+            "OUT_OF_ORDER": request(protocol.STEP, 7, 0, 5, [0.1]),
+            "WRONG_SIZE": request(protocol.STEP, 7, 0, 1, [0.1, 0.2]),
+            "NOT_FINITE": request(protocol.STEP, 7, 0, 1, [np.nan]),
+            "UNKNOWN_TYPE": request(9, 7, 0, 0),
+            "BAD_MESSAGE": request(protocol.STEP, 7, 0, 1, [0.1])[:-4],
         }
-        for name, request in codes.items():
-            answer = protocol.decode(server.handle(request))
+        for name, datagram in codes.items():
+            answer = protocol.decode(server.handle(datagram))
             assert (answer.kind, protocol.error_name(answer.status)) == (protocol.ERROR, name), name
-        other_session = protocol.decode(server.handle(protocol.encode(protocol.STEP, 8, 0, 1, [0.1])))
-        assert protocol.error_name(other_session.status) == "OUT_OF_ORDER"
+        old = server.handle(protocol.encode(protocol.HELLO, 7, 0, 0, version=1))
+        assert (old[4], old[5], int.from_bytes(old[6:8], "little")) == (2, protocol.ERROR, 2)
+        other_session = protocol.decode(server.handle(request(protocol.STEP, 8, 0, 1, [0.1])))
+        assert protocol.error_name(other_session.status) == "BUSY"
         assert server.handle(b"not a pilc datagram at all....") is None
         hello = protocol.decode(server.handle(protocol.encode(protocol.HELLO, 7, 0, 0)))
-        np.testing.assert_array_equal(hello.values, [1, 1, 1, T, DT])
-        server.handle(protocol.encode(protocol.RESET, 9, 1, 0))
+        np.testing.assert_array_equal(hello.values[:7], [2, 1, 1, T, DT, 1000, 5.0])
+        server.handle(request(protocol.RESET, 7, 1, 1))
         assert io.position == (1, 0)
 
 
@@ -447,6 +508,10 @@ def test_fault_policy_rejects_bad_input():
         (dict(late_limit=0.0), PilcValueError, "late_limit must be positive"),
         (dict(error_limit="big"), PilcTypeError, "error_limit must be a real number"),
         (dict(learn_from_faulty=1), PilcTypeError, "learn_from_faulty must be True or False"),
+        (dict(on_no_reply="hold"), PilcValueError, r"on_no_reply must be one of \['retry', 'abort', 'stop'\]"),
+        (dict(on_error="ignore"), PilcValueError, r"on_error must be one of \['retry', 'abort', 'stop'\]"),
+        (dict(retries=-1), PilcValueError, "retries must be an integer >= 0"),
+        (dict(retries=1.5), PilcTypeError, "retries must be an integer"),
     ]
     for changes, error, pattern in cases:
         with pytest.raises(error, match=pattern):

@@ -102,7 +102,7 @@ def test_dropped_packets_and_jitter_change_nothing_but_the_resends_and_a_nan_is_
         resends = plant.resends_total
     counts = faulty.stop()
     n_samples = case.reference.shape[0]
-    distinct = 1 + 3 * (1 + n_samples)                       # HELLO, then per trial a RESET and a STEP per sample
+    distinct = 1 + 3 * (1 + n_samples) + 1                   # HELLO, per trial a RESET and a STEP per sample, RELEASE
     assert resends == result.total_resends == counts["requests"] - distinct
     assert counts["dropped requests"] + counts["dropped replies"] > 0
     assert resends >= counts["dropped requests"] + counts["dropped replies"]
@@ -132,20 +132,72 @@ def test_a_dead_plant_is_a_clean_error_within_the_timeout(case, capsys):
     assert len(err) == 1 and "did not answer HELLO" in err[0] and err[0].startswith("pilc: error:")
 
 
-def test_a_plant_that_dies_mid_trial_aborts_it_and_the_run_stops_cleanly(case):
-    server = machine.PlantServer(case.plant())
-    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 1 + 400 + 1 + 150))
+class _Dying(machine.PlantServer):
+    """A served plant that stops answering at sample 150 of trial 2 (trial index 1) and for good after it."""
+
+    def _step(self, request, peer):
+        return None if request.trial >= 1 and request.sample >= 150 else super()._step(request, peer)
+
+    def _reset(self, request, peer):
+        return None if request.trial >= 2 else super()._reset(request, peer)
+
+
+def _dying_server(case):
+    server = _Dying(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(duration=60), daemon=True)
     thread.start()
-    trials = []
+    return server, thread
+
+
+@pytest.mark.parametrize("action", ["abort", "stop"])
+def test_a_plant_that_dies_mid_trial_aborts_it_and_the_policy_decides_the_rest(case, action):
+    server, thread = _dying_server(case)
     try:
-        with pytest.raises(PlantNotAnsweringError, match="did not answer RESET"):
-            run_trials(case.law(), UDPPlantIO.from_url(server.url, timeout=0.01, resends=1), case.reference, 3,
-                       0.0, progress=lambda record, result: trials.append(record))
+        with UDPPlantIO.from_url(server.url, timeout=0.1, resends=1) as plant:
+            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+                                policy=machine.FaultPolicy(on_no_reply=action))
     finally:
-        thread.join()
+        server.stop()
+        thread.join(timeout=10)
         server.close()
-    assert [record.learned for record in trials] == [True, False]
-    assert [(f.trial, f.sample, f.kind) for f in trials[1].faults] == [(2, 150, "no_reply")]
+    expected = [(2, 150, "no_reply", action)] + ([(3, 0, "no_reply", "abort")] if action == "abort" else [])
+    assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == expected
+    assert "did not answer STEP (trial index 1, sample 150)" in result.faults[0].detail
+    assert result.learned.tolist() == [True, False, False][: result.n_trials]
+    assert result.completed == 1 and result.aborted.tolist() == [False, True, True][: result.n_trials]
+    if action == "stop":
+        assert result.status == "stopped" and "trial 2: no_reply at sample 150 (on_no_reply = stop)" in result.reason
+    else:
+        assert result.status == "completed" and result.reason == ""
+        assert "did not answer RESET (trial index 2" in result.faults[1].detail
+
+
+def test_retry_runs_a_failed_trial_again_and_keeps_its_faults(case, uninterrupted):
+    """A plant that refuses one STEP (an injected ERROR reply): retry runs the trial again, E unchanged."""
+
+    class Refusing(machine.PlantServer):
+        refused = False
+
+        def _step(self, request, peer):
+            if request.trial == 1 and request.sample == 7 and not Refusing.refused:
+                Refusing.refused = True
+                return self._error(request, "INTERNAL", "the drive tripped once")
+            return super()._step(request, peer)
+
+    server = Refusing(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1 + 3 * 401 + 9))
+    thread.start()
+    try:
+        with UDPPlantIO.from_url(server.url, timeout=0.5) as plant:
+            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+                                policy=machine.FaultPolicy(on_error="retry", retries=1))
+    finally:
+        thread.join(timeout=30)
+        server.close()
+    np.testing.assert_array_equal(result.E, uninterrupted.E[:3])
+    assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == [(2, 7, "error", "retry")]
+    assert "attempt 1 of 2" in result.faults[0].detail and "INTERNAL: the drive tripped once" in result.faults[0].detail
+    assert result.completed == 3 and result.status == "completed"
 
 
 def _quiet_cli(argv):
@@ -270,3 +322,59 @@ def test_the_c_plant_of_the_docs_speaks_the_protocol(tmp_path):
     np.testing.assert_allclose(result.E, expected.E, rtol=1e-12, atol=0)
     assert result.learned.all() and result.total_resends == 0
     assert expected.E[-1] < 1e-6 * expected.E[0]
+
+
+def test_no_completed_trial_is_a_non_zero_exit_with_the_json_result(capsys):
+    """30% drops and no resends: every trial aborts; the run says so and exits 1 (it exited 0)."""
+    # Fault seed 1: its first two draws (0.51, 0.95) pass the HELLO and its reply, so the campaign starts.
+    lossy = Server("--drop", "0.3", "--fault-seed", "1").wait_listening()
+    try:
+        status = main(["machine", "run", "chemical", "--plant", lossy.url, "--trials", "2", "--dt", "0",
+                       "--seed", str(SEED), "--resends", "0", "--timeout-ms", "20", "--json"])
+    finally:
+        lossy.stop()
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert status == 1 and payload["completed"] == 0 and payload["trials"] == 2
+    assert payload["status"] == "completed" and {f["kind"] for f in payload["faults"]} == {"no_reply"}
+    assert "pilc: no trial completed" in captured.err
+
+
+def test_a_terminated_run_prints_its_json_result(servers, tmp_path):
+    """SIGTERM mid-campaign: the trials so far as JSON (status interrupted), exit 1, the log intact."""
+    command = [sys.executable, "-m", "pilc.cli.main", "machine", "run", "chemical", "--plant", servers["clean"].url,
+               "--trials", "50", "--dt", "0.002", "--seed", str(SEED), "--json", "--log", str(tmp_path / "log")]
+    client = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((tmp_path / "log").glob("trial_0002.*")) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        client.send_signal(signal.SIGTERM)
+        out, err = client.communicate(timeout=60)
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    payload = json.loads(out)
+    assert client.returncode == 1 and payload["status"] == "interrupted" and "SIGTERM" in payload["reason"]
+    logged = machine.read_log(tmp_path / "log")
+    assert 2 <= len(logged.trials) == payload["trials"] < 50
+    summary = json.loads((tmp_path / "log" / "result.json").read_text())
+    assert summary["status"] == "interrupted" and summary["E"] == payload["E"]
+    assert logged.result.E.tolist() == payload["E"]
+    assert err.strip().splitlines()[-1].startswith("pilc: error: SIGTERM") or "SIGTERM" in err
+
+
+def test_the_default_timeout_is_derived_from_dt(case):
+    server = machine.PlantServer(case.plant())
+    thread = threading.Thread(target=server.serve, kwargs=dict(max_requests=1))
+    thread.start()
+    try:
+        with UDPPlantIO.from_url(server.url) as plant:
+            assert plant.timeout is None
+            plant.info()
+            assert plant.timeout == machine.udp.default_timeout(case.dt) == max(case.dt, 0.02)
+    finally:
+        thread.join(timeout=10)
+        server.close()
+    assert machine.udp.default_timeout(None) == machine.udp.default_timeout(0) == 0.02

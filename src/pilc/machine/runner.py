@@ -24,13 +24,14 @@ only cross a socket (float64, unchanged).
 """
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from pilc._validation import as_float, as_int, as_signal
 from pilc.engine.steps import run_trial
-from pilc.errors import PilcTypeError, PilcValueError, PlantNotAnsweringError
+from pilc.errors import PilcFileError, PilcTypeError, PilcValueError, PlantNotAnsweringError, PlantProtocolError
 from pilc.laws.base import ILCLaw
 from pilc.machine.faults import FAULT_BITS, Fault, FaultPolicy
 from pilc.machine.plant_io import PlantIO
@@ -58,6 +59,7 @@ class _Trial:
         self.watchdog_fired = False
         self.last_good = np.zeros(n_outputs)
         self.latency = None
+        self.failed = None  # the plant fault kind that ended the trial, if one did
 
     def fault(self, sample, kind, action, detail):
         """Record a fault; returns whether the trial stops here."""
@@ -112,9 +114,10 @@ class _Trial:
         sent = time.monotonic()
         try:
             reply = plant_io.exchange(p, u)
-        except PlantNotAnsweringError as exc:
+        except (PlantNotAnsweringError, PlantProtocolError) as exc:
             record.inputs[p] = u
-            self.fault(p, "no_reply", "abort", str(exc))
+            self.failed = _plant_fault(exc)
+            self.fault(p, self.failed, "abort", str(exc))
             return None
         finished = time.monotonic()
         record.inputs[p] = u
@@ -132,10 +135,50 @@ class _Trial:
         return not (self.record.aborted or (self.tainted and not self.policy.learn_from_faulty))
 
 
+_PLANT_FAULTS = {PlantNotAnsweringError: "no_reply", PlantProtocolError: "error"}
+"""What a failed request of the plant I/O is, as a fault kind (its action: the policy's on_no_reply / on_error)."""
+
+
+def _plant_fault(exc):
+    return next(kind for error, kind in _PLANT_FAULTS.items() if isinstance(exc, error))
+
+
 def _run_trial(index, law, plant_io, reference, dt, policy):
+    """One trial; returns ``(record, kind)``, ``kind`` the plant fault that ended it (``None``: none did)."""
     trial = _Trial(index, reference, law.n_inputs, dt, policy)
-    trial.record.learned = run_trial(law, plant_io, reference, index, trial)
-    return trial.record
+    try:
+        trial.record.learned = run_trial(law, plant_io, reference, index, trial)
+    except (PlantNotAnsweringError, PlantProtocolError) as exc:  # from the RESET: the law's trial never started
+        kind = _plant_fault(exc)
+        trial.fault(0, kind, "abort", str(exc))
+        return trial.record, kind
+    return trial.record, trial.failed
+
+
+def _run_with_policy(index, law, plant_io, reference, dt, policy):
+    """Trial ``index`` under the policy for plant faults (:mod:`pilc.machine.faults`).
+
+    Returns ``(record, stop)``: ``stop`` is the reason the campaign ends here, or ``None``.
+    """
+    earlier, stop = [], None
+    for attempt in range(policy.retries + 1):
+        record, kind = _run_trial(index, law, plant_io, reference, dt, policy)
+        if kind is None:
+            break
+        action = policy.on_no_reply if kind == "no_reply" else policy.on_error
+        last = record.faults[-1]
+        if action == "retry" and attempt < policy.retries:
+            earlier.append(replace(last, action="retry",
+                                   detail=f"attempt {attempt + 1} of {policy.retries + 1}: {last.detail}"))
+            continue
+        if action == "stop":
+            record.faults[-1] = replace(last, action="stop")
+            stop = f"trial {index + 1}: {kind} at sample {last.sample} (on_{kind} = stop): {last.detail}"
+        break   # "abort", or retries used up: the trial stays aborted
+    record.faults[:0] = earlier
+    for fault in earlier:
+        record.fault_codes[fault.sample] |= FAULT_BITS[fault.kind]
+    return record, stop
 
 
 def _campaign(law, reference, n_trials, dt, policy, plant_io, label):
@@ -186,9 +229,19 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
 
     Raises
     ------
-    PlantNotAnsweringError
-        The plant did not answer a RESET (or HELLO): no trial can start.
-        Completed trials are in the log.
+    PlantNotAnsweringError, PlantProtocolError
+        The plant did not answer its HELLO, or refused it: no trial can start.
+        (A RESET or STEP that fails is a fault: ``policy.on_no_reply`` and
+        ``policy.on_error`` decide.)
+    PilcFileError
+        The log could not be written (full disk, read-only folder); every
+        trial before is in it.
+
+    Any exception raised once the campaign has started carries the result so
+    far as its ``result`` attribute (a :class:`MachineResult` with status
+    ``"failed"`` or ``"interrupted"`` and the reason; ``None`` before the
+    first trial ends); a campaign a policy stops returns its result with
+    status ``"stopped"``.
     """
     if not isinstance(law, ILCLaw):
         raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
@@ -228,12 +281,38 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
     trials, trial_log = [], None
     if log is not None:
         trial_log = TrialLog.resume(log, campaign) if resume else TrialLog.create(log, campaign, log_format)
+    result = None
+    try:
+        result = _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label,
+                                progress, info)
+        return result
+    except BaseException as exc:
+        result = getattr(exc, "result", None)
+        raise
+    finally:
+        if trial_log is not None:
+            _write_result(trial_log, result)
+            trial_log.close()
+
+
+def _write_result(trial_log, result):
+    """``result.json`` in the log on every exit (best effort: a full disk already raised its own error)."""
+    if result is None:
+        return
+    try:
+        trial_log.write_result(result.to_dict())
+    except PilcFileError:
+        pass
+
+
+def _campaign_loop(law, plant_io, reference, n_trials, dt, policy, trial_log, trials, reset, label, progress, info):
     if trial_log is not None and trial_log.n_logged:
         logged = read_log(trial_log.folder)
         if not np.array_equal(logged.reference, reference):
-            raise PilcValueError(f"log {str(log)!r} was run with another reference")
+            raise PilcValueError(f"log {str(trial_log.folder)!r} was run with another reference")
         if trial_log.n_logged > n_trials:
-            raise PilcValueError(f"log {str(log)!r} holds {trial_log.n_logged} trials, more than n_trials={n_trials}")
+            raise PilcValueError(f"log {str(trial_log.folder)!r} holds {trial_log.n_logged} trials, more than "
+                                 f"n_trials={n_trials}")
         law.load_state(logged.law_state)
         trials = list(logged.trials)
     elif reset:
@@ -242,14 +321,28 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
                 "engine": "machine"}
     sample_interval = dt if dt > 0 else info.dt
 
-    def result_so_far():
-        return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata)
+    def result_so_far(status="completed", reason=""):
+        if not trials:
+            return None
+        return MachineResult.from_trials(reference, trials, dt=sample_interval, label=label, metadata=metadata,
+                                         status=status, reason=reason)
 
-    for index in range(len(trials), n_trials):
-        record = _run_trial(index, law, plant_io, reference, dt, policy)  # an error discards the trial (run_trial)
-        trials.append(record)
-        if trial_log is not None:
-            trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
-        if progress is not None:
-            progress(record, result_so_far())
-    return result_so_far()
+    status, reason = "completed", ""
+    try:
+        for index in range(len(trials), n_trials):
+            # An error discards the trial in progress (run_trial), so the law is never left inside one.
+            record, stop = _run_with_policy(index, law, plant_io, reference, dt, policy)
+            trials.append(record)
+            if trial_log is not None:
+                trial_log.append(record, reference, law.state(), dt=sample_interval, label=label, metadata=metadata)
+            if progress is not None:
+                progress(record, result_so_far())
+            if stop is not None:
+                status, reason = "stopped", stop
+                break
+    except BaseException as exc:
+        # Every exit path has its result: the trials so far ride on the exception (None before the first).
+        exc.result = result_so_far("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                                   f"{type(exc).__name__}: {exc}" if isinstance(exc, KeyboardInterrupt) else str(exc))
+        raise
+    return result_so_far(status, reason)
