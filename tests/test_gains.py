@@ -1,5 +1,5 @@
 """Tests of the predictive ILC gains (eqs. 14-23) and the Riccati design of Sec. 4
-(eqs. 26-27, 36-38; NOTES items 8-10, 13-14, 22).
+(eqs. 26-27, 36-38; docs/notes.md, notes 8-10, 13-14, 22).
 
 Every reference value is computed here from scratch (augmented matrices built by
 hand from eq. (4), DARE solved with scipy / python-control, Laguerre functions from
@@ -110,7 +110,7 @@ def _sec5_zoh():
 
 
 def _sec5_printed():
-    """The printed A_m, B_m, C_m of Sec. 5 (NOTES item 6)."""
+    """The printed A_m, B_m, C_m of Sec. 5 (docs/notes.md, note 6)."""
     return np.array([[1.8417, -0.8465], [1.0, 0.0]]), np.array([[1.0], [0.0]]), np.array([[0.003, 0.0027]])
 
 
@@ -166,7 +166,7 @@ def test_lqr_equivalent_gain_matches_dlqr(case, radius):
 
 
 # ----------------------------------------------------------------------------
-# K_mpc -> DLQR gain (Sec. 4, NOTES item 13)
+# K_mpc -> DLQR gain (Sec. 4, docs/notes.md, note 13)
 # ----------------------------------------------------------------------------
 
 
@@ -207,7 +207,7 @@ def test_K_mpc_converges_to_riccati_gain_mimo():
 
 
 def test_K_mpc_mimo_per_input_bases():
-    """Per-input (a_j, N_j) (NOTES item 8): phi has sum_j N_j columns; the gain still tends
+    """Per-input (a_j, N_j) (docs/notes.md, note 8): phi has sum_j N_j columns; the gain still tends
     to the DLQR gain of (A/lambda, B/lambda, Q, R)."""
     Am, Bm, Cm = _mimo()
     R = np.diag([1.0, 3.0])
@@ -223,7 +223,7 @@ def test_K_mpc_mimo_per_input_bases():
 
 @pytest.mark.parametrize("case", ["sec5", "mimo"])
 def test_plain_pulse_design_is_finite_horizon_lqr(case):
-    """a = 0, N = Np (pulse functions, NOTES item 10) without pole_radius/alpha: cost (15) is a
+    """a = 0, N = Np (pulse functions, docs/notes.md, note 10) without pole_radius/alpha: cost (15) is a
     finite-horizon LQR problem, so K_mpc equals the gain of the backward Riccati recursion
     from P = Q after Np - 1 steps (to 1e-8), and tends to the plain DLQR gain (27)."""
     if case == "sec5":
@@ -252,7 +252,7 @@ def test_plain_pulse_design_is_finite_horizon_lqr(case):
 
 
 def test_Omega_Psi_R_L_plain_design_siso():
-    """Eq. (19) with phi^T(m) = sum_{i<m} A^(m-i-1) B L^T(i) (NOTES items 8-9): Omega, Psi,
+    """Eq. (19) with phi^T(m) = sum_{i<m} A^(m-i-1) B L^T(i) (docs/notes.md, notes 8-9): Omega, Psi,
     R_L, K_mpc = L^T(0) Omega^-1 Psi (23) and L^T(0) Omega^-1 R_L (22) match the lifted form."""
     Am, Bm, Cm = _sec5_zoh()
     A, B, C = _augment(Am, Bm, Cm, RAMP)
@@ -289,7 +289,7 @@ def test_Omega_Psi_alpha_design_mimo():
 
 
 def test_R_L_tends_to_block_diagonal_R():
-    """With a long horizon R_L = blkdiag(r_j I_{N_j}) for diagonal R (eqs. 16-18, NOTES item 8)."""
+    """With a long horizon R_L = blkdiag(r_j I_{N_j}) for diagonal R (eqs. 16-18, docs/notes.md, note 8)."""
     Am, Bm, Cm = _mimo()
     law = PredictiveILC(
         (Am, Bm, Cm), InternalModel.constant(), a=[0.3, 0.5], N=[4, 6], Np=400, R=np.diag([2.0, 5.0])
@@ -354,7 +354,7 @@ def test_pole_radius_warning_when_design_misses_radius():
 
 
 def test_alpha_must_exceed_spectral_radius():
-    """Sec. 4 step 2: alpha^-1 A must be stable; D(z) puts poles on |z| = 1 (NOTES item 13)."""
+    """Sec. 4 step 2: alpha^-1 A must be stable; D(z) puts poles on |z| = 1 (docs/notes.md, note 13)."""
     Am, Bm, Cm = _sec5_zoh()
     with pytest.raises(PilcValueError, match="alpha must exceed the spectral radius"):
         PredictiveILC((Am, Bm, Cm), InternalModel.ramp(), a=0.35, N=10, Np=100, pole_radius=0.4, alpha=1.0)

@@ -1,5 +1,5 @@
 """Tests of the internal model D(z) (eq. 1), the augmented model (eqs. 2-4) and the ZOH
-model of Sec. 5 (NOTES items 3-6)."""
+model of Sec. 5 (docs/notes.md, notes 3-6)."""
 
 import control
 import numpy as np
@@ -54,7 +54,7 @@ def test_sinusoid_classmethod_with_integrator():
 
 
 def test_multiplicities():
-    """Integrator multiplicity n_0 and frequency multiplicity n_i (NOTES item 3)."""
+    """Integrator multiplicity n_0 and frequency multiplicity n_i (docs/notes.md, note 3)."""
     np.testing.assert_array_equal(InternalModel(integrators=3).coefficients, [1.0, -3.0, 3.0, -1.0])
     w1, w2 = 0.4, 1.3
     D = InternalModel(integrators=2, frequencies=[(w1, 2), w2])
@@ -168,12 +168,12 @@ def test_filter_matches_difference_equation_and_shapes():
     ids=["constant", "ramp", "mixed", "periodic"],
 )
 def test_inverse_filter_inverts_filter(D):
-    """u = u^s / D(q^-1), i.e. u(p) = u^s(p) - d_1 u(p-1) - ... (NOTES item 5)."""
+    """u = u^s / D(q^-1), i.e. u(p) = u^s(p) - d_1 u(p-1) - ... (docs/notes.md, note 5)."""
     rng = np.random.default_rng(7)
     x = rng.standard_normal((120, 2))
     np.testing.assert_allclose(D.inverse_filter(D.filter(x)), x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(D.filter(D.inverse_filter(x)), x, rtol=0, atol=1e-9)
-    # the recursion of NOTES item 5, written out
+    # the recursion of docs/notes.md, note 5, written out
     d = D.coefficients
     us = rng.standard_normal(60)
     u = np.zeros(60)
@@ -194,7 +194,7 @@ PRINTED_CM = np.array([[0.003, 0.0027]])
 
 
 def test_augment_reproduces_printed_section5_matrices():
-    """Sec. 5: A_m, B_m, C_m with D = (1 - z^-1)^2 give the printed 4-state A, B, C (NOTES item 6)."""
+    """Sec. 5: A_m, B_m, C_m with D = (1 - z^-1)^2 give the printed 4-state A, B, C (docs/notes.md, note 6)."""
     aug = augment((PRINTED_AM, PRINTED_BM, PRINTED_CM), InternalModel.ramp())
     A_printed = np.array(
         [[1.8417, -0.8465, 0, 0], [1, 0, 0, 0], [0.0082, -0.0025, 2, -1], [0, 0, 1, 0]]
@@ -210,7 +210,7 @@ def test_augment_reproduces_printed_section5_matrices():
 
 def test_zoh_of_section5_model():
     """G_m(s) = 1.2/((6s+1)(3s+1)) at dt = 0.25: poles exp(-dt/6), exp(-dt/3), DC gain 1.2,
-    characteristic polynomial z^2 - 1.8792 z + 0.8825 (NOTES item 6), and samples of the
+    characteristic polynomial z^2 - 1.8792 z + 0.8825 (docs/notes.md, note 6), and samples of the
     analytic step response 1.2 - 2.4 e^(-t/6) + 1.2 e^(-t/3)."""
     dt = 0.25
     model = pilc.zoh(control.tf([1.2], [18.0, 9.0, 1.0]), dt)

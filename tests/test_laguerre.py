@@ -1,4 +1,4 @@
-"""Tests of the discrete Laguerre functions (paper eqs. 9-13 and 24, NOTES items 7, 8, 10)."""
+"""Tests of the discrete Laguerre functions (paper eqs. 9-13 and 24, docs/notes.md, notes 7, 8, 10)."""
 
 import numpy as np
 import pytest
@@ -49,7 +49,7 @@ def _impulse_responses(a, N, n_samples, cascade=True):
 
 @pytest.mark.parametrize("a", A_VALUES)
 def test_orthonormality(a):
-    """sum_m L(m) L(m)^T = I over a long horizon (NOTES item 7; used in eqs. 16-18)."""
+    """sum_m L(m) L(m)^T = I over a long horizon (docs/notes.md, note 7; used in eqs. 16-18)."""
     N = 8
     L = LaguerreBasis(a, N).matrix(_horizon(a, N))
     np.testing.assert_allclose(L.T @ L, np.eye(N), rtol=0, atol=1e-12)
@@ -74,7 +74,7 @@ def test_matrix_rows_match_expanded_polynomials_of_eq10(a):
 
 
 def test_a_zero_gives_unit_pulses():
-    """a = 0: l_h(m) = delta(m - h + 1), standard MPC (text after eq. 12, NOTES item 10)."""
+    """a = 0: l_h(m) = delta(m - h + 1), standard MPC (text after eq. 12, docs/notes.md, note 10)."""
     N, n_samples = 6, 15
     basis = LaguerreBasis(0.0, N)
     np.testing.assert_array_equal(basis.matrix(n_samples), np.eye(n_samples, N))
@@ -83,7 +83,7 @@ def test_a_zero_gives_unit_pulses():
 
 @pytest.mark.parametrize("a", [0.0, 0.35, 0.6, 0.9])
 def test_A_L_closed_form(a):
-    """A_L of eq. (12) as corrected in NOTES item 7: lower-triangular Toeplitz,
+    """A_L of eq. (12) as corrected in docs/notes.md, note 7: lower-triangular Toeplitz,
     a on the diagonal and (-a)^(i-j-1) (1-a^2) at (i, j), i > j."""
     N = 6
     beta = 1.0 - a * a
@@ -109,7 +109,7 @@ def test_L0_closed_form(a):
 
 def test_A_L_printed_signs_would_fail():
     """Printed (12) ends its first column with -a^(N-2) beta; the recursion of (10)
-    needs alternating signs, so for N = 4 the entry (3, 0) is +a^2 beta (NOTES item 7)."""
+    needs alternating signs, so for N = 4 the entry (3, 0) is +a^2 beta (docs/notes.md, note 7)."""
     a = 0.5
     A_L = LaguerreBasis(a, 4).A_L
     assert A_L[2, 0] == pytest.approx(-a * (1 - a * a))
@@ -120,7 +120,7 @@ def test_A_L_printed_signs_would_fail():
 
 
 def test_stacked_laguerre_matches_per_input_products():
-    """u^s(m) = L_blk(m)^T eta with one basis per input (eq. 24, NOTES item 8)."""
+    """u^s(m) = L_blk(m)^T eta with one basis per input (eq. 24, docs/notes.md, note 8)."""
     rng = np.random.default_rng(12)
     b1, b2 = LaguerreBasis(0.3, 4), LaguerreBasis(0.7, 6)
     stacked = StackedLaguerre([b1, b2])
@@ -139,7 +139,7 @@ def test_stacked_laguerre_matches_per_input_products():
 
 
 def test_stacked_laguerre_block_orthonormality():
-    """sum_m L_blk(m) R L_blk(m)^T = blkdiag(r_j I_{N_j}) for diagonal R (NOTES item 8)."""
+    """sum_m L_blk(m) R L_blk(m)^T = blkdiag(r_j I_{N_j}) for diagonal R (docs/notes.md, note 8)."""
     stacked = StackedLaguerre([LaguerreBasis(0.3, 4), LaguerreBasis(0.7, 6)])
     columns = stacked.columns(1500)
     R = np.diag([2.0, 5.0])

@@ -1,7 +1,7 @@
-"""Norm-optimal ILC (Amann, Owens & Rogers 1996; paper Sec. 6, NOTES item 16).
+"""Norm-optimal ILC (Amann, Owens & Rogers 1996; paper Sec. 6, docs/notes.md, note 16).
 
 The update minimises ``J(u) = ||e_k - G (u - u_k)||_Q^2 + ||u - u_k||_R^2 + ||u||_S^2``
-(input-change penalty, NOTES item 16), so
+(input-change penalty, docs/notes.md, note 16), so
 
     u_{k+1} = u_k + (G^T Q G + R + S)^{-1} (G^T Q e_k - S u_k),  e = r - y.
 
@@ -121,7 +121,7 @@ def _one_update(law, u, e):
 @pytest.mark.parametrize("name", ["siso", "mimo"])
 @pytest.mark.parametrize("weighted", [False, True], ids=["no_S", "with_S"])
 def test_riccati_lifted_and_normal_equations_agree(name, weighted):
-    """Riccati (causal LQ) and lifted forms give the same u_{k+1} (NOTES item 16), to 1e-8 relative."""
+    """Riccati (causal LQ) and lifted forms give the same u_{k+1} (docs/notes.md, note 16), to 1e-8 relative."""
     A, B, C = PLANTS[name]
     w = WEIGHTS[name]
     S = w["S"] if weighted else 0.0 * np.atleast_2d(w["S"])
@@ -202,7 +202,7 @@ def test_nominal_convergence_is_monotone_and_tends_to_zero(name, method):
 
 @pytest.mark.parametrize("method", ["riccati", "lifted"])
 def test_first_input_options_are_honoured(method):
-    """u_1 = 0, u_1 = r or a given array (NOTES item 24)."""
+    """u_1 = 0, u_1 = r or a given array (docs/notes.md, note 24)."""
     A, B, C = SISO
     plant = (A, B, C, 1.0)
     r = _reference("siso")[:60]

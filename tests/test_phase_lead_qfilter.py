@@ -1,4 +1,4 @@
-"""Phase-lead / P-type / D-type ILC (paper eq. 40, NOTES items 1, 17) and Q-filter ILC.
+"""Phase-lead / P-type / D-type ILC (paper eq. 40, docs/notes.md, notes 1, 17) and Q-filter ILC.
 
 With ``e = r - y`` the phase-lead law is ``u_{k+1}(p) = u_k(p) + Gamma e_k(p + lead)``;
 the Q-filter law is ``u_{k+1} = Q(q)[u_k + Gamma e_k(. + lead)]`` with a zero-phase

@@ -193,7 +193,7 @@ def test_hand_driven_step_api_equals_simulate_trials(previous_trial):
 
 
 def test_stored_and_projected_share_first_trial_and_differ_afterwards():
-    """The readings of eta_k (NOTES item 11) only matter from trial 2 on."""
+    """The readings of eta_k (docs/notes.md, note 11) only matter from trial 2 on."""
     stored = pilc.simulate_trials(GP, _law(previous_trial="stored"), R_RAMP, 3)
     projected = pilc.simulate_trials(GP, _law(previous_trial="projected"), R_RAMP, 3)
     np.testing.assert_array_equal(stored.inputs[0], projected.inputs[0])

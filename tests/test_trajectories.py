@@ -1,4 +1,4 @@
-"""Pick-and-place reference of Sec. 6 (NOTES item 19): kinematics, profiles, paths.
+"""Pick-and-place reference of Sec. 6 (docs/notes.md, note 19): kinematics, profiles, paths.
 
 The paper's Figure 8 reference is not available, so :mod:`pilc.studies.robot.arm`
 (on the generic paths of :mod:`pilc.signals.trajectories`) builds it from the description: straight end-effector lines pick -> via1 ->

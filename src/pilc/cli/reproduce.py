@@ -34,7 +34,7 @@ def add_commands(commands):
     common(chemical, "number of trials (default 6; 10 with --input-limit or --rate-limit)")
     chemical.add_argument("--seed", type=seed, default=0, help="disturbance noise seed (default 0)")
     chemical.add_argument("--previous-trial", choices=["stored", "projected"], default="stored",
-                          help="reading of the previous-trial term eta_k (NOTES item 11; default stored)")
+                          help="reading of the previous-trial term eta_k (docs/notes.md, note 11; default stored)")
     _limit_options(chemical)
     disturbance_option(chemical)
     chemical.set_defaults(handler=_reproduce_chemical)

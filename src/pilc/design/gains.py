@@ -238,7 +238,7 @@ class PredictiveGains:
     Attributes
     ----------
     Omega : ndarray, shape (N_tot, N_tot)
-        ``sum_m phi(m)^T Q phi(m) + R_L`` of (19) (NOTES item 9 shapes).
+        ``sum_m phi(m)^T Q phi(m) + R_L`` of (19) (docs/notes.md, note 9 shapes).
     Psi : ndarray, shape (N_tot, n)
         ``sum_m phi(m)^T Q A^m`` of (19).
     R_L : ndarray, shape (N_tot, N_tot)
@@ -248,7 +248,7 @@ class PredictiveGains:
         ``Omega^-1 Psi``, so that (20) reads ``eta_{k+1} = -K_eta x + learn eta_k``.
     learn : ndarray, shape (N_tot, N_tot)
         ``Omega^-1 R_L``, the trial-to-trial contraction of the coefficients
-        (NOTES item 12).
+        (docs/notes.md, note 12).
     K_mpc : ndarray, shape (m_u, n)
         ``L^T(0) Omega^-1 Psi``, eq. (23).
     learning_gain : ndarray, shape (m_u, N_tot)

@@ -47,7 +47,7 @@ class InternalModel:
     ----------
     integrators : int, default 1
         Multiplicity ``n_0`` of the factor ``1 - z^-1`` (1: constants,
-        2: ramps, ...; NOTES item 3).
+        2: ramps, ...; docs/notes.md, note 3).
     frequencies : sequence of float or (float, int)
         Frequencies ``omega_i`` in rad/sample, strictly between 0 and pi,
         each optionally paired with a multiplicity ``n_i`` (default 1).
@@ -199,7 +199,7 @@ class InternalModel:
     def inverse_filter(self, signal):
         """Apply ``1 / D(q^-1)`` with zero initial conditions (``u`` from ``u^s``).
 
-        ``u(p) = u^s(p) - d_1 u(p-1) - ... - d_gamma u(p-gamma)`` (NOTES item 5).
+        ``u(p) = u^s(p) - d_1 u(p-1) - ... - d_gamma u(p-gamma)`` (docs/notes.md, note 5).
         """
         array, squeeze = _signal(signal)
         out = lfilter([1.0], self._coefficients, array, axis=0)
@@ -433,7 +433,7 @@ def _parse_frequencies(frequencies):
 class AugmentedModel:
     """The augmented design model (4)/(6): ``x(p+1) = A x(p) + B u^s(p)``, ``y = C x``.
 
-    The state is ``[x^s(p); y(p); y(p-1); ...; y(p-gamma+1)]`` (NOTES item 4: gamma
+    The state is ``[x^s(p); y(p); y(p-1); ...; y(p-gamma+1)]`` (docs/notes.md, note 4: gamma
     copies). In the ILC setting the output copies hold the error instead
     (eq. 7), which obeys the same dynamics because ``D(q^-1) r = 0``.
 
@@ -499,7 +499,7 @@ def augment(model, internal_model, dt=None):
 
     Examples
     --------
-    The Sec. 5 matrices (NOTES item 6):
+    The Sec. 5 matrices (docs/notes.md, note 6):
 
     >>> Am = [[1.8417, -0.8465], [1, 0]]; Bm = [[1], [0]]; Cm = [[0.003, 0.0027]]
     >>> aug = augment((Am, Bm, Cm), InternalModel.ramp())

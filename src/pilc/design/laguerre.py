@@ -2,7 +2,7 @@
 
 The filtered future control over the prediction window is parameterised as
 ``u^s(m) = L(m)^T eta`` with ``L(m+1) = A_L L(m)``. For ``a = 0`` the functions
-are unit pulses and the design reduces to standard MPC (NOTES item 10).
+are unit pulses and the design reduces to standard MPC (docs/notes.md, note 10).
 """
 
 import numpy as np
@@ -29,7 +29,7 @@ class LaguerreBasis:
 
     and the vector ``L(m) = [l_1(m) ... l_N(m)]^T`` obeys ``L(m+1) = A_L L(m)``
     (11) with ``A_L`` lower-triangular Toeplitz: ``a`` on the diagonal and
-    ``(-a)^(i-j-1) (1-a^2)`` below it (NOTES item 7 corrects the signs printed
+    ``(-a)^(i-j-1) (1-a^2)`` below it (docs/notes.md, note 7 corrects the signs printed
     in (12)), and ``L(0) = sqrt(1-a^2) [1, -a, a^2, ..., (-a)^(N-1)]^T``.
 
     Parameters

@@ -6,7 +6,7 @@ so only ``x^s = D(q^-1) x_m`` is estimated, from the filtered output
 
     x^s_hat(p+1) = A_m x^s_hat(p) + B_m u^s(p) + K_ob (y^s(p) - C_m x^s_hat(p)).
 
-The paper does not define its "observer gain of 100" (NOTES item 15), so pilc
+The paper does not define its "observer gain of 100" (docs/notes.md, note 15), so pilc
 offers three documented ways to choose ``K_ob``:
 
 * :class:`KalmanObserver` - steady-state Kalman predictor gain for process

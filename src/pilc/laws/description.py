@@ -287,7 +287,7 @@ class TrialRecord:
 
     @property
     def errors(self):
-        """``e_k = r - y_k`` (pilc's convention, NOTES item 1)."""
+        """``e_k = r - y_k`` (pilc's convention, docs/notes.md, note 1)."""
         return self.reference - self.outputs
 
     @property

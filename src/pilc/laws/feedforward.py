@@ -1,8 +1,8 @@
 """Shared machinery of the classic ILC laws that act between trials.
 
 These laws apply a stored input ``u_k`` along trial ``k`` (no feedback inside
-the trial), record the error ``e_k = r - y_k`` (pilc's convention, NOTES
-item 1), and compute the whole next-trial input ``u_{k+1}`` between trials
+the trial), record the error ``e_k = r - y_k`` (pilc's convention, docs/notes.md,
+note 1), and compute the whole next-trial input ``u_{k+1}`` between trials
 with their public :meth:`TrialInputILC.update` (usable on logged data from a
 real machine without the step protocol). A subclass implements
 ``update(u, e)``, and ``lifted_update(n_samples)`` returning the matrices of
@@ -24,7 +24,7 @@ from pilc.laws.description import LTIController, TrialPlan
 __all__ = ["TrialInputILC", "FIRST_INPUTS", "feedforward_controllers"]
 
 FIRST_INPUTS = ("zeros", "reference")
-"""Named choices of the first-trial input u_1 (NOTES item 24); an array is also accepted."""
+"""Named choices of the first-trial input u_1 (docs/notes.md, note 24); an array is also accepted."""
 
 
 def feedforward_controllers(n_inputs, n_outputs):
@@ -65,7 +65,7 @@ class TrialInputILC(LinearILCLaw):
     first_input : {"zeros", "reference"} or array_like
         Input of the first trial: zeros, the reference itself (needs
         ``m_u == m_y``; natural for plants with inner position loops of DC gain
-        I, NOTES item 24), or a ``(time, m_u)`` array.
+        I, docs/notes.md, note 24), or a ``(time, m_u)`` array.
     """
 
     _described = ("first_input",)

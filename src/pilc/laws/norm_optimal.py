@@ -1,6 +1,6 @@
 """Norm-optimal ILC (Amann, Owens and Rogers 1996), lifted and Riccati forms.
 
-Trial ``k+1`` minimises (NOTES item 16: the standard input-change penalty)
+Trial ``k+1`` minimises (docs/notes.md, note 16: the standard input-change penalty)
 
     J(u) = sum_t ||e(t)||_Q^2 + sum_t ||u(t) - u_k(t)||_R^2 + sum_t ||u(t)||_S^2
 
@@ -52,7 +52,7 @@ class NormOptimalILC(TrialInputILC):
     input_weight : float or array_like, optional
         Weight ``S`` on the input itself (symmetric positive semidefinite).
     first_input : {"zeros", "reference"} or array_like
-        Input of the first trial (NOTES item 24).
+        Input of the first trial (docs/notes.md, note 24).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
         reference's frequencies (:mod:`pilc.laws.weights`): the law uses

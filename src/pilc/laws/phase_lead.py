@@ -1,11 +1,11 @@
 """Phase-lead, P-type and D-type ILC (eq. 40; Arimoto et al. 1984).
 
-With pilc's error ``e = r - y`` (NOTES item 1) the phase-lead law (40) is
+With pilc's error ``e = r - y`` (docs/notes.md, note 1) the phase-lead law (40) is
 
     u_{k+1}(p) = u_k(p) + Gamma e_k(p + lead)
 
 per channel, where the paper's ``beta`` is ``Gamma`` and its phase-lead
-``lambda`` is ``lead`` (NOTES item 2). ``lead = 0`` is the plain P-type law.
+``lambda`` is ``lead`` (docs/notes.md, note 2). ``lead = 0`` is the plain P-type law.
 The D-type (Arimoto) law uses the error difference
 ``e_k(p + lead) - e_k(p + lead - 1)``. Errors beyond the end of the trial are
 taken as zero.
@@ -95,7 +95,7 @@ class PhaseLeadILC(TrialInputILC):
     channels : int, optional
         Number of channels for a scalar gain (default 1).
     first_input : {"zeros", "reference"} or array_like
-        Input of the first trial (NOTES item 24).
+        Input of the first trial (docs/notes.md, note 24).
     allow_negative : bool
         Accept non-positive gains.
     weights : {"absolute", "normalised"}

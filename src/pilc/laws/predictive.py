@@ -3,7 +3,7 @@
 On trial ``k+1`` at sample ``p`` the law solves the window problem (15)/(38)
 for Laguerre coefficients ``eta_{k+1}`` (20), applies the first filtered input
 ``u^s = L^T(0) eta_{k+1}`` (21)-(22), and turns it into the plant input with the
-internal model ``u = u^s / D(q^-1)`` (NOTES item 5). The state ``x`` of (7) is
+internal model ``u = u^s / D(q^-1)`` (docs/notes.md, note 5). The state ``x`` of (7) is
 formed from the reduced-order observer estimate of ``x^s`` (25) and the
 measured errors.
 
@@ -51,7 +51,7 @@ def _settling_time(pole_radius, dt):
     return step * np.log(0.02) / np.log(radius) if 0.0 < radius < 1.0 else None
 
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
-"""The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
+"""The two readings of the previous-trial vector ``eta_k`` (docs/notes.md, note 11)."""
 
 
 class PredictiveILC(LinearILCLaw):
@@ -107,7 +107,7 @@ class PredictiveILC(LinearILCLaw):
         poles, or ``None`` for the Kalman predictor with ``W = I``, ``V = I``
         (:data:`~pilc.design.observer.DEFAULT_OBSERVER`).
     previous_trial : {"stored", "projected"}
-        Reading of ``eta_k`` (NOTES item 11). ``"stored"`` reuses the optimal
+        Reading of ``eta_k`` (docs/notes.md, note 11). ``"stored"`` reuses the optimal
         vector computed at the same sample of the previous trial (eq. 20
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
@@ -297,7 +297,7 @@ class PredictiveILC(LinearILCLaw):
 
     @property
     def contraction(self):
-        """``Omega^-1 R_L``, the trial-to-trial map of the coefficients (NOTES item 12)."""
+        """``Omega^-1 R_L``, the trial-to-trial map of the coefficients (docs/notes.md, note 12)."""
         return self.gains.learn
 
     @property

@@ -2,7 +2,7 @@
 
 The robot model of Sec. 6, eq. (39), is a 2x2 matrix of transfer functions
 whose 10th- and 12th-order denominators have coefficients spanning about 13
-orders of magnitude (NOTES item 18). Realising the whole matrix at once (for
+orders of magnitude (docs/notes.md, note 18). Realising the whole matrix at once (for
 example by a common-denominator companion form) gives a state matrix with
 condition number near 1e13. :func:`from_transfer_matrix` instead
 

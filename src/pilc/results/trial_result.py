@@ -121,7 +121,7 @@ class TrialResult:
 
     @property
     def E_true(self):
-        """E_k on the noise-free output (NOTES item 25), shape ``(trial,)``."""
+        """E_k on the noise-free output (docs/notes.md, note 25), shape ``(trial,)``."""
         with np.errstate(over="ignore", invalid="ignore"):
             return np.sum((self.reference[None] - self.true_outputs) ** 2, axis=(1, 2))
 

@@ -21,7 +21,7 @@ readings of them are :mod:`pilc.studies.chemical.figure1` (compared in
   same reading unfitted, ``"input"`` pilc's first reading (on the input,
   noise after the filter, the same disturbance on every trial).
 
-Unstated in Sec. 5 and taken from Table 1 (NOTES item 14): ``alpha = 1.1``
+Unstated in Sec. 5 and taken from Table 1 (docs/notes.md, note 14): ``alpha = 1.1``
 and ``Np = 100`` (``K_mpc`` is then within 2e-5 of the Riccati gain).
 """
 

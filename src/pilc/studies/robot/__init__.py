@@ -174,7 +174,7 @@ class RobotStudy:
 
     @property
     def noise_floor(self):
-        """E a perfect tracker shows with this measurement noise: ``T m_y sigma^2`` (NOTES item 25)."""
+        """E a perfect tracker shows with this measurement noise: ``T m_y sigma^2`` (docs/notes.md, note 25)."""
         return self.reference.size * self.noise_std**2
 
 

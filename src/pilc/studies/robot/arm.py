@@ -1,4 +1,4 @@
-"""The planar two-link arm and the pick-and-place reference of Sec. 6 (NOTES item 19).
+"""The planar two-link arm and the pick-and-place reference of Sec. 6 (docs/notes.md, note 19).
 
 Sec. 6 of the paper tracks joint references for an arm moving in a horizontal
 plane: the end effector travels on straight lines from a *pick* location to a
