@@ -34,15 +34,7 @@ LAYERS = (
 """Bottom to top; each entry a package (folder) or a module; a module listed in a lower layer than
 its package (the compiled loops, which laws and constrained call) takes that lower layer."""
 
-KNOWN_VIOLATIONS = {
-    # constrained laws by composition (the constrained branch): a law chooses its constrained subclass.
-    ("pilc.laws.norm_optimal", "pilc.constrained.norm_optimal"),
-    ("pilc.laws.predictive", "pilc.constrained.predictive"),
-    ("pilc.laws.warm_start", "pilc.constrained.warm_start"),
-    ("pilc.laws.phase_lead", "pilc.constrained.bounds"),
-    ("pilc.laws.qfilter", "pilc.constrained.bounds"),
-    ("pilc.laws.serial", "pilc.constrained.bounds"),
-}
+KNOWN_VIOLATIONS = set()
 """Imports that break the contract today, each with the branch that removes it: delete an entry when it lands."""
 
 DYNAMIC_IMPORTERS = {"pilc.harness.registry"}
@@ -186,7 +178,6 @@ def test_imports_are_absolute():
     assert not relative, f"write imports absolute (from pilc.x import y): {relative}"
 
 
-@pytest.mark.xfail(strict=True, reason="constrained laws by composition pending")
 def test_laws_do_not_define_new():
     """A law is what its constructor builds: no ``__new__`` choosing a subclass (laws/ and constrained/)."""
     offenders = [(module, node.lineno) for module, path in MODULES.items()

@@ -6,7 +6,6 @@ import scipy.signal
 
 import pilc
 from pilc.design.internal_model import harmonic_energy_fraction, harmonics_for_energy
-import pilc.laws  # noqa: F401  (before constrained.bounds: laws import it until the constrained branch lands)
 from pilc.constrained.bounds import LimitedActuator
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.plants import PerturbedPlant

@@ -53,7 +53,8 @@ _NAMES = {
     "run_experiment": "pilc.harness.experiment",
     "load_experiment": "pilc.harness.files",
     # input constraints
-    "InputConstraints": "pilc.constrained.bounds",
+    "InputConstraints": "pilc.lti.limits",
+    "constrain": "pilc.constrained",
     "physical_limit": "pilc.constrained.physical_limit",
     # sweeps
     "sweep": "pilc.sweeps.run",

@@ -130,7 +130,7 @@ class _Run:
         self.d_out = trial_signal(output_disturbance, "output_disturbance", self.n_samples, self.plant.n_outputs,
                                   self.n_trials)
         self.std = as_noise_std(noise_std, self.plant.n_outputs)
-        form = self.plant.engine_form() if isinstance(law, LinearILCLaw) and law.linear else None
+        form = self.plant.engine_form() if isinstance(law, LinearILCLaw) else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
                 "engine='compiled' needs a law linear along the trial (pilc.laws.LinearILCLaw) and a plant with "
@@ -504,7 +504,7 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     processes = (os.cpu_count() or 1) if processes is None else as_int(processes, "processes", 1)
     options.setdefault("on_divergence", "flag")
     batched = (
-        isinstance(law, LinearILCLaw) and law.linear and law.batchable and kernels.FAST
+        isinstance(law, LinearILCLaw) and law.batchable and kernels.FAST
         and as_plant(plant).engine_form() is not None and options.get("engine", "auto") != "steps"
     )
     options.pop("engine", None) if batched else None

@@ -1,6 +1,6 @@
 """Norm-optimal ILC (Amann, Owens and Rogers 1996), lifted and Riccati forms.
 
-Trial ``k+1`` minimises (NOTES item 16: the standard input-change penalty)
+Trial ``k+1`` minimises (docs/notes.md, note 16: the standard input-change penalty)
 
     J(u) = sum_t ||e(t)||_Q^2 + sum_t ||u(t) - u_k(t)||_R^2 + sum_t ||u(t)||_S^2
 
@@ -24,7 +24,7 @@ import scipy.linalg
 
 from pilc.engine import kernels
 from pilc._validation import as_weight, require_memory
-from pilc.errors import PilcTypeError, PilcValueError
+from pilc.errors import PilcValueError
 from pilc.lti.models import as_discrete_model, lifted_matrix
 from pilc.laws.feedforward import TrialInputILC
 from pilc.laws.weights import normalisation
@@ -52,11 +52,7 @@ class NormOptimalILC(TrialInputILC):
     input_weight : float or array_like, optional
         Weight ``S`` on the input itself (symmetric positive semidefinite).
     first_input : {"zeros", "reference"} or array_like
-        Input of the first trial (NOTES item 24).
-    constraints : InputConstraints, optional
-        Hard bounds on the input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.constrained.norm_optimal.ConstrainedNormOptimalILC`,
-        which solves a QP per trial (option ``tolerance``; docs/constraints.md).
+        Input of the first trial (docs/notes.md, note 24).
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
         reference's frequencies (:mod:`pilc.laws.weights`): the law uses
@@ -68,20 +64,8 @@ class NormOptimalILC(TrialInputILC):
 
     _described = ("Q", "R", "S", "method")
 
-    def __new__(cls, *args, constraints=None, **kwargs):
-        if constraints is not None and cls is NormOptimalILC:
-            from pilc.constrained.norm_optimal import ConstrainedNormOptimalILC
-
-            cls = ConstrainedNormOptimalILC
-        return super().__new__(cls)
-
     def __init__(self, model, Q=1.0, R=1.0, method="riccati", input_weight=None, first_input="zeros",
-                 weights="absolute", reference=None, *, constraints=None, **constraint_options):
-        if constraint_options and type(self) is NormOptimalILC:
-            raise PilcTypeError(
-                f"NormOptimalILC got unexpected keyword arguments {sorted(constraint_options)}; 'tolerance' needs "
-                "constraints="
-            )
+                 weights="absolute", reference=None):
         model = as_discrete_model(model)
         if method not in METHODS:
             raise PilcValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -128,16 +112,37 @@ class NormOptimalILC(TrialInputILC):
         require_memory(self.lifted_memory(n_samples), f"NormOptimalILC(method='lifted') at n_samples={n_samples}",
                        "use method='riccati' (the same result with memory independent of T)", growth="T^2")
 
+    def lifted_problem(self, n_samples):
+        """``(H, G^T Q)`` of the lifted cost over one trial of ``n_samples`` samples (a new ``H`` on every call).
+
+        The update minimises ``v^T H v - 2 v^T (G^T Q e_k - S u_k)`` over the
+        change ``v = u_{k+1} - u_k``, with ``G`` the lifted model (time-major
+        stacking), ``H = G^T (I kron Q) G + I kron (R + S)``.
+
+        Parameters
+        ----------
+        n_samples : int
+            Trial length ``T``.
+
+        Returns
+        -------
+        H : ndarray, shape (T m_u, T m_u)
+        GtQ : ndarray, shape (T m_u, T m_y)
+        """
+        T = n_samples
+        self._require_lifted_memory(T)
+        m_u, m_y = self.n_inputs, self.n_outputs
+        G = lifted_matrix(self.model, T)
+        GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
+        H = GtQ @ G
+        blocks = H.reshape(T, m_u, T, m_u)
+        blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+        return H, GtQ
+
     def _lifted_factor(self, T):
         key = ("lifted", T)
         if key not in self._cache:
-            self._require_lifted_memory(T)
-            m_u, m_y = self.n_inputs, self.n_outputs
-            G = lifted_matrix(self.model, T)
-            GtQ = (G.T.reshape(T * m_u, T, m_y) @ self.Q).reshape(T * m_u, T * m_y)  # G^T (I kron Q)
-            H = GtQ @ G
-            blocks = H.reshape(T, m_u, T, m_u)
-            blocks[np.arange(T), :, np.arange(T), :] += self.R + self.S  # + I kron (R + S)
+            H, GtQ = self.lifted_problem(T)
             self._cache[key] = (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ)
         return self._cache[key]
 

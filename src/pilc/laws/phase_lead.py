@@ -1,11 +1,11 @@
 """Phase-lead, P-type and D-type ILC (eq. 40; Arimoto et al. 1984).
 
-With pilc's error ``e = r - y`` (NOTES item 1) the phase-lead law (40) is
+With pilc's error ``e = r - y`` (docs/notes.md, note 1) the phase-lead law (40) is
 
     u_{k+1}(p) = u_k(p) + Gamma e_k(p + lead)
 
 per channel, where the paper's ``beta`` is ``Gamma`` and its phase-lead
-``lambda`` is ``lead`` (NOTES item 2). ``lead = 0`` is the plain P-type law.
+``lambda`` is ``lead`` (docs/notes.md, note 2). ``lead = 0`` is the plain P-type law.
 The D-type (Arimoto) law uses the error difference
 ``e_k(p + lead) - e_k(p + lead - 1)``. Errors beyond the end of the trial are
 taken as zero.
@@ -14,7 +14,6 @@ taken as zero.
 import numpy as np
 
 from pilc._validation import as_int, as_real_array, as_real_matrix
-from pilc.constrained.bounds import reject_constraints
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model
 from pilc.laws.feedforward import TrialInputILC
@@ -96,7 +95,7 @@ class PhaseLeadILC(TrialInputILC):
     channels : int, optional
         Number of channels for a scalar gain (default 1).
     first_input : {"zeros", "reference"} or array_like
-        Input of the first trial (NOTES item 24).
+        Input of the first trial (docs/notes.md, note 24).
     allow_negative : bool
         Accept non-positive gains.
     weights : {"absolute", "normalised"}
@@ -115,8 +114,7 @@ class PhaseLeadILC(TrialInputILC):
     _described = ("gain", "lead")
 
     def __init__(self, gain, lead=0, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None, *, constraints=None):
-        reject_constraints(type(self).__name__, constraints, "its update has no model to plan a feasible input with")
+                 weights="absolute", model=None, reference=None):
         self.gain = as_gain_matrix(gain, channels, allow_negative)
         if weights != "absolute":
             if model is None:
@@ -160,9 +158,9 @@ class DTypeILC(PhaseLeadILC):
     """
 
     def __init__(self, gain, lead=1, channels=None, first_input="zeros", allow_negative=False,
-                 weights="absolute", model=None, reference=None, *, constraints=None):
+                 weights="absolute", model=None, reference=None):
         super().__init__(gain, as_int(lead, "lead", 1), channels, first_input, allow_negative, weights, model,
-                         reference, constraints=constraints)
+                         reference)
 
     def _learning_signal(self, e):
         return _shift(e, self.lead) - _shift(e, self.lead - 1)

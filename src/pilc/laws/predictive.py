@@ -3,7 +3,7 @@
 On trial ``k+1`` at sample ``p`` the law solves the window problem (15)/(38)
 for Laguerre coefficients ``eta_{k+1}`` (20), applies the first filtered input
 ``u^s = L^T(0) eta_{k+1}`` (21)-(22), and turns it into the plant input with the
-internal model ``u = u^s / D(q^-1)`` (NOTES item 5). The state ``x`` of (7) is
+internal model ``u = u^s / D(q^-1)`` (docs/notes.md, note 5). The state ``x`` of (7) is
 formed from the reduced-order observer estimate of ``x^s`` (25) and the
 measured errors.
 
@@ -51,12 +51,7 @@ def _settling_time(pole_radius, dt):
     return step * np.log(0.02) / np.log(radius) if 0.0 < radius < 1.0 else None
 
 PREVIOUS_TRIAL_READINGS = ("stored", "projected")
-"""The two readings of the previous-trial vector ``eta_k`` (NOTES item 11)."""
-
-CONSTRAINT_DEFAULTS = dict(constraint_horizon=1, anti_windup="model", recovery_weight=100.0, preview=False,
-                           enforce="qp", on_infeasible="raise")
-"""Options of a constrained PredictiveILC and their defaults (:mod:`pilc.constrained.predictive`)."""
-CONSTRAINT_OPTIONS = tuple(CONSTRAINT_DEFAULTS)
+"""The two readings of the previous-trial vector ``eta_k`` (docs/notes.md, note 11)."""
 
 
 class PredictiveILC(LinearILCLaw):
@@ -112,18 +107,11 @@ class PredictiveILC(LinearILCLaw):
         poles, or ``None`` for the Kalman predictor with ``W = I``, ``V = I``
         (:data:`~pilc.design.observer.DEFAULT_OBSERVER`).
     previous_trial : {"stored", "projected"}
-        Reading of ``eta_k`` (NOTES item 11). ``"stored"`` reuses the optimal
+        Reading of ``eta_k`` (docs/notes.md, note 11). ``"stored"`` reuses the optimal
         vector computed at the same sample of the previous trial (eq. 20
         literally). ``"projected"`` projects the previous trial's filtered
         input over the window onto the (exponentially weighted) basis, the
         sentence before (16).
-    constraints : InputConstraints, optional
-        Hard bounds on the plant input (beyond the paper). With them the
-        constructor returns a :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`
-        of this design, which solves a QP at every sample and takes the
-        further keyword arguments ``constraint_horizon``, ``anti_windup``,
-        ``recovery_weight``, ``preview``, ``enforce`` and ``on_infeasible``
-        (docs/constraints.md).
 
     Attributes
     ----------
@@ -174,15 +162,7 @@ class PredictiveILC(LinearILCLaw):
         state_weight=None,
         weights="absolute",
         reference=None,
-        *,
-        constraints=None,
-        **constraint_options,
     ):
-        if constraint_options and type(self) is PredictiveILC:
-            raise PilcTypeError(
-                f"PredictiveILC got unexpected keyword arguments {sorted(constraint_options)}; the options "
-                f"{list(CONSTRAINT_OPTIONS)} need constraints="
-            )
         if not isinstance(internal_model, InternalModel):
             raise PilcTypeError(
                 f"internal_model must be a pilc.InternalModel, got {type(internal_model).__name__}"
@@ -252,40 +232,6 @@ class PredictiveILC(LinearILCLaw):
         self._K_eta_modal = K_eta
         self._reset()
 
-    def __new__(cls, *args, constraints=None, **kwargs):
-        if constraints is not None and cls is PredictiveILC:
-            from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-            cls = ConstrainedPredictiveILC
-        return super().__new__(cls)
-
-    def with_constraints(self, constraints, reference=None, **options):
-        """This design under input constraints: a new :class:`~pilc.constrained.predictive.ConstrainedPredictiveILC`.
-
-        The design (gains, observer) is shared, not recomputed; the new law
-        starts from a first trial.
-
-        Parameters
-        ----------
-        constraints : InputConstraints
-        reference : array_like, optional
-            One trial of the reference (for ``preview=True``).
-        **options
-            ``constraint_horizon``, ``anti_windup``, ``recovery_weight``,
-            ``preview``, ``enforce``, ``on_infeasible``.
-        """
-        from pilc.constrained.predictive import ConstrainedPredictiveILC
-
-        unknown = sorted(set(options) - set(CONSTRAINT_OPTIONS))
-        if unknown:
-            raise PilcTypeError(f"with_constraints got unexpected options {unknown}; allowed: {list(CONSTRAINT_OPTIONS)}")
-        checked = ConstrainedPredictiveILC._check_options(reference, **{**CONSTRAINT_DEFAULTS, **options})
-        law = object.__new__(ConstrainedPredictiveILC)
-        law.__dict__.update({key: value for key, value in self.__dict__.items() if not key.startswith("_description")})
-        law.trials_completed, law.trial_length, law._in_trial, law._sample = 0, None, False, 0
-        law._configure(constraints, reference, **checked)
-        return law
-
     @staticmethod
     def suggest(model, internal_model, settling_time=None, dt=None, Q=None, R=1.0):
         """Suggested ``a``, ``N``, ``Np``, ``pole_radius``, ``alpha`` (:func:`pilc.design.suggest.suggest_design`).
@@ -351,7 +297,7 @@ class PredictiveILC(LinearILCLaw):
 
     @property
     def contraction(self):
-        """``Omega^-1 R_L``, the trial-to-trial map of the coefficients (NOTES item 12)."""
+        """``Omega^-1 R_L``, the trial-to-trial map of the coefficients (docs/notes.md, note 12)."""
         return self.gains.learn
 
     @property
@@ -519,17 +465,45 @@ class PredictiveILC(LinearILCLaw):
         ``eta_k(p) = -K_eta x(p) + (this trial's coefficient feedforward)``
         with the state (7) recorded by the controller (``x^s = V xi``).
         """
-        n_x = self._K_eta_modal.shape[1]
-        eta = -(record.signals[..., :n_x] @ self._K_eta_modal.T)
+        eta = self.state_coefficients(record.signals)
         if self._coefficient_feedforward is not None:
             eta += self._coefficient_feedforward
         self._eta_previous = eta
+        self._coefficient_feedforward, self._feedforward = self.next_feedforward(
+            eta, record.signals[..., self._K_eta_modal.shape[1]:])
+
+    def state_coefficients(self, signals):
+        """``-K_eta x`` of (20) from the controller's recorded signals (state (7) with ``xi``, then ``u^s``).
+
+        Parameters
+        ----------
+        signals : ndarray, shape (..., n_s)
+            Recorded signals of :attr:`controller` at one or more samples.
+        """
+        return -(signals[..., : self._K_eta_modal.shape[1]] @ self._K_eta_modal.T)
+
+    def next_feedforward(self, eta, filtered_inputs):
+        """The next trial's learning term of (22) from this trial's coefficients ``eta_k(p)`` (20).
+
+        Parameters
+        ----------
+        eta : ndarray, shape (..., T, N_tot)
+            The optimal coefficients at every sample of the finished trial.
+        filtered_inputs : ndarray, shape (..., T, m_u)
+            The filtered inputs ``u^s`` of that trial (for ``previous_trial="projected"``).
+
+        Returns
+        -------
+        coefficient_feedforward : ndarray, shape (..., T, N_tot)
+            ``Omega^-1 R_L eta_k(p)`` (or its projected reading).
+        feedforward : ndarray, shape (..., T, m_u)
+            ``L^T(0)`` times it: the feedforward input of :attr:`controller`.
+        """
         if self.previous_trial == "stored":
             coefficient_feedforward = eta @ self.gains.learn.T
         else:
-            coefficient_feedforward = self._projected_feedforward(record.signals[..., n_x:])
-        self._coefficient_feedforward = coefficient_feedforward
-        self._feedforward = coefficient_feedforward @ self.laguerre.L0
+            coefficient_feedforward = self._projected_feedforward(filtered_inputs)
+        return coefficient_feedforward, coefficient_feedforward @ self.laguerre.L0
 
     def _projected_feedforward(self, filtered_inputs):
         """``Omega^-1 sum_m L_blk(m) R alpha^-m u^s_k(p+m)`` for every ``p`` (reading (b)).
