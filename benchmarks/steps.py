@@ -45,7 +45,7 @@ def main():
 
     def runner():
         io = machine.SimulatedPlantIO(plant, T, noise_std=noise, seed=3)
-        return machine.run_trials(law(), io, reference, K, 0.0).E
+        return machine.run_trials(io, law(), reference, K, 0.0).E
 
     report = {"samples": T, "trials": K}
     results = {}

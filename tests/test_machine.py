@@ -63,7 +63,7 @@ def chemical_like(seed=None, noise_std=None):
 # --------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["predictive_stored", "norm_optimal_riccati", "serial", "warm_start"])
 def test_runner_on_a_python_plant_equals_simulate_trials(name):
-    result = run_trials(LAWS[name](), chemical_like(seed=4, noise_std=1e-3), REFERENCE, 4, 0.0)
+    result = run_trials(chemical_like(seed=4, noise_std=1e-3), LAWS[name](), REFERENCE, 4, 0.0)
     steps = pilc.simulate_trials(PLANT, LAWS[name](), REFERENCE, 4, input_disturbance=DISTURBANCE, noise_std=1e-3,
                                  seed=4, engine="steps")
     np.testing.assert_array_equal(result.outputs, steps.outputs)
@@ -82,7 +82,7 @@ def test_mimo_plant_with_noise_and_per_trial_disturbance_equals_simulate_trials(
     plant = pilc.PerturbedPlant(MIMO, gain_error=(0.1, -0.05), delay=1)
     io = SimulatedPlantIO(plant, 40, output_disturbance=d_out, noise_std=[1e-3, 2e-3], seed=9)
     law = pilc.NormOptimalILC(MIMO, Q=1.0, R=0.5)
-    result = run_trials(law, io, MIMO_REFERENCE, 5, 0.0)
+    result = run_trials(io, law, MIMO_REFERENCE, 5, 0.0)
     expected = pilc.simulate_trials(plant, pilc.NormOptimalILC(MIMO, Q=1.0, R=0.5), MIMO_REFERENCE, 5,
                                     output_disturbance=d_out, noise_std=[1e-3, 2e-3], seed=9, engine="steps")
     np.testing.assert_array_equal(result.outputs, expected.outputs)
@@ -110,7 +110,7 @@ def test_pacing_holds_the_deadlines_without_drift():
 
     dt = 0.004
     io = Clocked(PLANT, 30, input_disturbance=DISTURBANCE[:30])
-    result = run_trials(pilc.PhaseLeadILC(0.5), io, REFERENCE[:30], 1, dt)
+    result = run_trials(io, pilc.PhaseLeadILC(0.5), REFERENCE[:30], 1, dt)
     # The runner's t0, from sample 0's slack (slack = t0 + dt - finished, finished just after ends[0]);
     # measured from starts[0] instead, a late first sample would make the others look early.
     t0 = result.slack[0, 0] + ends[0] - dt
@@ -153,13 +153,13 @@ class Faulty(PlantIO):
 
 
 def clean_run(n_trials=4, law="predictive_stored"):
-    return run_trials(LAWS[law](), chemical_like(), REFERENCE, n_trials, 0.0)
+    return run_trials(chemical_like(), LAWS[law](), REFERENCE, n_trials, 0.0)
 
 
 def test_nan_with_hold_is_logged_not_learned_and_the_next_trial_repeats_the_plan():
     clean = clean_run()
     io = Faulty(chemical_like(), values={(1, 20): np.nan})
-    result = run_trials(LAWS["predictive_stored"](), io, REFERENCE, 4, 0.0)
+    result = run_trials(io, LAWS["predictive_stored"](), REFERENCE, 4, 0.0)
     assert [f.to_dict() for f in result.faults] == [
         {"trial": 2, "sample": 20, "kind": "nan", "action": "hold", "detail": "measurement [nan]"}]
     assert result.learned.tolist() == [True, False, True, True]
@@ -174,7 +174,7 @@ def test_out_of_range_with_fallback_applies_the_fallback_to_the_end_of_the_trial
     clean = clean_run(3)
     io = Faulty(chemical_like(), values={(0, 30): 5.0})
     policy = FaultPolicy(on_measurement="fallback", fallback="reference", output_range=(-2.0, 2.0))
-    result = run_trials(LAWS["predictive_stored"](), io, REFERENCE, 3, 0.0, policy=policy)
+    result = run_trials(io, LAWS["predictive_stored"](), REFERENCE, 3, 0.0, policy=policy)
     assert [(f.trial, f.sample, f.kind, f.action) for f in result.faults] == [(1, 30, "range", "fallback")]
     np.testing.assert_array_equal(result.inputs[0, 30:], REFERENCE[30:])
     np.testing.assert_array_equal(result.inputs[0, :30], clean.inputs[0, :30])
@@ -184,12 +184,12 @@ def test_out_of_range_with_fallback_applies_the_fallback_to_the_end_of_the_trial
 
 def test_abort_stops_the_trial_and_learn_from_faulty_lets_a_completed_trial_count():
     clean = clean_run(3)
-    aborted = run_trials(LAWS["predictive_stored"](), Faulty(chemical_like(), values={(0, 10): np.inf}), REFERENCE, 3,
+    aborted = run_trials(Faulty(chemical_like(), values={(0, 10): np.inf}), LAWS["predictive_stored"](), REFERENCE, 3,
                          0.0, policy=FaultPolicy(on_measurement="abort"))
     assert aborted.learned.tolist() == [False, True, True]
     assert np.all(np.isnan(aborted.inputs[0, 10:])) and np.all(np.isnan(aborted.outputs[0, 11:]))
     np.testing.assert_array_equal(aborted.outputs[1:], clean.outputs[:2])
-    learning = run_trials(LAWS["predictive_stored"](), Faulty(chemical_like(), values={(0, 10): 0.5}), REFERENCE, 2,
+    learning = run_trials(Faulty(chemical_like(), values={(0, 10): 0.5}), LAWS["predictive_stored"](), REFERENCE, 2,
                           0.0, policy=FaultPolicy(output_range=(-0.4, 0.45), learn_from_faulty=True))
     assert learning.learned.tolist() == [True, True] and learning.faults[0].kind == "range"
 
@@ -220,7 +220,7 @@ class Refusing(Faulty):
 def test_a_refused_request_is_handled_by_the_on_error_policy(action):
     clean = clean_run(4)
     io = Refusing(chemical_like(), steps={(1, 12)}, resets={3})
-    result = run_trials(LAWS["predictive_stored"](), io, REFERENCE, 4, 0.0, policy=FaultPolicy(on_error=action))
+    result = run_trials(io, LAWS["predictive_stored"](), REFERENCE, 4, 0.0, policy=FaultPolicy(on_error=action))
     faults = [(f.trial, f.sample, f.kind, f.action) for f in result.faults]
     if action == "retry":        # each refusal happens once: the second attempt of trials 2 and 4 is clean
         assert faults == [(2, 12, "error", "retry"), (4, 0, "error", "retry")]
@@ -239,7 +239,7 @@ def test_a_refused_request_is_handled_by_the_on_error_policy(action):
 
 def test_a_late_measurement_is_a_fault_and_a_dead_plant_aborts_the_trial():
     io = Faulty(chemical_like(), slow={(0, 5)}, dead={(1, 7)}, slow_seconds=0.03)
-    result = run_trials(LAWS["phase_lead"](), io, REFERENCE, 3, 0.0, policy=FaultPolicy(late_limit=0.02))
+    result = run_trials(io, LAWS["phase_lead"](), REFERENCE, 3, 0.0, policy=FaultPolicy(late_limit=0.02))
     kinds = [(f.trial, f.sample, f.kind, f.action) for f in result.faults]
     assert kinds == [(1, 5, "late", "hold"), (2, 6, "no_reply", "abort")]
     assert result.latency[0, 4] >= 0.03
@@ -249,17 +249,17 @@ def test_a_late_measurement_is_a_fault_and_a_dead_plant_aborts_the_trial():
 
 def test_watchdog_falls_back_and_missed_deadlines_are_counted_or_abort():
     law = pilc.PhaseLeadILC(0.5, first_input="reference")
-    result = run_trials(law, chemical_like(), REFERENCE, 2, 0.0,
+    result = run_trials(chemical_like(), law, REFERENCE, 2, 0.0,
                         policy=FaultPolicy(error_limit=0.1, on_watchdog="fallback"))
     first = result.faults[0]
     assert (first.kind, first.action) == ("watchdog", "fallback")
     assert np.all(result.inputs[0, first.sample:] == 0.0)
     assert np.max(np.abs(REFERENCE[first.sample] - result.outputs[0, first.sample])) > 0.1
     slow = Faulty(chemical_like(), slow={(0, 3)}, slow_seconds=0.02)
-    counted = run_trials(pilc.PhaseLeadILC(0.5), slow, REFERENCE, 1, 0.005)
+    counted = run_trials(slow, pilc.PhaseLeadILC(0.5), REFERENCE, 1, 0.005)
     assert counted.deadline_misses >= 1 and not counted.faults and counted.learned.all()
     slow = Faulty(chemical_like(), slow={(0, 3)}, slow_seconds=0.02)
-    stopped = run_trials(pilc.PhaseLeadILC(0.5), slow, REFERENCE, 1, 0.005, policy=FaultPolicy(on_deadline="abort"))
+    stopped = run_trials(slow, pilc.PhaseLeadILC(0.5), REFERENCE, 1, 0.005, policy=FaultPolicy(on_deadline="abort"))
     # The slow exchange of sample 2 misses for sure; a loaded machine may miss earlier.
     [fault] = stopped.faults
     assert fault.kind == "deadline" and fault.action == "abort" and fault.sample <= 2
@@ -272,7 +272,7 @@ def test_a_non_finite_input_aborts_the_trial():
             u = super()._step(p, y, r)
             return u * np.nan if p == 4 else u
 
-    result = run_trials(Broken(0.5), chemical_like(), REFERENCE, 1, 0.0)
+    result = run_trials(chemical_like(), Broken(0.5), REFERENCE, 1, 0.0)
     assert [(f.kind, f.action, f.sample) for f in result.faults] == [("input", "abort", 4)]
     assert np.all(np.isnan(result.inputs[0, 4:]))
 
@@ -302,7 +302,7 @@ def test_state_round_trip_through_a_trial_log(tmp_path, file_format, names):
     for name in names:
         build = LAWS[name]
         law = build()
-        run_trials(law, chemical_like(), REFERENCE, 2, 0.0, log=tmp_path / name, log_format=file_format)
+        run_trials(chemical_like(), law, REFERENCE, 2, 0.0, log=tmp_path / name, log_format=file_format)
         logged = machine.read_log(tmp_path / name).law_state
         state = law.state()
         assert set(logged["learned"]) == set(state["learned"])
@@ -343,12 +343,12 @@ def test_state_is_refused_when_it_does_not_fit():
 # Trial log
 # --------------------------------------------------------------------------
 def test_resume_gives_the_uninterrupted_campaign(tmp_path):
-    full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0)
-    run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 2, 0.0, log=tmp_path,
+    full = run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 5, 0.0)
+    run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 2, 0.0, log=tmp_path,
                log_format="npz")
     (tmp_path / ".tmp-4242-trial_0003.npz").write_bytes(b"half a trial")     # a killed run's trial in progress
     (tmp_path / ".tmp-notes.txt").write_text("not pilc's")                     # someone else's file: kept
-    resumed = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
+    resumed = run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 5, 0.0, log=tmp_path,
                          resume=True)
     np.testing.assert_array_equal(resumed.E, full.E)
     np.testing.assert_array_equal(resumed.inputs, full.inputs)
@@ -360,21 +360,21 @@ def test_resume_gives_the_uninterrupted_campaign(tmp_path):
     assert (summary["status"], summary["trials"], summary["completed"]) == ("completed", 5, 5)
     assert summary["E"] == full.E.tolist()
     assert pilc.load(tmp_path / "trial_0004.npz").E[0] == full.E[3]
-    again = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0, log=tmp_path,
+    again = run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 5, 0.0, log=tmp_path,
                        resume=True)
     np.testing.assert_array_equal(again.E, full.E)
 
 
 def test_log_refuses_a_second_campaign_another_law_and_gaps(tmp_path):
-    run_trials(predictive(), chemical_like(), REFERENCE, 2, 0.0, log=tmp_path / "a", log_format="npz")
+    run_trials(chemical_like(), predictive(), REFERENCE, 2, 0.0, log=tmp_path / "a", log_format="npz")
     with pytest.raises(PilcValueError, match="already holds a campaign \\(2 trial\\(s\\)\\); resume it"):
-        run_trials(predictive(), chemical_like(), REFERENCE, 2, 0.0, log=tmp_path / "a")
+        run_trials(chemical_like(), predictive(), REFERENCE, 2, 0.0, log=tmp_path / "a")
     with pytest.raises(PilcValueError, match="written by another law"):
-        run_trials(predictive(R=3.0), chemical_like(), REFERENCE, 3, 0.0, log=tmp_path / "a", resume=True)
+        run_trials(chemical_like(), predictive(R=3.0), REFERENCE, 3, 0.0, log=tmp_path / "a", resume=True)
     with pytest.raises(PilcValueError, match="another reference"):
-        run_trials(predictive(), chemical_like(), REFERENCE * 0.5, 3, 0.0, log=tmp_path / "a", resume=True)
+        run_trials(chemical_like(), predictive(), REFERENCE * 0.5, 3, 0.0, log=tmp_path / "a", resume=True)
     with pytest.raises(PilcValueError, match="more than n_trials=1"):
-        run_trials(predictive(), chemical_like(), REFERENCE, 1, 0.0, log=tmp_path / "a", resume=True)
+        run_trials(chemical_like(), predictive(), REFERENCE, 1, 0.0, log=tmp_path / "a", resume=True)
     (tmp_path / "a" / "trial_0001.npz").unlink()
     with pytest.raises(PilcValueError, match=r"has trials \[2\]: not 1..n without gaps"):
         machine.read_log(tmp_path / "a")
@@ -487,12 +487,14 @@ def test_run_trials_rejects_bad_input_before_any_work(tmp_path):
         options = {key: arguments.pop(key) for key in ("policy", "resume", "log", "progress", "log_format")
                    if key in arguments}
         with pytest.raises(error, match=pattern):
-            run_trials(arguments["law"], arguments["plant_io"], arguments["reference"], arguments["n_trials"],
+            run_trials(arguments["plant_io"], arguments["law"], arguments["reference"], arguments["n_trials"],
                        arguments["dt"], **options)
     assert io.position == (None, 0)
+    with pytest.raises(PilcTypeError, match=r"takes the plant first, then the law"):
+        run_trials(pilc.PhaseLeadILC(0.5), io, REFERENCE, 2, 0.0)
     mimo_law = pilc.NormOptimalILC(MIMO)
     with pytest.raises(PilcValueError, match=r"law is for 2 input\(s\) / 2 output\(s\) but the plant has 1 / 1"):
-        run_trials(mimo_law, io, MIMO_REFERENCE, 1, 0.0)
+        run_trials(io, mimo_law, MIMO_REFERENCE, 1, 0.0)
 
 
 def test_fault_policy_rejects_bad_input():

@@ -159,7 +159,7 @@ def case():
 
 @pytest.fixture(scope="module")
 def simulated(case):
-    return machine.run_trials(case.law(), case.plant(), case.reference, 3, 0.0)
+    return machine.run_trials(case.plant(), case.law(), case.reference, 3, 0.0)
 
 
 @pytest.mark.parametrize("keyed", [False, True])

@@ -29,7 +29,7 @@ NETCDF = machine.trial_log.netcdf_available()
 
 
 def _campaign(folder, n_trials, **options):
-    return run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, n_trials, 0.0, log=folder,
+    return run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, n_trials, 0.0, log=folder,
                       **options)
 
 
@@ -52,7 +52,7 @@ def test_a_flipped_bit_is_refused_on_resume_naming_the_file(tmp_path, file_forma
 
 
 def test_moving_the_bad_file_out_reruns_from_it_and_a_checksum_without_its_file_is_dropped(tmp_path):
-    full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 4, 0.0)
+    full = run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 4, 0.0)
     _campaign(tmp_path, 3, log_format="npz")
     (tmp_path / "trial_0003.npz").rename(tmp_path.parent / "trial_0003.npz.bad")   # what the message says to do
     manifest = json.loads((tmp_path / "checksums.json").read_text())
@@ -118,7 +118,7 @@ def test_a_full_disk_or_read_only_folder_is_one_error_and_every_trial_before_is_
                                                                                       hint):
     from pilc.machine import trial_log
 
-    full = run_trials(predictive(), chemical_like(seed=1, noise_std=1e-3), REFERENCE, 5, 0.0)
+    full = run_trials(chemical_like(seed=1, noise_std=1e-3), predictive(), REFERENCE, 5, 0.0)
     real = trial_log.atomic_write
 
     def failing(path, data):

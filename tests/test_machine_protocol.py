@@ -40,7 +40,7 @@ def case():
 @pytest.fixture(scope="module")
 def simulated(case):
     """Three trials of the case's law on the case's plant in this process (no network)."""
-    return run_trials(case.law(), case.plant(), case.reference, 3, 0.0)
+    return run_trials(case.plant(), case.law(), case.reference, 3, 0.0)
 
 
 class Threaded:
@@ -264,7 +264,7 @@ def test_replies_with_another_status_or_trailing_bytes_are_not_taken():
 def test_a_foreign_reset_during_a_campaign_is_refused_and_the_campaign_is_unchanged(robot_server):
     _, url = robot_server
     case = machine.load_case("robot", 0)
-    expected = run_trials(case.law(), case.plant(), case.reference, 3, 0.0)
+    expected = run_trials(case.plant(), case.law(), case.reference, 3, 0.0)
     refusals = []
 
     def intruder(record, result):
@@ -278,7 +278,7 @@ def test_a_foreign_reset_during_a_campaign_is_refused_and_the_campaign_is_unchan
                 stranger.exchange(0, [1000.0, 1000.0])
 
     with UDPPlantIO.from_url(url, timeout=0.5) as plant:
-        result = run_trials(case.law(), plant, case.reference, 3, 0.0, progress=intruder)
+        result = run_trials(plant, case.law(), case.reference, 3, 0.0, progress=intruder)
     assert refusals == ["BUSY"] * 3
     np.testing.assert_array_equal(result.E, expected.E)
     assert result.learned.all() and not result.faults
@@ -317,7 +317,7 @@ def test_the_lease_lapses_and_release_frees_the_plant_at_once(case):
 def test_a_keyed_campaign_equals_the_simulation_and_a_wrong_or_missing_key_is_refused(case, simulated):
     with Threaded(case.plant(), key=KEY) as server:
         with UDPPlantIO.from_url(server.url, key=KEY) as plant:
-            result = run_trials(case.law(), plant, case.reference, 3, 0.0)
+            result = run_trials(plant, case.law(), case.reference, 3, 0.0)
         np.testing.assert_array_equal(result.E, simulated.E)
         with UDPPlantIO.from_url(server.url, timeout=0.5) as plant:
             with pytest.raises(PlantProtocolError, match="AUTH_FAILED: the datagram carries no tag"):
@@ -401,7 +401,7 @@ def test_forged_measurements_are_dropped_with_a_key_and_learned_without(case, si
         forger = _Forger(server.url, 20)
         try:
             with UDPPlantIO.from_url(forger.url, key=KEY, timeout=0.1, resends=5) as plant:
-                result = run_trials(case.law(), plant, case.reference, 3, 0.0)
+                result = run_trials(plant, case.law(), case.reference, 3, 0.0)
                 rejected = plant.rejected
         finally:
             forger.close()
@@ -411,7 +411,7 @@ def test_forged_measurements_are_dropped_with_a_key_and_learned_without(case, si
         forger = _Forger(server.url, 20)
         try:
             with UDPPlantIO.from_url(forger.url) as plant:
-                result = run_trials(case.law(), plant, case.reference, 3, 0.0)
+                result = run_trials(plant, case.law(), case.reference, 3, 0.0)
         finally:
             forger.close()
     assert not np.array_equal(result.E, simulated.E)

@@ -76,12 +76,12 @@ def case():
 @pytest.fixture(scope="module")
 def uninterrupted(case):
     """Four trials of the case's law on the case's plant in this process (no network)."""
-    return run_trials(case.law(), case.plant(), case.reference, 4, 0.0)
+    return run_trials(case.plant(), case.law(), case.reference, 4, 0.0)
 
 
 def test_loopback_run_equals_the_simulation_and_the_study(servers, case, uninterrupted, capsys):
     with UDPPlantIO.from_url(servers["clean"].url) as plant:
-        result = run_trials(case.law(), plant, case.reference, 3, 0.001)
+        result = run_trials(plant, case.law(), case.reference, 3, 0.001)
     np.testing.assert_array_equal(result.E, uninterrupted.E[:3])
     np.testing.assert_array_equal(result.inputs, uninterrupted.inputs[:3])
     assert result.learned.all() and not result.faults
@@ -98,7 +98,7 @@ def test_loopback_run_equals_the_simulation_and_the_study(servers, case, uninter
 def test_dropped_packets_and_jitter_change_nothing_but_the_resends_and_a_nan_is_held(servers, case, uninterrupted):
     faulty = servers["faulty"]
     with UDPPlantIO.from_url(faulty.url, timeout=0.02, resends=8) as plant:
-        result = run_trials(case.law(), plant, case.reference, 3, 0.0)
+        result = run_trials(plant, case.law(), case.reference, 3, 0.0)
         resends = plant.resends_total
     counts = faulty.stop()
     n_samples = case.reference.shape[0]
@@ -124,7 +124,7 @@ def test_a_dead_plant_is_a_clean_error_within_the_timeout(case, capsys):
     url = f"udp://127.0.0.1:{_free_port()}"
     start = time.monotonic()
     with pytest.raises(PlantNotAnsweringError, match=rf"{url} did not answer HELLO .* 3 attempt\(s\) of 20 ms"):
-        run_trials(case.law(), UDPPlantIO.from_url(url, timeout=0.02, resends=2), case.reference, 1, 0.0)
+        run_trials(UDPPlantIO.from_url(url, timeout=0.02, resends=2), case.law(), case.reference, 1, 0.0)
     assert time.monotonic() - start < 1.0
     assert main(["machine", "run", "chemical", "--plant", url, "--trials", "1", "--timeout-ms", "10",
                  "--resends", "1"]) == 2
@@ -154,7 +154,7 @@ def test_a_plant_that_dies_mid_trial_aborts_it_and_the_policy_decides_the_rest(c
     server, thread = _dying_server(case)
     try:
         with UDPPlantIO.from_url(server.url, timeout=0.1, resends=1) as plant:
-            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+            result = run_trials(plant, case.law(), case.reference, 3, 0.0,
                                 policy=machine.FaultPolicy(on_no_reply=action))
     finally:
         server.stop()
@@ -189,7 +189,7 @@ def test_retry_runs_a_failed_trial_again_and_keeps_its_faults(case, uninterrupte
     thread.start()
     try:
         with UDPPlantIO.from_url(server.url, timeout=0.5) as plant:
-            result = run_trials(case.law(), plant, case.reference, 3, 0.0,
+            result = run_trials(plant, case.law(), case.reference, 3, 0.0,
                                 policy=machine.FaultPolicy(on_error="retry", retries=1))
     finally:
         thread.join(timeout=30)
@@ -215,8 +215,8 @@ def test_one_connection_runs_two_campaigns(case, uninterrupted):
     thread.start()
     try:
         with UDPPlantIO.from_url(server.url) as plant:
-            first = run_trials(case.law(), plant, case.reference, 1, 0.0)
-            second = run_trials(case.law(), plant, case.reference, 1, 0.0)
+            first = run_trials(plant, case.law(), case.reference, 1, 0.0)
+            second = run_trials(plant, case.law(), case.reference, 1, 0.0)
     finally:
         thread.join()
         server.close()
@@ -314,11 +314,11 @@ def test_the_c_plant_of_the_docs_speaks_the_protocol(tmp_path):
         url = re.search(r"udp://[0-9.]+:\d+", plant.stderr.readline())[0]
         case = machine.load_case(examples / "first_order.toml")
         with UDPPlantIO.from_url(url) as io:
-            result = run_trials(case.law(), io, case.reference, 5, 0.0)
+            result = run_trials(io, case.law(), case.reference, 5, 0.0)
     finally:
         plant.kill()
         plant.wait()
-    expected = run_trials(case.law(), case.plant(), case.reference, 5, 0.0)
+    expected = run_trials(case.plant(), case.law(), case.reference, 5, 0.0)
     np.testing.assert_allclose(result.E, expected.E, rtol=1e-12, atol=0)
     assert result.learned.all() and result.total_resends == 0
     assert expected.E[-1] < 1e-6 * expected.E[0]

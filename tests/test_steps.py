@@ -126,7 +126,7 @@ def test_the_runners_watchdog_is_the_laws_watchdog():
     assert guarded.watchdog_fired
     policy = FaultPolicy(error_limit=limit, on_watchdog="fallback", fallback="reference")
     assert policy.watchdog == Watchdog(limit, "reference") and FaultPolicy().watchdog is None
-    machine_run = run_trials(feedback(), SimulatedPlantIO(PLANT, T), REFERENCE, 1, 0.0, policy=policy)
+    machine_run = run_trials(SimulatedPlantIO(PLANT, T), feedback(), REFERENCE, 1, 0.0, policy=policy)
     [fault] = machine_run.faults
     assert fault.kind == "watchdog"
     tripped = int(np.flatnonzero(np.max(np.abs(REFERENCE - law_run.outputs[0]), axis=1) > limit)[0])
@@ -152,8 +152,8 @@ def test_a_machine_trial_that_raises_is_discarded_and_the_law_can_run_on():
     law = pilc.PhaseLeadILC(0.5, lead=3)
     plant = _Breaking(PLANT, T, at=7)
     with pytest.raises(RuntimeError, match="the plant I/O failed"):
-        run_trials(law, plant, REFERENCE, 2, 0.0)
-    after = run_trials(law, plant, REFERENCE, 2, 0.0, reset=False)
-    fresh = run_trials(pilc.PhaseLeadILC(0.5, lead=3), SimulatedPlantIO(PLANT, T), REFERENCE, 2, 0.0)
+        run_trials(plant, law, REFERENCE, 2, 0.0)
+    after = run_trials(plant, law, REFERENCE, 2, 0.0, reset=False)
+    fresh = run_trials(SimulatedPlantIO(PLANT, T), pilc.PhaseLeadILC(0.5, lead=3), REFERENCE, 2, 0.0)
     np.testing.assert_array_equal(after.inputs, fresh.inputs)
     assert after.learned.all()

@@ -181,7 +181,7 @@ def _machine_run(args):
     previous = signal.signal(signal.SIGTERM, stop)
     try:
         with plant:
-            result = run_trials(law, plant, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
+            result = run_trials(plant, law, case.reference, args.trials, dt or 0.0, policy=policy, log=args.log,
                                 resume=args.resume, label=label, log_format=args.log_format, progress=progress)
     except (PilcError, OSError, KeyboardInterrupt) as exc:
         # Every exit path reports: the trials so far (status, reason) as JSON or as the summary, the reason as

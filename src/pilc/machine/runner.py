@@ -187,17 +187,20 @@ def _campaign(law, reference, n_trials, dt, policy, plant_io, label):
             "policy": policy.describe(), "label": label}
 
 
-def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None, resume=False, reset=True,
+def run_trials(plant_io, law, reference, n_trials, dt, *, policy=None, log=None, resume=False, reset=True,
                label="", log_format="auto", progress=None):
     """Run ``n_trials`` trials of ``law`` on a plant in real time (module docstring).
 
+    The arguments come in the order of :func:`pilc.simulate_trials`: plant,
+    law, reference, trials.
+
     Parameters
     ----------
-    law : ILCLaw
-        Any law of the step protocol.
     plant_io : PlantIO
         The plant: :class:`~pilc.machine.plant_io.SimulatedPlantIO`,
         :class:`~pilc.machine.udp.UDPPlantIO` or your own.
+    law : ILCLaw
+        Any law of the step protocol.
     reference : array_like, shape (time,) or (time, m_y)
         ``r(p)``, the same on every trial.
     n_trials : int
@@ -243,6 +246,9 @@ def run_trials(law, plant_io, reference, n_trials, dt, *, policy=None, log=None,
     first trial ends); a campaign a policy stops returns its result with
     status ``"stopped"``.
     """
+    if isinstance(plant_io, ILCLaw) and isinstance(law, PlantIO):
+        raise PilcTypeError("run_trials takes the plant first, then the law, as simulate_trials does: "
+                            "run_trials(plant_io, law, reference, n_trials, dt)")
     if not isinstance(law, ILCLaw):
         raise PilcTypeError(f"law must be a pilc ILCLaw (the step protocol), got {type(law).__name__}")
     if not isinstance(plant_io, PlantIO):
