@@ -133,7 +133,7 @@ def test_serial_law_learns_far_below_the_paper_law_on_the_chemical_study(chem):
     [
         (dict(fallback="hold"), "fallback"),
         (dict(error_limit=-1.0), "error_limit"),
-        (dict(smoothing=1.5), "cutoff"),
+        (dict(cutoff=1.5), "cutoff"),
         (dict(R=0.0), "R"),
     ],
 )

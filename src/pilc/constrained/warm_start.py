@@ -28,7 +28,7 @@ class ConstrainedWarmStartILC(ILCLaw):
     ----------
     law : PredictiveWarmStartILC
         The unconstrained law: its feedback design, norm-optimal learning,
-        watchdog (``error_limit``, ``fallback``) and ``smoothing`` are used.
+        watchdog (``error_limit``, ``fallback``) and ``cutoff`` are used.
     constraints : InputConstraints
     feedback : ConstrainedPredictiveILC, optional
         The trial-1 law: ``law.feedback`` under the same ``constraints``

@@ -69,9 +69,10 @@ class PredictiveWarmStartILC(LinearILCLaw):
         (``None``: never).
     fallback : {"zeros", "reference"}
         Input applied after the watchdog fires.
-    smoothing : float, optional
+    cutoff : float, optional
         Cutoff (fraction of Nyquist) of the zero-phase low-pass applied to
-        the trial-1 input before learning starts (``None``: none).
+        the trial-1 input before learning starts (``None``: none); the
+        ``cutoff`` of :class:`pilc.QFilterILC` and of the robust law.
     method : {"riccati", "lifted"}
         Norm-optimal implementation.
     weights : {"absolute", "normalised"}
@@ -87,11 +88,11 @@ class PredictiveWarmStartILC(LinearILCLaw):
         Whether trial 1 of the current run fell back.
     """
 
-    _described = ("feedback", "learning", "error_limit", "fallback", "smoothing")
+    _described = ("feedback", "learning", "error_limit", "fallback", "cutoff")
     _learned = ("_input", "watchdog_fired")
 
     def __init__(self, feedback, Q=1.0, R=1.0, input_weight=None, model=None, error_limit=None,
-                 fallback="zeros", smoothing=None, method="riccati", weights="absolute", reference=None):
+                 fallback="zeros", cutoff=None, method="riccati", weights="absolute", reference=None):
         if not isinstance(feedback, PredictiveILC):
             raise PilcTypeError(f"feedback must be a pilc.PredictiveILC, got {type(feedback).__name__}")
         if fallback not in FALLBACKS:
@@ -102,7 +103,8 @@ class PredictiveWarmStartILC(LinearILCLaw):
             error_limit = as_float(error_limit, "error_limit")
             if error_limit <= 0:
                 raise PilcValueError(f"error_limit must be positive, got {error_limit}")
-        self.smoothing = None if smoothing is None else ZeroPhaseLowPass(smoothing)
+        self.lowpass = None if cutoff is None else ZeroPhaseLowPass(cutoff)
+        self.cutoff = None if cutoff is None else self.lowpass.cutoff
         self.feedback = feedback
         self.error_limit = np.inf if error_limit is None else error_limit
         self.fallback = fallback
@@ -133,7 +135,7 @@ class PredictiveWarmStartILC(LinearILCLaw):
     def first_trial_data(self, applied, errors, feasible=None):
         """The input and error of trial 1 that learning starts from.
 
-        Without ``smoothing`` the trial as it ran. With it, the input low-passed
+        Without a ``cutoff`` the trial as it ran. With it, the input low-passed
         (then made ``feasible``, e.g. clipped to input bounds) and the error the
         learning model says it would have given: ``e + G (u - u_smooth)``
         (``e = r - y`` and ``y = G u`` on the model).
@@ -151,9 +153,9 @@ class PredictiveWarmStartILC(LinearILCLaw):
         -------
         applied, errors : ndarray
         """
-        if self.smoothing is None:
+        if self.lowpass is None:
             return applied, errors
-        smooth = self.smoothing(applied, axis=-2)
+        smooth = self.lowpass(applied, axis=-2)
         if feasible is not None:
             smooth = feasible(smooth)
         return smooth, errors + forced_response(self.learning.model, applied - smooth)

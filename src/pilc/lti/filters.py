@@ -2,7 +2,7 @@
 
 :class:`ZeroPhaseLowPass` is the zero-phase Butterworth low-pass ``Q = H^T H``
 used by the Q-filter law (:class:`pilc.QFilterILC`) and by the warm-start
-law's smoothing (:class:`pilc.PredictiveWarmStartILC`): a forward pass, then a
+law's trial-1 input (:class:`pilc.PredictiveWarmStartILC`, ``cutoff``): a forward pass, then a
 backward pass, each from zero initial conditions. Lifted, that is
 ``Q = H^T H``: symmetric, positive semidefinite, with
 ``||Q||_2 <= max_w |H(e^{jw})|^2 = 1`` and ``Q(e^{jw}) = |H(e^{jw})|^2``.

@@ -132,7 +132,7 @@ PHASE_LEAD_GAINS = (0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0, 1.2, 1.5, 2.0)
 BEYOND_TUNING = dict(Q=100.0, R=1.0)
 """Learning weights of the laws beyond the paper: those of the better norm-optimal baseline."""
 
-WARM_START = dict(fallback="reference", error_limit=0.2, smoothing=0.1)
+WARM_START = dict(fallback="reference", error_limit=0.2, cutoff=0.1)
 """Warm-start options: fall back to u = r if ``|e|`` passes 0.2 rad on trial 1 (five times the largest
 error of a normal first trial); smooth the trial-1 input at 0.1 of Nyquist (measurement noise)."""
 
