@@ -494,7 +494,12 @@ def _robust(experiment, design, **overrides):
 
     if not isinstance(design, str):
         raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
-    loaded = robust_designs.lookup(design)() if design in robust_designs else RobustDesign.load(design)
+    if design in robust_designs:
+        loaded = robust_designs.lookup(design)()
+    else:  # a relative path is relative to the experiment file's folder (docs/experiments.md)
+        file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
+        path = Path(design)
+        loaded = RobustDesign.load(path if path.is_absolute() or not file else Path(file).parent / path)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
