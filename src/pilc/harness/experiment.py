@@ -489,8 +489,9 @@ def _composite(cls):
 
 
 def _robust(experiment, design, **overrides):
-    """A RobustPredictiveILC from a stored design: a JSON file, or a name of :data:`pilc.harness.registry.robust_designs`."""
-    from pilc.robust.design import RobustDesign
+    """A RobustPredictiveILC from a stored design: a JSON file (a design or a tune record), or a name of
+    :data:`pilc.harness.registry.robust_designs`."""
+    from pilc.robust.tune import TuneRecord
 
     if not isinstance(design, str):
         raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
@@ -499,7 +500,7 @@ def _robust(experiment, design, **overrides):
     else:  # a relative path is relative to the experiment file's folder (docs/experiments.md)
         file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
         path = Path(design)
-        loaded = RobustDesign.load(path if path.is_absolute() or not file else Path(file).parent / path)
+        loaded = TuneRecord.load_stored(path if path.is_absolute() or not file else Path(file).parent / path)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
@@ -549,8 +550,8 @@ def build_law(kind, experiment, **parameters):
     ``settling_time`` (s) that fills ``a``, ``N``, ``Np`` and ``pole_radius``
     from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
     take a ``feedback`` table of predictive parameters. ``"robust"`` takes
-    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
-    or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
+    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`
+    or a tune record of ``pilc tune --out``, relative to the file, or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
     ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
     :class:`pilc.robust.RobustPredictiveILC`. ``"tuned"`` runs

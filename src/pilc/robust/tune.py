@@ -71,6 +71,7 @@ from pilc._validation import as_float, as_int, as_signal
 from pilc.errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError, PilcWarning
 from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.lti.models import as_discrete_model
+from pilc.results.atomic import atomic_write
 from pilc.robust.analysis import learning_conditions, loop_conditions, residual_plants
 from pilc.robust.design import CUTOFFS, DEFAULT_BASE, FALLBACK_CUTOFFS, RobustDesign, _jsonable
 from pilc.robust.feedback import FeedbackParameters
@@ -186,9 +187,9 @@ class TuneRecord:
                    dict(data.get("law_options", LAW_OPTIONS)), dict(data.get("log", {})))
 
     def save(self, path):
-        """Write :meth:`to_json` to ``path``; returns the path."""
+        """Write :meth:`to_json` to ``path`` (atomically); returns the path."""
         path = Path(path)
-        path.write_text(self.to_json() + "\n", encoding="utf-8")
+        atomic_write(path, self.to_json() + "\n")
         return path
 
     @classmethod
@@ -203,6 +204,17 @@ class TuneRecord:
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise PilcValueError(f"tune record {str(path)!r} is not JSON: {exc}") from exc
         return cls.from_dict(data)
+
+    @staticmethod
+    def load_stored(path):
+        """What a stored design file holds, as something with ``.law(model, reference, **overrides)``:
+        a :class:`TuneRecord` (written by ``pilc tune --out``) or a
+        :class:`~pilc.robust.RobustDesign` (:meth:`~pilc.robust.RobustDesign.save`)."""
+        try:
+            kind = json.loads(Path(path).read_text(encoding="utf-8")).get("kind")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError, TypeError):
+            kind = None  # RobustDesign.load names what is wrong with the file
+        return TuneRecord.load(path) if kind == "pilc.tune" else RobustDesign.load(path)
 
     def __str__(self):
         lines = [f"tuned design: every margin met: {self.met} ({self.log.get('candidates', '?')} candidates, "
