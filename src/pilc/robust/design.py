@@ -243,6 +243,30 @@ def _optimise(model, uncertainty, reference, role, base, constraints, search, lo
     return _unpack(best.x, base, m_u)
 
 
+def read_json_object(path, name, what):
+    """The JSON object in the file ``path``, or one error naming ``name`` and the file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    name : str
+        The parameter the path came in (for the messages), e.g. ``"design"``.
+    what : str
+        What the file should be, e.g. ``"a stored design"``.
+    """
+    if not isinstance(path, (str, Path)):
+        raise PilcTypeError(f"{name} must be a path to {what} (.json), got {type(path).__name__}")
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise PilcFileError(f"{name} {str(path)!r} cannot be read: {exc.strerror or exc}") from exc
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PilcValueError(f"{name} {str(path)!r} is not {what} (not JSON: {exc})") from exc
+    if not isinstance(data, dict):
+        raise PilcValueError(f"{name} {str(path)!r} is not {what} (a JSON object is needed)")
+    return data
+
+
 @dataclass(frozen=True)
 class RobustDesign:
     """A robust design: everything :class:`~pilc.robust.RobustPredictiveILC` needs besides the model and reference.
@@ -332,16 +356,7 @@ class RobustDesign:
     @classmethod
     def load(cls, path):
         """Read a design written by :meth:`save` (extra entries are ignored)."""
-        if not isinstance(path, (str, Path)):
-            raise PilcTypeError(f"design must be a path to a stored design (.json), got {type(path).__name__}")
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise PilcFileError(f"design {str(path)!r} cannot be read: {exc.strerror or exc}") from exc
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise PilcValueError(f"design {str(path)!r} is not a stored design (not JSON: {exc})") from exc
-        if not isinstance(data, dict):
-            raise PilcValueError(f"design {str(path)!r} is not a stored design (a JSON object is needed)")
+        data = read_json_object(path, "design", "a stored design")
         known = {"first", "learning", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho", "rho0",
                  "residual_gain", "constraints", "log"}
         return cls.from_dict({k: v for k, v in data.items() if k in known})

@@ -68,13 +68,12 @@ import numpy as np
 import scipy.stats.qmc
 
 from pilc._validation import as_float, as_int, as_signal
-from pilc.errors import NotStabilisableError, PilcFileError, PilcTypeError, PilcValueError, PilcWarning
+from pilc.errors import NotStabilisableError, PilcTypeError, PilcValueError, PilcWarning
 from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.lti.models import as_discrete_model
 from pilc.results.atomic import atomic_write
 from pilc.robust.analysis import learning_conditions, loop_conditions, residual_plants
-from pilc.robust.design import CUTOFFS, DEFAULT_BASE, FALLBACK_CUTOFFS, RobustDesign, _jsonable
-from pilc.robust.feedback import FeedbackParameters
+from pilc.robust.design import CUTOFFS, DEFAULT_BASE, FALLBACK_CUTOFFS, RobustDesign, _jsonable, read_json_object
 from pilc.robust.learning import lifted_low_pass, model_feedforward
 from pilc.robust.loops import closed_loop, frequency_response_matrix
 from pilc.robust.uncertainty import Uncertainty
@@ -195,15 +194,7 @@ class TuneRecord:
     @classmethod
     def load(cls, path):
         """Read a record written by :meth:`save`."""
-        if not isinstance(path, (str, Path)):
-            raise PilcTypeError(f"path must be a str or pathlib.Path, got {type(path).__name__}")
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise PilcFileError(f"tune record {str(path)!r} cannot be read: {exc.strerror or exc}") from exc
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise PilcValueError(f"tune record {str(path)!r} is not JSON: {exc}") from exc
-        return cls.from_dict(data)
+        return cls.from_dict(read_json_object(path, "tune record", "a tune record"))
 
     @staticmethod
     def load_stored(path):
