@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse.csgraph
 
-from pilc._validation import MEMORY_LIMIT, MEMORY_WARNING, as_finite_array, as_int, as_positive, as_real_array, as_real_matrix, as_square_matrix, require_finite, require_memory
+from pilc._validation import as_finite_array, as_int, as_positive, as_real_array, as_real_matrix, as_square_matrix, require_finite, require_memory
 from pilc.errors import PilcTypeError, PilcValueError
 
 __all__ = [

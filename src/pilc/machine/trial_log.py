@@ -485,7 +485,7 @@ def _verified(folder):
                                  "to run those trials again")
         if _file_sha256(folder / name) != expected:
             what = ("restore it from a copy, or start a new log" if name == CAMPAIGN_FILE else
-                    f"move it out of the folder, with every later trial file, to run those trials again (resume), "
+                    "move it out of the folder, with every later trial file, to run those trials again (resume), "
                     "or restore it from a copy")
             raise PilcValueError(f"log {str(folder)!r}: {name} does not match its checksum (changed or corrupted "
                                  f"since pilc wrote it); {what}")
