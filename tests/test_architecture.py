@@ -16,7 +16,7 @@ SOURCE = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SOURCE / "pilc"
 
 LAYERS = (
-    ("pilc.errors", "pilc._validation", "pilc._version"),
+    ("pilc.errors", "pilc._validation", "pilc._version", "pilc._content"),
     ("pilc.results", "pilc.viz"),
     ("pilc.lti", "pilc.signals"),
     ("pilc.engine.kernels", "pilc.engine.packing"),

@@ -24,28 +24,34 @@ Two ways to run a trial, with the same result to rounding
   (:mod:`pilc.engine.packing`); several noise seeds of one law run in one call
   (:func:`simulate_seeds`);
 * **steps** - otherwise, sample by sample through the law's step API and the
-  plant's ``output``/``advance``.
+  plant's ``output``/``advance``, in the step protocol's one trial loop
+  (:func:`pilc.engine.steps.run_trial`, which the machine runner runs too).
 
 Measurement noise: all noise of a run is drawn before the first trial,
 ``numpy.random.default_rng(seed).standard_normal((n_trials, T, m_y)) * std``,
 so a seed gives the same noise on either path and in :func:`simulate_seeds`.
 """
 
+import copy
 import math
 import numbers
-import threading
-import weakref
+import os
 
 import numpy as np
 
+from pilc._content import content_key
 from pilc.engine import kernels
-from pilc._validation import as_int, as_real_array, as_signal, require_memory
+from pilc.engine.cache import COMPILED
+from pilc._validation import as_int, as_signal, require_memory
+from pilc._version import __version__
 from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw, LinearILCLaw
 from pilc.laws.description import TrialRecord
 from pilc.lti.models import modal_form
 from pilc.engine.packing import pack, structure
-from pilc.lti.plants import LinearPlant, as_plant
+from pilc.engine.steps import _generator  # noqa: F401  (tests compare its stream with default_rng)
+from pilc.engine.steps import TrialSignals, as_noise_std, run_steps, seed_value, trial_signal
+from pilc.lti.plants import as_plant
 from pilc.results.trial_result import TrialResult
 
 __all__ = ["simulate_trials", "simulate_seeds", "ENGINES", "engine_flops"]
@@ -55,32 +61,6 @@ ENGINES = ("auto", "compiled", "steps")
 
 ON_DIVERGENCE = ("raise", "flag")
 """``on_divergence=`` choices: raise :class:`~pilc.errors.DivergenceError`, or return the trials so far, flagged."""
-
-
-def _per_trial(signal, name, n_trials, n_samples, n_channels):
-    """A disturbance as ``(trial, time, channel)``: repeated unless given per trial."""
-    if signal is None:
-        return np.zeros((1, n_samples, n_channels))
-    array = as_real_array(signal, name, "a real array shaped (time, channel) or (trial, time, channel)")
-    if array.ndim == 3:
-        if array.shape[0] != n_trials:
-            raise PilcValueError(f"{name} given per trial must have {n_trials} trials, got {array.shape[0]}")
-        return np.stack([as_signal(a, name, n_channels, n_samples) for a in array])
-    return as_signal(array, name, n_channels, n_samples)[None]
-
-
-def _noise_std(noise_std, n_outputs):
-    if noise_std is None:
-        return np.zeros(n_outputs)
-    if type(noise_std) is float and noise_std >= 0.0 and noise_std != np.inf:
-        return np.full(n_outputs, noise_std)
-    message = f"noise_std must be a non-negative scalar or {n_outputs} values (one per output), got {noise_std!r}"
-    std = np.array(as_real_array(noise_std, "noise_std", f"a non-negative scalar or {n_outputs} values"))
-    if std.ndim == 0:
-        std = np.full(n_outputs, float(std))
-    if std.shape != (n_outputs,) or not np.all(np.isfinite(std)) or np.any(std < 0):
-        raise PilcValueError(message)
-    return std
 
 
 _LARGEST_ENERGY = 1e300
@@ -102,53 +82,6 @@ def _divergence_limit(value):
     if not (0.0 < value < np.inf):
         raise PilcValueError(f"divergence_limit must be {allowed}, got {value!r}")
     return float(value)
-
-
-def _seed(value):
-    """``seed``: ``None``, an integer >= 0 or a ``numpy.random.Generator``."""
-    if value is None or isinstance(value, np.random.Generator):
-        return value
-    allowed = "None, an integer >= 0 or a numpy.random.Generator"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise PilcTypeError(f"seed must be {allowed}, got {value!r}")
-    if value < 0:
-        raise PilcValueError(f"seed must be {allowed}, got {value!r}")
-    return int(value)
-
-
-_SEEDED = threading.local()
-_SEEDED_STATES = {}
-"""``PCG64`` states of ``numpy.random.default_rng(seed)`` for the integer seeds seen (at most 4096)."""
-
-
-def _generator(seed):
-    """``numpy.random.default_rng(seed)``, without hashing the seed again for an integer seen before.
-
-    Setting a cached bit-generator state gives the same stream as
-    ``default_rng(seed)`` (checked in the tests) at a tenth of its cost.
-    """
-    if not isinstance(seed, int):
-        return np.random.default_rng(seed)
-    state = _SEEDED_STATES.get(seed)
-    if state is None:
-        generator = np.random.default_rng(seed)
-        if len(_SEEDED_STATES) < 4096:
-            _SEEDED_STATES[seed] = generator.bit_generator.state
-        return generator
-    generator = getattr(_SEEDED, "generator", None)
-    if generator is None:
-        generator = _SEEDED.generator = np.random.Generator(np.random.PCG64(0))
-    generator.bit_generator.state = state
-    return generator
-
-
-def _noise(seed, std, n_trials, n_samples):
-    """The run's measurement noise ``(trial, time, m_y)`` (the stream of the module docstring)."""
-    if not std.any():
-        return np.zeros((n_trials, n_samples, std.size))
-    noise = _generator(seed).standard_normal((n_trials, n_samples, std.size))
-    noise *= std
-    return noise
 
 
 class _Run:
@@ -192,11 +125,12 @@ class _Run:
         self.limit = _divergence_limit(divergence_limit) * max(1.0, self.peak)
         if not math.isfinite(self.limit):
             self.limit = np.finfo(float).max
-        shape = (self.n_trials, self.n_samples)
-        self.d_in = _per_trial(input_disturbance, "input_disturbance", *shape, self.plant.n_inputs)
-        self.d_out = _per_trial(output_disturbance, "output_disturbance", *shape, self.plant.n_outputs)
-        self.std = _noise_std(noise_std, self.plant.n_outputs)
-        form = _engine_form(self.plant) if isinstance(law, LinearILCLaw) else None
+        self.d_in = trial_signal(input_disturbance, "input_disturbance", self.n_samples, self.plant.n_inputs,
+                                 self.n_trials)
+        self.d_out = trial_signal(output_disturbance, "output_disturbance", self.n_samples, self.plant.n_outputs,
+                                  self.n_trials)
+        self.std = as_noise_std(noise_std, self.plant.n_outputs)
+        form = self.plant.engine_form() if isinstance(law, LinearILCLaw) else None
         if engine == "compiled" and form is None:
             raise PilcValueError(
                 "engine='compiled' needs a law linear along the trial (pilc.laws.LinearILCLaw) and a plant with "
@@ -208,10 +142,12 @@ class _Run:
     def dt(self):
         return getattr(self.plant, "dt", None)
 
+    def signals(self, seed):
+        """The run's disturbances with the measurement noise of ``seed`` (:class:`~pilc.engine.steps.TrialSignals`)."""
+        return TrialSignals(self.d_in, self.d_out, self.std, seed)
+
     def metadata(self, seed):
         """JSON types describing the run, stored with the result."""
-        from pilc._version import __version__
-
         return {
             "law": self.law.describe(),
             "seed": seed if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None,
@@ -299,15 +235,17 @@ def simulate_trials(
     """
     run = _Run(plant, law, reference, n_trials, input_disturbance, output_disturbance, noise_std,
                divergence_limit, engine, on_divergence, label, reset)
-    seed = _seed(seed)
-    noise = _noise(seed, run.std, run.n_trials, run.n_samples)
+    seed = seed_value(seed)
+    signals = run.signals(seed)
+    noise = signals.noise(run.n_trials)
     if reset:
         law.reset()
     if run.form is not None:
         inputs, true_outputs, measured, stops = _run_compiled(run, law, noise[:, None])
         inputs, true_outputs, measured, stop = inputs[0], true_outputs[0], measured[0], stops[0]
     else:
-        inputs, true_outputs, measured, stop = _run_steps(run, law, noise)
+        recorder = run_steps(law, run.plant, run.reference, run.n_trials, signals, run.limit)
+        inputs, true_outputs, measured, stop = recorder.inputs, recorder.true_outputs, recorder.outputs, recorder.stop
     diverged = None
     if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
             run.reference.size):
@@ -350,117 +288,44 @@ def _divergence_message(stop, limit):
     )
 
 
-def _run_steps(run, law, noise):
-    """Sample by sample through the step API; returns the arrays and ``(trial, sample, reason)`` or ``None``."""
-    plant, r, limit = run.plant, run.reference, run.limit
-    K, T = run.n_trials, run.n_samples
-    outputs = np.full((K, T, plant.n_outputs), np.nan)
-    true_outputs = np.full_like(outputs, np.nan)
-    inputs = np.full((K, T, plant.n_inputs), np.nan)
-    for k in range(K):
-        disturbance_in = run.d_in[k % run.d_in.shape[0]]
-        disturbance_out = run.d_out[k % run.d_out.shape[0]]
-        plant.reset()
-        law.start_trial()
-        for p in range(T):
-            y = plant.output() + disturbance_out[p]
-            if not np.all(np.abs(y) <= limit):
-                law.abort_trial()
-                return inputs, true_outputs, outputs, (k, p, kernels.STOP_OUTPUT)
-            measured = y + noise[k, p]
-            u = np.asarray(law.step(measured, r[p]), dtype=float)
-            true_outputs[k, p] = y
-            outputs[k, p] = measured
-            if u.shape != (plant.n_inputs,):
-                law.abort_trial()
-                raise PilcValueError(
-                    f"the law returned an input of shape {u.shape} at trial {k + 1}, sample {p}; "
-                    f"expected ({plant.n_inputs},)"
-                )
-            if not np.all(np.isfinite(u)):
-                law.abort_trial()
-                return inputs, true_outputs, outputs, (k, p, kernels.STOP_INPUT)
-            inputs[k, p] = u
-            plant.advance(u + disturbance_in[p])
-        law.end_trial()
-    return inputs, true_outputs, outputs, None
-
-
 class _PlantStructure:
-    """A plant's engine form with its matrices stored for the kernel (modal when safe); cached per plant."""
+    """A plant's matrices stored for the kernel (modal when safe), prepared from ``(A, B, C)`` alone."""
 
-    def __init__(self, form):
-        model = form.model
+    def __init__(self, model):
         modal = modal_form(model.A)
         if modal is None:
             A, B, C = model.A, model.B, model.C
         else:
             T, A = modal
             B, C = np.linalg.solve(T, model.B), model.C @ T
-        self.form = form
         self.modal = modal is not None
         self.matrices = (structure(C), structure(np.hstack([A, B])))
 
 
-_PLANT_CACHE = weakref.WeakKeyDictionary()
-_CONTROLLER_CACHE = weakref.WeakKeyDictionary()
-_PACK_CACHE = weakref.WeakKeyDictionary()
-
-
-# A plain model given as the plant is wrapped in a new LinearPlant on every call, so its
-# structure is cached by the model's content (a few microseconds to key, against a
-# millisecond or more for the modal form and the packing).
-_MODEL_CACHE = {}
-_MODEL_CACHE_SIZE = 32
-
-
-def _model_key(model):
-    return (model.A.shape, model.B.shape, model.dt, model.A.tobytes(), model.B.tobytes(), model.C.tobytes())
+def _form_structure(form):
+    """``(key, structure)`` of a :class:`~pilc.lti.plants.PlantForm`, from the engine's content-keyed cache."""
+    key = form.structure_key
+    return key, COMPILED.get(key, lambda: _PlantStructure(form.model))
 
 
 def _plant_structure(plant):
-    if type(plant) is LinearPlant:
-        key = _model_key(plant.model)
-        cached = _MODEL_CACHE.get(key)
-        if cached is None:
-            if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
-                _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
-            cached = _MODEL_CACHE[key] = _PlantStructure(plant.engine_form())
-        return cached
-    cached = _PLANT_CACHE.get(plant)
-    if cached is None:
-        cached = _PLANT_CACHE[plant] = _PlantStructure(plant.engine_form())
-    return cached
-
-
-def _engine_form(plant):
-    """The plant's :class:`~pilc.lti.plants.PlantForm` (cached with its structure), or ``None``."""
-    if type(plant) is LinearPlant:
-        return _plant_structure(plant).form
-    cached = _PLANT_CACHE.get(plant)
-    if cached is not None:
-        return cached.form
-    return None if plant.engine_form() is None else _plant_structure(plant).form
+    """The prepared structure of ``plant``'s engine form (which it must have)."""
+    return _form_structure(plant.engine_form())[1]
 
 
 def _controller_structure(controller):
-    cached = _CONTROLLER_CACHE.get(controller)
-    if cached is None:
+    def prepare():
         outputs = np.block([[controller.C_s, controller.D_s], [controller.C, controller.D]])
         state = np.hstack([controller.A, controller.B, controller.B_u])
-        cached = _CONTROLLER_CACHE[controller] = (structure(outputs), structure(state))
-    return cached
+        return structure(outputs), structure(state)
+
+    return COMPILED.get(controller.content_key, prepare)
 
 
-def _packed(controller, plant_structure):
+def _packed(controller, plant_key, plant_structure):
     """``(ints, floats)`` of plant and controller for :func:`pilc.engine.kernels.closed_loop_trial`, cached."""
-    per_controller = _PACK_CACHE.get(controller)
-    if per_controller is None:
-        per_controller = _PACK_CACHE[controller] = weakref.WeakKeyDictionary()
-    packed = per_controller.get(plant_structure)
-    if packed is None:
-        packed = per_controller[plant_structure] = pack(plant_structure.matrices + _controller_structure(controller))
-    return packed
+    key = content_key("packed", plant_key, controller.content_key)
+    return COMPILED.get(key, lambda: pack(plant_structure.matrices + _controller_structure(controller)))
 
 
 def engine_flops(plant, controller):
@@ -497,8 +362,8 @@ def _run_compiled(run, law, noise):
     """
     K, S, T, m_y = noise.shape
     m_u = run.plant.n_inputs
-    plant_structure = _plant_structure(run.plant)
-    form = plant_structure.form
+    form = run.form
+    plant_key, plant_structure = _form_structure(form)
     inputs = np.empty((S, K, T, m_u))
     true_outputs = np.empty((S, K, T, m_y))
     measured = np.empty((S, K, T, m_y))
@@ -509,7 +374,7 @@ def _run_compiled(run, law, noise):
     for k in range(K):
         plan = law.trial_plan(T)
         controller = plan.controller
-        ints, floats = _packed(controller, plant_structure)
+        ints, floats = _packed(controller, plant_key, plant_structure)
         m_f = controller.n_feedforward
         feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
         error_limit, fallback = np.inf, zeros_u
@@ -564,8 +429,6 @@ def _simulate_pending(index):
 
 def _seed_batch(plant, law, reference, n_trials, seeds, options):
     """One batched compiled run of ``law`` (a copy) over ``seeds``; a list of TrialResult."""
-    import copy
-
     label = options.pop("label", "")
     on_divergence = options.pop("on_divergence", "flag")
     run = _Run(plant, law, reference, n_trials, options.pop("input_disturbance", None),
@@ -575,7 +438,7 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
         raise PilcTypeError(f"simulate_seeds got unexpected options: {sorted(options)}")
     batch_law = copy.deepcopy(law)
     batch_law.reset()
-    noise = np.stack([_noise(seed, run.std, run.n_trials, run.n_samples) for seed in seeds], axis=1)
+    noise = np.stack([run.signals(seed).noise(run.n_trials) for seed in seeds], axis=1)
     inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
     results = []
     for s, stop in enumerate(stops):
@@ -628,8 +491,7 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     list of TrialResult
         In the order of ``seeds``.
     """
-    import multiprocessing
-    import os
+    import multiprocessing  # with the pool below: loaded only by a call that may need processes
     from concurrent.futures import ProcessPoolExecutor
 
     if "seed" in options:
@@ -647,8 +509,6 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     )
     options.pop("engine", None) if batched else None
     if isinstance(law, ILCLaw) and not batched:
-        import copy
-
         template = law
         law = lambda seed: copy.deepcopy(template)  # noqa: E731
     elif not isinstance(law, ILCLaw) and not callable(law):
@@ -672,4 +532,3 @@ def simulate_seeds(plant, law, reference, n_trials, seeds, processes=None, **opt
     if batched:
         return [result for chunk in outputs for result in chunk]
     return outputs
-

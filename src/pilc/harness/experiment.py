@@ -148,10 +148,11 @@ class Experiment:
         loop for the size of the input; the limit is the engine's, the largest
         peak whose squared errors over a trial stay below 1e300.
         """
-        from pilc.engine.simulate import _noise_std, _safe_peak
+        from pilc.engine.simulate import _safe_peak
+        from pilc.engine.steps import as_noise_std
 
         peak = _safe_peak(n_samples * m_y)
-        std = _noise_std(self.noise_std, self.plant.n_outputs)
+        std = as_noise_std(self.noise_std, self.plant.n_outputs)
         if np.any(std > peak / 8.0):  # noise samples reach about 8 standard deviations in a long run
             raise PilcValueError(f"noise_std must be at most {peak / 8:.3g} for a trial of {n_samples} samples x "
                                  f"{m_y} output(s) (its squared errors would overflow float64), got {std.max():.3g}")
@@ -566,12 +567,18 @@ def _composite(cls):
 
 
 def _robust(experiment, design, **overrides):
-    """A RobustPredictiveILC from a stored design: a JSON file, or a name of :data:`pilc.harness.registry.robust_designs`."""
-    from pilc.robust.design import RobustDesign
+    """A RobustPredictiveILC from a stored design: a JSON file (a design or a tune record), or a name of
+    :data:`pilc.harness.registry.robust_designs`."""
+    from pilc.robust.tune import TuneRecord
 
     if not isinstance(design, str):
         raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
-    loaded = robust_designs.lookup(design)() if design in robust_designs else RobustDesign.load(design)
+    if design in robust_designs:
+        loaded = robust_designs.lookup(design)()
+    else:  # a relative path is relative to the experiment file's folder (docs/experiments.md)
+        file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
+        path = Path(design)
+        loaded = TuneRecord.load_stored(path if path.is_absolute() or not file else Path(file).parent / path)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 
@@ -621,8 +628,8 @@ def build_law(kind, experiment, **parameters):
     ``settling_time`` (s) that fills ``a``, ``N``, ``Np`` and ``pole_radius``
     from :meth:`pilc.PredictiveILC.suggest`. ``"warm_start"`` and ``"serial"``
     take a ``feedback`` table of predictive parameters. ``"robust"`` takes
-    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`,
-    or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
+    ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`
+    or a tune record of ``pilc tune --out``, relative to the file, or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
     ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
     study's design model) and keyword arguments of
     :class:`pilc.robust.RobustPredictiveILC`. ``"tuned"`` runs

@@ -22,6 +22,7 @@ from functools import cached_property
 
 import numpy as np
 
+from pilc._content import content_key
 from pilc._validation import (
     as_choice,
     as_finite_array,
@@ -78,7 +79,7 @@ class LTIController:
     def __post_init__(self):
         for name in ("A", "B", "B_u", "C", "D", "C_s", "D_s"):
             matrix = np.array(as_real_matrix(getattr(self, name), f"LTIController.{name}"))
-            matrix.setflags(write=False)  # shared by law copies and cached by identity in the engine
+            matrix.setflags(write=False)  # shared by law copies; content_key is taken once
             object.__setattr__(self, name, matrix)
         object.__setattr__(self, "n_outputs", as_int(self.n_outputs, "LTIController.n_outputs", 1))
         n_c, m_u = self.A.shape[0], self.C.shape[0]
@@ -105,9 +106,14 @@ class LTIController:
         )
 
     def __deepcopy__(self, memo):
-        # Immutable, so a copied law may share it: the engine caches its packed form by identity
-        # (pilc.engine.simulate), and a copy that shared nothing would repack it on every batch.
+        # Immutable, so a copied law may share it (and its content_key, taken once).
         return self
+
+    @cached_property
+    def content_key(self):
+        """Digest of the matrices (read-only, so taken once): the engine's cache key (:mod:`pilc.engine.cache`)."""
+        return content_key("controller", self.A, self.B, self.B_u, self.C, self.D, self.C_s, self.D_s,
+                           self.n_outputs)
 
     @property
     def n_states(self):
@@ -187,6 +193,14 @@ class Watchdog:
     until the end of the trial the plant receives ``fallback(p)``. The
     controller's own state keeps running on its output.
 
+    This is pilc's one watchdog: the step API
+    (:meth:`~pilc.laws.base.LinearILCLaw.step`) and the machine runner
+    (:attr:`pilc.machine.FaultPolicy.watchdog`) call :meth:`tripped` and
+    :meth:`fallback_input`; the compiled kernel
+    (:func:`pilc.engine.kernels.closed_loop_trial`) applies the same rule to
+    the plan's ``error_limit`` and ``fallback`` in compiled form (both paths
+    trip at the same sample, ``tests/test_engine.py``).
+
     Attributes
     ----------
     error_limit : float
@@ -206,6 +220,33 @@ class Watchdog:
         elif fallback is not None:
             object.__setattr__(self, "fallback", as_finite_array(fallback, "fallback", (None, None),
                                                                   'None, "reference" or a (time, m_u) array'))
+
+    def tripped(self, y, r):
+        """Whether the error of one sample leaves the bound: ``max_i |r_i - y_i| > error_limit``.
+
+        Parameters
+        ----------
+        y, r : ndarray, shape (m_y,)
+            The measured output and the reference at the sample.
+        """
+        return bool(np.max(np.abs(r - y)) > self.error_limit)
+
+    def fallback_input(self, p, r, n_inputs):
+        """The plant input ``fallback(p)`` once tripped, shape ``(n_inputs,)`` (``r``: the sample's reference)."""
+        return fallback_input(self.fallback, p, r, n_inputs)
+
+
+def fallback_input(fallback, p, r, n_inputs):
+    """A fallback input at sample ``p``: zeros (``None``), the reference ``r`` (``"reference"``) or ``fallback[p]``.
+
+    The one reading of a fallback, for :class:`Watchdog` and for the machine
+    runner's fault actions (:class:`pilc.machine.FaultPolicy`).
+    """
+    if fallback is None:
+        return np.zeros(n_inputs)
+    if isinstance(fallback, str):
+        return np.array(r, dtype=float)
+    return np.array(fallback[p], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -287,7 +328,7 @@ class TrialRecord:
 
     @property
     def errors(self):
-        """``e_k = r - y_k`` (pilc's convention, NOTES item 1)."""
+        """``e_k = r - y_k`` (pilc's convention, docs/notes.md, note 1)."""
         return self.reference - self.outputs
 
     @property
