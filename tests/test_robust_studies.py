@@ -111,19 +111,6 @@ def test_experiment_files_can_name_a_stored_robust_design(arm):
         pilc.harness.experiment.build_law("robust", experiment, design=3)
 
 
-def test_a_stored_design_path_is_relative_to_the_experiment_file(arm, tmp_path, monkeypatch):
-    """docs/experiments.md: paths in an experiment file are relative to the file, not the working folder."""
-    folder = tmp_path / "experiment"
-    folder.mkdir()
-    robot_robust.stored_design().save(folder / "design.json")
-    experiment = pilc.Experiment("x", arm.model, arm.plant, arm.reference,
-                                 {"r": pilc.LawSpec("robust", {"design": "design.json"})},
-                                 settings={"file": str(folder / "x.toml")})
-    monkeypatch.chdir(tmp_path)  # no design.json here
-    law = experiment.build("r", 0)
-    assert law.cutoff == robot_robust.stored_design().cutoff
-
-
 # ---------------------------------------------------------------------------------------------
 # Identification
 # ---------------------------------------------------------------------------------------------

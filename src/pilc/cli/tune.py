@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pilc.cli._args import json_flag, seed
 
-__all__ = ["add_commands", "read_tune_file", "run_tune"]
+__all__ = ["add_commands", "run_tune"]
 
 
 def add_commands(commands):
@@ -29,33 +29,6 @@ def add_commands(commands):
     parser.set_defaults(handler=run_tune)
 
 
-def read_tune_file(path):
-    """``(name, model, reference, uncertainty, noise_std)`` of an experiment file (module docstring)."""
-    import tomllib
-
-    from pilc.errors import PilcValueError
-    from pilc.harness.files import _model, _Section, _signal, read_uncertainty
-
-    path = Path(path)
-    if not path.is_file():
-        raise PilcValueError(f"no such experiment file: {str(path)!r}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise PilcValueError(f"{path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise PilcValueError(f"{path}: not a TOML file (not UTF-8 text)") from exc
-    top = _Section(data, str(path))
-    dt = top.require("dt")
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
-        raise PilcValueError(f"{path}: dt must be a positive number of seconds, got {dt!r}")
-    dt, folder = float(dt), path.parent
-    model = _model(_Section(top.require("model"), f"{path} [model]"), dt, folder)
-    reference, _ = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, folder, seeded=False)
-    uncertainty = read_uncertainty(top.get("uncertainty", {}), model, dt, folder, f"{path} [uncertainty]")
-    return str(top.get("name", path.stem)), model, reference(0), uncertainty, top.get("noise_std")
-
-
 def run_tune(args):
     """Run ``pilc tune`` with parsed ``args``; returns the exit status 0 (errors raise a PilcError)."""
     import json
@@ -65,7 +38,9 @@ def run_tune(args):
 
     if args.out is not None:
         prepare_folder(args.out.parent if str(args.out.parent) else Path("."))
-    name, model, reference, uncertainty, noise_std = read_tune_file(args.file)
+    from pilc.harness.files import read_tune_inputs
+
+    name, model, reference, uncertainty, noise_std = read_tune_inputs(args.file)
     _, record = tune(model, reference, uncertainty, noise_std=0.0 if noise_std is None else noise_std, seed=args.seed)
     if args.out is not None:
         record.save(args.out)

@@ -573,12 +573,8 @@ def _robust(experiment, design, **overrides):
 
     if not isinstance(design, str):
         raise PilcTypeError(f"robust: design must be a file name or one of {list(robust_designs)}, got {design!r}")
-    if design in robust_designs:
-        loaded = robust_designs.lookup(design)()
-    else:  # a relative path is relative to the experiment file's folder (docs/experiments.md)
-        file = experiment.settings.get("file") if isinstance(experiment.settings, dict) else None
-        path = Path(design)
-        loaded = TuneRecord.load_stored(path if path.is_absolute() or not file else Path(file).parent / path)
+    # A file read by pilc.harness.files holds the design's path resolved against the file's folder.
+    loaded = robust_designs.lookup(design)() if design in robust_designs else TuneRecord.load_stored(design)
     return loaded.law(experiment.model, experiment.reference, **overrides)
 
 

@@ -170,28 +170,8 @@ def read_experiment(path, **overrides):
     **overrides
         As for :func:`load_experiment`.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise PilcValueError(f"no such experiment file: {str(path)!r}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise PilcValueError(f"{path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise PilcValueError(f"{path}: not a TOML file (not UTF-8 text: {exc.reason} at byte {exc.start})") from exc
-    except RecursionError:
-        raise PilcValueError(f"{path}: arrays or tables nested too deeply to read") from None
-    data.update({key: value for key, value in overrides.items() if value is not None})
-    top = _Section(data, str(path))
+    path, top, name, dt, model = _read_head(path, overrides)
     folder = path.parent
-    name = top.get("name", path.stem)
-    if not isinstance(name, str):
-        raise PilcTypeError(f"{path}: name must be a string, got {name!r}")
-    dt = top.require("dt")
-    if isinstance(dt, bool) or not isinstance(dt, (int, float)):
-        raise PilcTypeError(f"{path}: dt must be a positive number of seconds, got {dt!r}")
-    dt = as_positive(dt, f"{path}: dt")
-    model = _model(_Section(top.require("model"), f"{path} [model]"), dt, folder)
     plant = _plant(top.get("plant"), model, dt, folder, path)
     reference, _ = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, folder, seeded=False)
     disturbance = _Section(top.get("disturbance", {}), f"{path} [disturbance]")
@@ -245,6 +225,42 @@ def read_experiment(path, **overrides):
         raise type(exc)(f"{path}: {exc}") from exc
     top.finish()
     return experiment, result
+
+
+def _read_head(path, overrides=None):
+    """The parsed file and what every reader of it needs: ``(path, top section, name, dt, model)``."""
+    path = Path(path)
+    if not path.is_file():
+        raise PilcValueError(f"no such experiment file: {str(path)!r}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise PilcValueError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise PilcValueError(f"{path}: not a TOML file (not UTF-8 text: {exc.reason} at byte {exc.start})") from exc
+    except RecursionError:
+        raise PilcValueError(f"{path}: arrays or tables nested too deeply to read") from None
+    data.update({key: value for key, value in (overrides or {}).items() if value is not None})
+    top = _Section(data, str(path))
+    name = top.get("name", path.stem)
+    if not isinstance(name, str):
+        raise PilcTypeError(f"{path}: name must be a string, got {name!r}")
+    dt = top.require("dt")
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+        raise PilcTypeError(f"{path}: dt must be a positive number of seconds, got {dt!r}")
+    dt = as_positive(dt, f"{path}: dt")
+    model = _model(_Section(top.require("model"), f"{path} [model]"), dt, path.parent)
+    return path, top, name, dt, model
+
+
+def read_tune_inputs(path):
+    """What ``pilc tune`` designs from: ``(name, model, reference, uncertainty, noise_std)`` of an
+    experiment file (its ``[model]``, ``[reference]``, optional ``[uncertainty]`` and ``noise_std``;
+    the other tables are not read)."""
+    path, top, name, dt, model = _read_head(path)
+    reference, _ = _signal(_Section(top.require("reference"), f"{path} [reference]"), dt, path.parent, seeded=False)
+    uncertainty = read_uncertainty(top.get("uncertainty", {}), model, dt, path.parent, f"{path} [uncertainty]")
+    return name, model, reference(0), uncertainty, top.get("noise_std")
 
 
 def read_uncertainty(table, model, dt, folder, where="[uncertainty]"):
