@@ -509,3 +509,11 @@ def test_a_non_finite_input_violates_the_constraints(u):
 
 def test_a_finite_input_keeps_its_violation():
     assert _constraints().violation([[0.5], [1.25], [-3.0]]) == pytest.approx(2.0)
+
+
+def test_an_input_limit_pair_with_a_wrong_type_names_input_limits():
+    import control
+
+    model = pilc.zoh(control.tf([1.0], [1.0, 1.0]), 0.1)
+    with pytest.raises(pilc.errors.PilcTypeError, match=r"^input_limits \(lower, upper\): lower must be a real array"):
+        pilc.PerturbedPlant(model, input_limits=["a", 1])

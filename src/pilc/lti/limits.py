@@ -240,8 +240,8 @@ def as_input_limits(value, n_inputs, name="input_limits"):
             raise PilcTypeError(f"{name} must be a pilc.InputConstraints or a pair (lower, upper), got {value!r}")
         try:
             value = InputConstraints(*value)
-        except PilcValueError as error:
-            raise PilcValueError(f"{name} (lower, upper): {error}") from None
+        except (PilcValueError, PilcTypeError) as error:
+            raise type(error)(f"{name} (lower, upper): {error}") from None
     if value.has_rate:
         raise PilcValueError(
             f"{name} saturates the amplitude only, got a rate limit ({value}); for a rate limit wrap the plant in "
