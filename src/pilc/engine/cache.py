@@ -3,7 +3,7 @@
 Preparing a plant for the compiled kernel (its modal form, the storage of its
 matrices by their nonzeros) and packing a controller with it cost a
 millisecond or more, so the engine keeps the results in :data:`COMPILED`.
-Every key is a :func:`~pilc._content.content_key` of the arrays and numbers an entry was
+Every key is a ``pilc._content.content_key`` of the arrays and numbers an entry was
 made from, never the identity of an object, so two equal plants share an
 entry and a changed plant can never meet the entry of its old self. The
 objects a key is taken from hold read-only copies of their arrays

@@ -394,7 +394,7 @@ def result_files(experiment, folder, suffix=".npz", labels=None):
 
     The one place run files are named: ``LABEL_seedS{suffix}`` per law and
     seed, ``summary.json``, and the figure ``NAME.png`` / ``NAME.svg``. Labels
-    and the name are file names already (:func:`pilc._validation.as_file_name`,
+    and the name are file names already (``pilc._validation.as_file_name``,
     checked when the experiment is made), so every path lies in ``folder``.
 
     Parameters

@@ -71,7 +71,7 @@ from_reference = true}``. A ``robust`` law's ``design`` file is relative to
 the experiment file's folder, like every other path.
 
 ``[uncertainty]`` - what you know about the model's error (optional)
--------------------------------------------------------------------
+--------------------------------------------------------------------
 The set a ``"tuned"`` law and ``pilc tune`` design for, in your own words
 (:meth:`pilc.robust.Uncertainty.from_words`): ``gain_error = 0.2`` or
 ``gain = [0.8, 1.2]``, ``delay_up_to = 2`` or ``delay = [0, 2]``,

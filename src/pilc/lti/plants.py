@@ -169,7 +169,7 @@ class FrozenPlant(Plant, metaclass=_FrozenAfterInit):
     def replace(self, **changes):
         """A new plant equal to this one except for ``changes`` (constructor parameters), validated anew.
 
-        Like :func:`dataclasses.replace`: ``plant.replace(delay=3)``.
+        Like ``dataclasses.replace``: ``plant.replace(delay=3)``.
 
         Raises
         ------

@@ -520,7 +520,7 @@ class LoggedRun:
 def read_log(folder):
     """Read a trial log (complete trials only; a reader never blocks the writer).
 
-    Every file is checked against its checksum first (:func:`_verified`): a
+    Every file is checked against its checksum first (``_verified``): a
     changed or corrupted file is refused, named, with what to do.
 
     Parameters

@@ -115,7 +115,7 @@ class TrialResult:
 
     @property
     def divergence(self):
-        """``None``, or why the run counts as diverged: it was stopped (:attr:`diverged`), or its ``E`` broke
+        """``None``, or why the run counts as diverged: it was stopped (``diverged``), or its ``E`` broke
         the divergence rule (:func:`divergence`: above 100x ``sum r^2``, or 10x the previous trial)."""
         return self.diverged if self.diverged is not None else divergence(self.E, self.reference)
 

@@ -210,7 +210,7 @@ def make_axes(experiment, axes, n_seeds=1):
     """Validated axes of a sweep: ``(labels, [Axis, ...])``.
 
     The number of values per axis and of cells in the grid are checked
-    against :data:`pilc._validation.MAX_AXIS_VALUES` and ``MAX_CELLS`` before
+    against ``pilc._validation.MAX_AXIS_VALUES`` and ``MAX_CELLS`` before
     any value is tried.
 
     Parameters

@@ -270,7 +270,7 @@ class SweepSpec:
     def fingerprint(self, description=None):
         """SHA-256 of :meth:`describe` and the pilc version: a store resumes only the same sweep.
 
-        Numbers are hashed by value (:func:`_normalised`: ``0`` and ``0.0``
+        Numbers are hashed by value (``_normalised``: ``0`` and ``0.0``
         are the same axis value), and the experiment file by its resolved
         path (:func:`pilc.harness.files.read_experiment`), so the same sweep
         typed differently resumes.
