@@ -68,7 +68,7 @@ from pilc.results.atomic import atomic_write
 from pilc.robust.analysis import learning_conditions, residual_plants
 from pilc.robust.feedback import FeedbackParameters
 from pilc.robust.law import RobustPredictiveILC
-from pilc.robust.learning import lifted_low_pass, model_feedforward
+from pilc.robust.learning import checked_learning_weights, lifted_low_pass, model_feedforward
 from pilc.robust.loops import closed_loop
 from pilc.robust.uncertainty import Uncertainty
 
@@ -481,12 +481,7 @@ def design_robust(model, reference, uncertainty, *, base=DEFAULT_BASE, radius_ma
     constraints["noise_excess"] = as_float(noise_excess, "noise_excess")
     if constraints["noise_excess"] <= 0:
         raise PilcValueError(f"noise_excess must be positive, got {noise_excess}")
-    for name, value in (("rho", rho), ("rho0", rho0), ("residual_gain", residual_gain)):
-        if as_float(value, name) <= 0:
-            raise PilcValueError(f"{name} must be positive, got {value}")
-    beta_fallback = as_float(beta_fallback, "beta_fallback")
-    if not 0.0 < beta_fallback <= 1.0:
-        raise PilcValueError(f"beta_fallback must lie in (0, 1], got {beta_fallback}")
+    rho, rho0, residual_gain, beta_fallback = checked_learning_weights(rho, rho0, residual_gain, beta_fallback)
     for name, values in (("cutoffs", cutoffs), ("fallback_cutoffs", fallback_cutoffs)):
         values = list(values)
         if not values or any(not 0.0 < as_float(c, name) < 1.0 for c in values):

@@ -45,7 +45,8 @@ from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import LinearILCLaw
 from pilc.laws.description import TrialPlan, TrialRecord
 from pilc.laws.predictive import PredictiveILC
-from pilc.robust.learning import DecreasingGain, learning_matrix, lifted_low_pass, model_feedforward
+from pilc.robust.learning import (DecreasingGain, checked_learning_weights, learning_matrix, lifted_low_pass,
+                                  model_feedforward)
 from pilc.robust.loops import closed_loop
 from pilc.robust.refinement import StructuredEstimator
 from pilc.robust.uncertainty import Uncertainty
@@ -280,13 +281,8 @@ class RobustPredictiveILC(LinearILCLaw):
         self.reference = as_signal(reference, "reference", model.n_outputs)
         self.cutoff = self._cutoff(cutoff, "cutoff")
         self.cutoff_fallback = self._cutoff(cutoff_fallback, "cutoff_fallback")
-        self.beta_fallback = as_float(beta_fallback, "beta_fallback")
-        if not 0.0 < self.beta_fallback <= 1.0:
-            raise PilcValueError(f"beta_fallback must lie in (0, 1], got {self.beta_fallback}")
-        for name, value in (("rho", rho), ("rho0", rho0), ("residual_gain", residual_gain)):
-            if as_float(value, name) <= 0:
-                raise PilcValueError(f"{name} must be positive, got {value}")
-        self.rho, self.rho0, self.residual_gain = float(rho), float(rho0), float(residual_gain)
+        self.rho, self.rho0, self.residual_gain, self.beta_fallback = checked_learning_weights(
+            rho, rho0, residual_gain, beta_fallback)
         self.evidence_min = as_float(evidence_min, "evidence_min")
         self.refine_tol = as_float(refine_tol, "refine_tol")
         if self.refine_tol < 0:

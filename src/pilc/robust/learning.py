@@ -65,7 +65,22 @@ from pilc._validation import as_float, as_int
 from pilc.errors import PilcValueError
 from pilc.lti.filters import ZeroPhaseLowPass
 
-__all__ = ["lifted_low_pass", "learning_matrix", "model_feedforward", "DecreasingGain"]
+__all__ = ["lifted_low_pass", "learning_matrix", "model_feedforward", "DecreasingGain", "checked_learning_weights"]
+
+
+def checked_learning_weights(rho, rho0, residual_gain, beta_fallback):
+    """``(rho, rho0, residual_gain, beta_fallback)`` as floats, or one error naming the bad one.
+
+    ``rho``, ``rho0`` and ``residual_gain`` must be positive, ``beta_fallback``
+    in ``(0, 1]`` (the robust law, its design and :func:`pilc.tune` take them alike).
+    """
+    for name, value in (("rho", rho), ("rho0", rho0), ("residual_gain", residual_gain)):
+        if as_float(value, name) <= 0:
+            raise PilcValueError(f"{name} must be positive, got {value}")
+    beta_fallback = as_float(beta_fallback, "beta_fallback")
+    if not 0.0 < beta_fallback <= 1.0:
+        raise PilcValueError(f"beta_fallback must lie in (0, 1], got {beta_fallback}")
+    return float(rho), float(rho0), float(residual_gain), beta_fallback
 
 
 def lifted_low_pass(cutoff, n_samples, n_channels, order=2):

@@ -74,7 +74,7 @@ from pilc.lti.models import as_discrete_model
 from pilc.results.atomic import atomic_write
 from pilc.robust.analysis import learning_conditions, loop_conditions, residual_plants
 from pilc.robust.design import CUTOFFS, DEFAULT_BASE, FALLBACK_CUTOFFS, RobustDesign, _jsonable, read_json_object
-from pilc.robust.learning import lifted_low_pass, model_feedforward
+from pilc.robust.learning import checked_learning_weights, lifted_low_pass, model_feedforward
 from pilc.robust.loops import closed_loop, frequency_response_matrix
 from pilc.robust.uncertainty import Uncertainty
 
@@ -496,12 +496,7 @@ def tune(model, reference, uncertainty=None, *, noise_std=0.0, constraints=None,
     uncertainty.noise_for(model.n_outputs)
     limits = _validated_constraints(constraints)
     seed = as_int(seed, "seed", 0)
-    for name, value in (("rho", rho), ("rho0", rho0), ("residual_gain", residual_gain)):
-        if as_float(value, name) <= 0:
-            raise PilcValueError(f"{name} must be positive, got {value}")
-    beta_fallback = as_float(beta_fallback, "beta_fallback")
-    if not 0.0 < beta_fallback <= 1.0:
-        raise PilcValueError(f"beta_fallback must lie in (0, 1], got {beta_fallback}")
+    rho, rho0, residual_gain, beta_fallback = checked_learning_weights(rho, rho0, residual_gain, beta_fallback)
 
     enlarged = uncertainty.scaled(limits["enlarged_gain"], limits["enlarged_delay"])
     log = {"seed": seed, "enlarged": enlarged.describe(), "constraints": limits}
