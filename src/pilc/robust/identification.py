@@ -45,11 +45,11 @@ parameter identification and model reduction", J. Guidance, Control and
 Dynamics 8(5), 1985.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import control
 import numpy as np
-import scipy.linalg
 import scipy.ndimage
 
 from pilc._validation import as_choice, as_finite_array, as_float, as_int, as_per_item
@@ -59,7 +59,8 @@ from pilc.laws.description import LTIController, TrialPlan
 from pilc.lti.models import DiscreteModel, forced_response, spectral_radius
 from pilc.robust.uncertainty import Uncertainty
 
-__all__ = ["IdentificationTrial", "Identification", "identify", "markov_estimate", "era_model", "IDENTIFICATION_METHODS"]
+__all__ = ["IdentificationTrial", "Identification", "identify", "markov_estimate", "tc_posterior", "MarkovPosterior",
+           "era_model", "IDENTIFICATION_METHODS"]
 
 IDENTIFICATION_METHODS = ("tc", "least_squares")
 """How :func:`markov_estimate` estimates the Markov parameters."""
@@ -206,36 +207,125 @@ def markov_estimate(inputs, outputs, n_lags, method="tc", noise_std=None, decays
         H = H.reshape(m_y, m_u, n_lags + 1)
         return np.moveaxis(H, 2, 0)[1:].copy(), {"method": "least_squares"}
     Phi = _regressor(inputs, n_lags)
-    lag = np.repeat(np.arange(1, n_lags + 1), m_u)
-    channel = np.tile(np.arange(m_u), n_lags)
-    same_input = np.equal.outer(channel, channel)
     if noise_std is not None:
         variances = [float(noise_std) ** 2 * f for f in (1.0, 4.0, 16.0)]
     else:
         theta, *_ = np.linalg.lstsq(Phi, outputs, rcond=None)
         residual = float(np.mean((outputs - Phi @ theta) ** 2)) * n_samples / max(n_samples - Phi.shape[1], 1)
         variances = [max(residual, 1e-300) * f for f in (0.25, 1.0, 4.0)]
+    posterior = tc_posterior(Phi.T @ Phi, Phi.T @ outputs, float(np.sum(outputs**2)), n_samples, m_u, decays,
+                             scales, variances)
+    h = posterior.markov
+    return h, {"method": "tc", "decay": posterior.decay, "scale": posterior.scale,
+               "noise_variance": posterior.noise_variance}
+
+
+def _tc_factor(decay, n_lags, m_u):
+    """``F`` with ``F F^T = P``, the TC kernel ``P[(k, i), (l, j)] = decay^max(k, l) [i = j]`` (lag-major order).
+
+    ``decay^max(k, l)`` is the covariance of ``x_k = sum_{q >= k} w_q`` with independent ``w_q`` of variance
+    ``decay^q - decay^(q + 1)`` (the last: ``decay^n``), so ``F = U diag(sqrt(var w))`` with ``U`` the upper
+    triangle of ones - exact, with no eigenvalue problem of a nearly singular kernel.
+    """
+    powers = decay ** np.arange(1, n_lags + 1, dtype=float)
+    variances = powers - np.append(powers[1:], 0.0)
+    F = np.triu(np.ones((n_lags, n_lags))) * np.sqrt(variances)[None, :]
+    return np.kron(F, np.eye(m_u))
+
+
+@dataclass(frozen=True)
+class MarkovPosterior:
+    """The TC estimate of :func:`tc_posterior`: mean and covariance of the Markov parameters.
+
+    Attributes
+    ----------
+    markov : ndarray, shape (n_lags, m_y, m_u)
+        Posterior mean ``h_1 .. h_n``.
+    covariance : ndarray, shape (n_lags m_u, n_lags m_u)
+        Posterior covariance of one output's parameters (the same for every
+        output: they share the regressor and the prior), lag-major like
+        :func:`markov_estimate`'s regressor.
+    decay, scale, noise_variance : float
+        The hyperparameters of the largest marginal likelihood.
+    rows : int
+        Data rows the estimate rests on.
+    nll : float
+        ``-2 log`` marginal likelihood (without the constant) at the chosen hyperparameters.
+    """
+
+    markov: np.ndarray
+    covariance: np.ndarray
+    decay: float
+    scale: float
+    noise_variance: float
+    rows: int
+    nll: float = float("nan")
+
+
+def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_variances, prior_mean=None):
+    """Regularised least squares of Markov parameters with the TC kernel, from sufficient statistics.
+
+    The model is ``Y = Phi theta + E`` with ``E`` white of variance ``s^2``
+    and the prior ``theta ~ N(theta_0, c P_lambda)`` (TC kernel, Chen, Ohlsson
+    and Ljung 2012); ``(lambda, c, s^2)`` maximise the marginal likelihood
+    on the grid. Only ``Phi^T Phi``, ``Phi^T Y`` and ``||Y||^2`` are needed,
+    so records (trials) are pooled by adding them, and the work is a
+    ``p x p`` eigenvalue problem per decay (``p = n_lags m_u``) whatever the
+    number of rows: with ``F F^T = P`` and ``F^T Phi^T Phi F = V diag(s) V^T``
+    the residual of the prior mean ``R = Y - Phi theta_0`` gives
+
+        -2 log p(Y) = sum_i [log(c s_i + s^2) ...] + (||R||^2 - sum_i g_i^2 / (s_i + s^2 / c)) / s^2
+
+    (``g = V^T F^T Phi^T R``, per output), the posterior mean
+    ``theta_0 + F V diag(1 / (s_i + s^2 / c)) g`` and covariance
+    ``s^2 F V diag(1 / (s_i + s^2 / c)) V^T F^T``.
+
+    Parameters
+    ----------
+    gram : ndarray, shape (p, p)
+        ``Phi^T Phi`` (regressor of :func:`markov_estimate`, lag-major).
+    cross : ndarray, shape (p, m_y)
+        ``Phi^T Y``.
+    energy : float
+        ``||Y||_F^2``.
+    n_rows : int
+        Rows of ``Phi`` (samples of all records).
+    m_u : int
+    decays, scales, noise_variances : sequence of float
+        The hyperparameter grid (``scales`` multiply the kernel).
+    prior_mean : ndarray, shape (n_lags, m_y, m_u), optional
+        ``theta_0`` (default 0).
+
+    Returns
+    -------
+    MarkovPosterior
+    """
+    p, m_y = cross.shape
+    n_lags = p // m_u
+    theta0 = (np.zeros((p, m_y)) if prior_mean is None
+              else np.asarray(prior_mean, dtype=float).transpose(0, 2, 1).reshape(p, m_y))
+    rhs = cross - gram @ theta0
+    residual_energy = max(float(energy - 2.0 * np.sum(theta0 * cross) + np.sum(theta0 * (gram @ theta0))), 0.0)
     best = None
     for decay in decays:
-        kernel = decay ** np.maximum.outer(lag, lag).astype(float) * same_input
+        F = _tc_factor(decay, n_lags, m_u)
+        s, V = np.linalg.eigh(F.T @ gram @ F)
+        s = np.maximum(s, 0.0)
+        g = V.T @ (F.T @ rhs)
         for scale in scales:
-            prior = scale * kernel
-            for variance in variances:
-                S = Phi @ prior @ Phi.T + variance * np.eye(n_samples)
-                try:
-                    factor = np.linalg.cholesky(S)
-                except np.linalg.LinAlgError:
-                    continue
-                log_det = 2.0 * np.sum(np.log(np.diag(factor)))
-                whitened = scipy.linalg.solve_triangular(factor, outputs, lower=True)
-                nll = float(np.sum(whitened**2) + m_y * log_det)
+            for variance in noise_variances:
+                shrink = 1.0 / (s + variance / scale)
+                log_det = n_rows * math.log(variance) + float(np.sum(np.log1p(scale * s / variance)))
+                quadratic = (residual_energy - float(np.sum(g**2 * shrink[:, None]))) / variance
+                nll = quadratic + m_y * log_det
                 if best is None or nll < best[0]:
-                    best = (nll, decay, scale, variance, prior)
-    _, decay, scale, variance, prior = best
-    S = Phi @ prior @ Phi.T + variance * np.eye(n_samples)
-    theta = prior @ Phi.T @ np.linalg.solve(S, outputs)
-    h = theta.reshape(n_lags, m_u, m_y).transpose(0, 2, 1)
-    return h, {"method": "tc", "decay": decay, "scale": scale, "noise_variance": variance}
+                    best = (nll, decay, scale, variance, F, V, shrink, g)
+    nll, decay, scale, variance, F, V, shrink, g = best
+    FV = F @ V
+    theta = theta0 + FV @ (shrink[:, None] * g)
+    covariance = variance * (FV * shrink[None, :]) @ FV.T
+    markov = theta.reshape(n_lags, m_u, m_y).transpose(0, 2, 1)
+    return MarkovPosterior(markov, covariance, float(decay), float(scale), float(variance), int(n_rows), float(nll))
 
 
 def era_model(h, order, dt=True):

@@ -47,8 +47,10 @@ from pilc.laws.description import TrialPlan, TrialRecord
 from pilc.laws.predictive import PredictiveILC
 from pilc.robust.learning import (DecreasingGain, checked_learning_weights, learning_matrix, lifted_low_pass,
                                   model_feedforward)
-from pilc.robust.loops import closed_loop
-from pilc.robust.refinement import StructuredEstimator
+from pilc.lti.filters import ZeroPhaseLowPass
+from pilc.lti.models import spectral_radius
+from pilc.robust.loops import closed_loop, frequency_response_matrix
+from pilc.robust.refinement import ResponseEstimator, StructuredEstimator, markov_parameters
 from pilc.robust.uncertainty import Uncertainty
 
 __all__ = ["RobustPredictiveILC", "LearningModel", "EVIDENCE_MIN"]
@@ -89,13 +91,21 @@ class LearningModel:
         Expected in-band energy of the measurement noise (the prior of ``F``).
     dof : float
         Degrees of freedom of the in-band energy.
+    cutoff : float or None
+        Cutoff of ``Q`` (``None``: no filter).
+    response : dict or None
+        For a learning model on the plant's response estimated from the
+        trials (:meth:`RobustPredictiveILC.response_learning_model`): its
+        order, the contraction estimate and the estimate's hyperparameters;
+        ``None`` for a model of the set.
     """
 
-    def __init__(self, hypothesis, fallback, T, L, Q, band, floor, dof):
+    def __init__(self, hypothesis, fallback, T, L, Q, band, floor, dof, cutoff=None, response=None):
         self.hypothesis = hypothesis
         self.fallback = fallback
         self.T, self.L, self.Q, self.band = T, L, Q, band
         self.floor, self.dof = floor, dof
+        self.cutoff, self.response = cutoff, response
 
 
 class _Learner:
@@ -105,8 +115,13 @@ class _Learner:
         self.law = law
         self.estimator = (StructuredEstimator(law.model, law.uncertainty, bounds=law.estimate) if law.refine
                           else None)
+        self.response = (ResponseEstimator(law.model.n_inputs, law.model.n_outputs, law.n_samples,
+                                           law.uncertainty.noise_std) if law.refine_response else None)
+        self.response_model = None
+        self.response_energy = 0.0
         self.gain = None
         self.learning = None
+        self.structured = None
         self.base = None
         self.v = None
         self.previous = None
@@ -131,8 +146,13 @@ class _Learner:
                 hypothesis, fallback = (gains, estimate.delay), False
         self.energies.append(float(errors @ errors))
         self.since_revert += 1
+        new_difference = 0.0
+        if self.response is not None:
+            if self.response._previous is not None:
+                new_difference = float(np.sum((inputs - self.response._previous[0]) ** 2))
+            self.response.update(inputs, outputs)
         if first:
-            self.learning = law.learning_model(hypothesis, fallback)
+            self.learning = self.structured = law.learning_model(hypothesis, fallback)
             self.base = law.base_feedforward(self.learning).reshape(-1)
             self.v = np.zeros_like(self.base)
             self.gain = law.new_gain(self.learning)
@@ -156,8 +176,18 @@ class _Learner:
                              fallback=self.learning.fallback)
                 self.log.append(entry)
                 return (self.base + self.v).reshape(law.reference.shape)
-            if self._changed(hypothesis, fallback):
-                self.learning = law.learning_model(hypothesis, fallback)
+            changed = self._changed(hypothesis, fallback)
+            if changed:
+                self.structured = law.learning_model(hypothesis, fallback)
+            if self.response is not None and self.response.differences and (
+                    changed or new_difference > 0.01 * self.response_energy):
+                # New information (a difference with at least 1% of the input energy seen so far) or a new prior.
+                self.response_model = law.response_learning_model(self.response, self.structured)
+                entry["response"] = None if self.response_model is None else self.response_model.response
+            self.response_energy += new_difference
+            chosen = self.response_model if self.response_model is not None else self.structured
+            if chosen is not self.learning:
+                self.learning = chosen
                 if isinstance(self.gain, DecreasingGain):
                     self.gain.prior_floor = self.learning.floor
             model = self.learning
@@ -174,7 +204,7 @@ class _Learner:
             self.v = v_next
             entry.update(gamma=gamma, band=band, prediction_error=prediction_error)
         entry.update(hypothesis=[list(self.learning.hypothesis[0]), self.learning.hypothesis[1]],
-                     fallback=self.learning.fallback)
+                     fallback=self.learning.fallback, from_response=self.learning.response is not None)
         self.log.append(entry)
         return (self.base + self.v).reshape(law.reference.shape)
 
@@ -187,8 +217,8 @@ class _Learner:
         return self.since_revert >= 3 and e[-1] > factor * e[-2] and e[-2] > factor * e[-3]
 
     def _changed(self, hypothesis, fallback):
-        old_gains, old_delay = self.learning.hypothesis
-        if fallback != self.learning.fallback or hypothesis[1] != old_delay:
+        old_gains, old_delay = self.structured.hypothesis
+        if fallback != self.structured.fallback or hypothesis[1] != old_delay:
             return True
         return float(np.max(np.abs(np.subtract(hypothesis[0], old_gains)))) > self.law.refine_tol
 
@@ -245,6 +275,15 @@ class RobustPredictiveILC(LinearILCLaw):
         when the set expects noise (its chi-square spread at the floor), 1%
         without.
         Off by default (the stored designs); :func:`pilc.robust.tune` turns it on.
+    refine_response : bool
+        Also estimate the plant's response over the trial from the trials
+        (:class:`~pilc.robust.refinement.ResponseEstimator`) and learn on a
+        realisation of it when that learns more of the spectrum than the
+        set's learning model (:meth:`response_learning_model`); off by
+        default, :func:`pilc.robust.tune` turns it on.
+    response_contraction : float
+        The contraction estimate, in (0, 1), the learning on the estimated
+        response must reach.
 
     Attributes
     ----------
@@ -258,7 +297,8 @@ class RobustPredictiveILC(LinearILCLaw):
     """
 
     _described = ("first_feedback", "feedback", "uncertainty", "cutoff", "cutoff_fallback", "beta_fallback", "rho",
-                  "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain", "estimate", "safeguard")
+                  "rho0", "refine", "residual_gain", "evidence_min", "refine_tol", "learning_gain", "estimate", "safeguard",
+                  "refine_response", "response_contraction")
     _learned = ("_seen_inputs", "_seen_outputs")
     """What :meth:`state` saves: the applied inputs and measured outputs of every trial so far,
     ``(trial, [seed,] time, channel)``. The learning (estimate, hypothesis, ``v``, gain) is a deterministic
@@ -267,7 +307,7 @@ class RobustPredictiveILC(LinearILCLaw):
     def __init__(self, first_feedback, feedback, reference, uncertainty, cutoff=0.35, cutoff_fallback=0.3,
                  beta_fallback=0.5, rho=1e-2, rho0=1e-8, refine=True, residual_gain=0.05,
                  evidence_min=EVIDENCE_MIN, refine_tol=0.01, learning_gain="decreasing", estimate="set",
-                 safeguard=False):
+                 safeguard=False, refine_response=False, response_contraction=0.9):
         for name, value in (("first_feedback", first_feedback), ("feedback", feedback)):
             if not isinstance(value, PredictiveILC):
                 raise PilcTypeError(f"{name} must be a pilc.PredictiveILC, got {type(value).__name__}")
@@ -302,6 +342,12 @@ class RobustPredictiveILC(LinearILCLaw):
         if not isinstance(safeguard, bool):
             raise PilcTypeError(f"safeguard must be True or False, got {safeguard!r}")
         self.safeguard = safeguard
+        if not isinstance(refine_response, bool):
+            raise PilcTypeError(f"refine_response must be True or False, got {refine_response!r}")
+        self.refine_response = refine_response
+        self.response_contraction = as_float(response_contraction, "response_contraction")
+        if not 0.0 < self.response_contraction < 1.0:
+            raise PilcValueError(f"response_contraction must lie in (0, 1), got {self.response_contraction}")
         self.first_feedback, self.feedback, self.uncertainty = first_feedback, feedback, uncertainty
         self.model = model
         super().__init__(model.n_inputs, model.n_outputs)
@@ -332,10 +378,7 @@ class RobustPredictiveILC(LinearILCLaw):
     # Learning models -------------------------------------------------------
     def filter_matrix(self, fallback=False):
         """The lifted robustness filter ``Q`` (of ``cutoff_fallback`` for the fallback)."""
-        cutoff = self.cutoff_fallback if fallback else self.cutoff
-        if cutoff not in self._filters:
-            self._filters[cutoff] = lifted_low_pass(cutoff, self.n_samples, self.n_outputs)
-        return self._filters[cutoff]
+        return self._filter(self.cutoff_fallback if fallback else self.cutoff)
 
     def learning_model(self, hypothesis, fallback=False):
         """The :class:`LearningModel` of the plant ``hypothesis = (gain_error, delay)``."""
@@ -345,21 +388,117 @@ class RobustPredictiveILC(LinearILCLaw):
         if cached is not None:
             return cached
         plant = self.uncertainty.plant(self.model, list(gains), int(delay))
-        loop = closed_loop(self.feedback.controller, plant)
+        cutoff = self.cutoff_fallback if fallback else self.cutoff
+        model = self._learning_on(plant, (tuple(float(g) for g in gains), int(delay)), bool(fallback), cutoff)
+        self._models[key] = model
+        return model
+
+    def _filter(self, cutoff):
+        if cutoff not in self._filters:
+            self._filters[cutoff] = lifted_low_pass(cutoff, self.n_samples, self.n_outputs)
+        return self._filters[cutoff]
+
+    def _learning_on(self, plant, hypothesis, fallback, cutoff, response=None, loop=None):
+        loop = closed_loop(self.feedback.controller, plant) if loop is None else loop
         T = loop.lifted("r", self.n_samples)
         noise_map = np.eye(T.shape[0]) + loop.lifted("n", self.n_samples)
         L = learning_matrix(T, self.rho)
         if fallback:
             L = self.beta_fallback * L
-        Q = self.filter_matrix(fallback)
+        Q = self._filter(cutoff)
         band = T @ Q @ L
         scale = np.tile(self._noise_std, self.n_samples)
         floor = float(np.sum((band @ noise_map * scale) ** 2))
         gram = band.T @ band
         dof = float(np.trace(gram) ** 2 / max(np.sum(gram * gram), 1e-300))
-        model = LearningModel((tuple(float(g) for g in gains), int(delay)), bool(fallback), T, L, Q, band, floor, dof)
-        self._models[key] = model
-        return model
+        return LearningModel(hypothesis, fallback, T, L, Q, band, floor, dof, cutoff, response)
+
+    def response_learning_model(self, estimator, structured):
+        """A :class:`LearningModel` on the plant's response estimated from the trials, or ``None``.
+
+        1. **The estimate** - the Markov parameters of the trial
+           (:meth:`ResponseEstimator.estimate <pilc.robust.refinement.ResponseEstimator.estimate>`),
+           shrunk towards those of ``structured``'s hypothesis, and their
+           bound ``b(w)`` (three posterior standard deviations).
+        2. **A realisation** - ERA (:func:`pilc.robust.era_model`) of order
+           ``n_h + i m_u``, ``i = 0, 1, 2, 4`` (``n_h``: the hypothesis'
+           states): the stable one with the least relative bound
+           ``W(w) = (b(w) + ||G_era - G_hat||_F) / sigma_min(G_era)`` summed
+           over frequency (capped at 10 per frequency). ``W`` is the output
+           multiplicative error of the realisation that the estimate allows.
+        3. **The filter** - the highest cutoff of
+           :data:`pilc.robust.tune.TUNE_CUTOFFS` at or above ``structured``'s
+           whose contraction (:func:`pilc.robust.analysis.learning_conditions`:
+           exact on the realisation, plus the small-gain term of ``W``) is at
+           most ``response_contraction``, by bisection (the contraction grows
+           with the cutoff). ``W`` counts only where the filter passes
+           (``|Q| >= 1e-3``): where it does not, the learning leaves the error
+           to the feedback, which ran on the plant in the recorded trials.
+
+        The contraction is an estimate, not a certificate: the bound is a
+        posterior one (its prior a TC kernel around the hypothesis), and the
+        frequency-domain term assumes a long trial. The safeguard
+        (``safeguard=True``) still watches every trial.
+        """
+        from pilc.robust.analysis import LEARNING_FREQUENCIES, learning_conditions
+        from pilc.robust.identification import era_model
+        from pilc.robust.tune import TUNE_CUTOFFS
+
+        gains, delay = structured.hypothesis
+        prior_plant = self.uncertainty.plant(self.model, list(gains), int(delay))
+        estimate = estimator.estimate(markov_parameters(prior_plant, self.n_samples))
+        if estimate is None:
+            return None
+        omega = np.linspace(1e-3, np.pi, LEARNING_FREQUENCIES)
+        bound = estimate.bound(omega)
+        response = estimate.response(omega)
+        m_u = self.model.n_inputs
+        limit = min(((self.n_samples + 1) // 2 - 1) * self.model.n_outputs, ((self.n_samples + 1) // 2 - 1) * m_u)
+        best = None
+        for order in sorted({min(prior_plant.n_states + i * m_u, limit) for i in (0, 1, 2, 4)}):
+            try:
+                realised = era_model(estimate.markov, order, self.model.dt)
+            except (PilcValueError, np.linalg.LinAlgError, ValueError):
+                continue
+            if spectral_radius(realised.A) >= 1.0:
+                continue
+            G = frequency_response_matrix(realised.A, realised.B, realised.C, omega)
+            gap = np.linalg.norm(G - response, axis=(1, 2))
+            smallest = np.linalg.svd(G, compute_uv=False)[:, -1]
+            weight = (bound + gap) / np.maximum(smallest, 1e-300)
+            score = float(np.sum(np.minimum(weight, 10.0)))
+            if best is None or score < best[0]:
+                best = (score, order, realised, weight)
+        if best is None:
+            return None
+        _, order, realised, weight = best
+        loop = closed_loop(self.feedback.controller, realised)
+        nominal = (tuple(0.0 for _ in range(m_u)), 0)
+        floor = -1.0 if structured.cutoff is None else structured.cutoff
+        candidates = sorted(c for c in TUNE_CUTOFFS if c >= floor)
+        values = {}
+
+        def contraction(cutoff):
+            if cutoff not in values:
+                passband = np.abs(ZeroPhaseLowPass(cutoff).response(np.exp(1j * omega))) >= 1e-3
+                unc = Uncertainty(weight=np.where(passband, weight, 0.0), omega=omega)
+                values[cutoff] = learning_conditions("response learning", self.feedback.controller, realised, unc,
+                                                     self.n_samples, self.rho, self._filter(cutoff), cutoff,
+                                                     [nominal], lambda h: [h], spectral=False)[0].value
+            return values[cutoff]
+
+        low, high, chosen = 0, len(candidates) - 1, None
+        while low <= high:
+            middle = (low + high) // 2
+            if contraction(candidates[middle]) <= self.response_contraction:
+                chosen, low = candidates[middle], middle + 1
+            else:
+                high = middle - 1
+        if chosen is None:
+            return None
+        info = {"order": order, "cutoff": chosen, "contraction": values[chosen], "estimate": estimate.to_dict(),
+                "contractions": {str(c): v for c, v in sorted(values.items())}}
+        return self._learning_on(realised, structured.hypothesis, False, chosen, info, loop)
 
     def base_feedforward(self, learning):
         """``w_base``: the model feedforward on the ``K_2`` loop of ``learning`` (of the design model for the fallback)."""

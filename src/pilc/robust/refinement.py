@@ -42,7 +42,8 @@ from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model, forced_response
 from pilc.robust.uncertainty import Uncertainty
 
-__all__ = ["StructuredEstimator", "StructuredEstimate", "PLAUSIBLE_GAINS", "wide_delays"]
+__all__ = ["StructuredEstimator", "StructuredEstimate", "PLAUSIBLE_GAINS", "wide_delays", "ResponseEstimator",
+           "ResponseEstimate", "markov_parameters"]
 
 PLAUSIBLE_GAINS = (0.1, 10.0)
 """Gain factors a wide estimate (``bounds="wide"``) may take: a plant up to ten times weaker or stronger
@@ -175,3 +176,198 @@ class StructuredEstimator:
         self.estimate = StructuredEstimate(tuple(float(v) - 1.0 for v in k_best), int(best), evidence, gain_std,
                                            {d: value for d, (value, _) in fits.items()}, correlation)
         return self.estimate
+
+
+# The plant's response from the trials ------------------------------------------------------------------------
+
+RESPONSE_DECAYS = (0.8, 0.85, 0.9, 0.93, 0.95, 0.97, 0.98, 0.99, 0.995)
+"""Decays of the TC kernel :class:`ResponseEstimator` chooses from (slow plants need the last)."""
+
+RESPONSE_SCALES = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+"""Prior variances of the deviation from the prior mean, relative to the prior mean's largest squared Markov
+parameter (per entry)."""
+
+RESPONSE_NOISE = (1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
+"""Noise variances tried without a known noise, relative to the mean square of the prior mean's residual."""
+
+RESPONSE_SIGMAS = 3.0
+"""Standard deviations in the frequency-response bound of :meth:`ResponseEstimate.bound`."""
+
+
+def markov_parameters(model, n_lags):
+    """``h_k = C A^(k-1) B``, ``k = 1 .. n_lags``: shape ``(n_lags, m_y, m_u)``."""
+    model = as_discrete_model(model, name="model")
+    h = np.zeros((n_lags, model.n_outputs, model.n_inputs))
+    X = model.B
+    for k in range(n_lags):
+        h[k] = model.C @ X
+        X = model.A @ X
+    return h
+
+
+class ResponseEstimate:
+    """The plant's Markov parameters over one trial, estimated from the law's trials, with their uncertainty.
+
+    Attributes
+    ----------
+    posterior : pilc.robust.identification.MarkovPosterior
+        Mean ``markov`` (``(T, m_y, m_u)``) and covariance.
+    prior_mean : ndarray
+        The Markov parameters the estimate shrinks towards (the learning
+        model's hypothesis).
+    differences : int
+        Trial-to-trial differences pooled.
+    prefilter : {"none", "difference"}
+        The noise model that won (:meth:`ResponseEstimator.estimate`).
+    """
+
+    def __init__(self, posterior, prior_mean, differences, prefilter="none"):
+        self.posterior = posterior
+        self.prior_mean = prior_mean
+        self.differences = differences
+        self.prefilter = prefilter
+
+    @property
+    def markov(self):
+        """The estimated ``h_1 .. h_T``, shape ``(T, m_y, m_u)``."""
+        return self.posterior.markov
+
+    def response(self, omega):
+        """``G_hat(e^{jw}) = sum_k h_k e^{-jwk}``, shape ``(len(omega), m_y, m_u)``."""
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        lags = np.arange(1, self.markov.shape[0] + 1)
+        return np.einsum("wk,kij->wij", np.exp(-1j * np.outer(omega, lags)), self.markov)
+
+    def bound(self, omega, sigmas=RESPONSE_SIGMAS):
+        """``sigmas`` posterior standard deviations of ``||G(e^{jw}) - G_hat(e^{jw})||_F`` (the trial's ``T`` lags).
+
+        ``G`` is the plant's response truncated to the trial, the part a
+        trial of ``T`` samples can see. The variance of every entry is the
+        quadratic form of the posterior covariance with ``e^{-jwk}``; the
+        Frobenius norm bounds the largest singular value.
+        """
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        n_lags, m_y, m_u = self.markov.shape
+        covariance = self.posterior.covariance
+        total = np.zeros(omega.size)
+        phases = np.exp(-1j * np.outer(omega, np.arange(1, n_lags + 1)))
+        for j in range(m_u):
+            block = covariance[j::m_u, j::m_u]
+            total += np.real(np.einsum("wk,kl,wl->w", np.conj(phases), block, phases))
+        return sigmas * np.sqrt(np.maximum(total, 0.0) * m_y)
+
+    def to_dict(self):
+        """JSON types: the hyperparameters and the number of differences (not the parameters)."""
+        p = self.posterior
+        return {"differences": self.differences, "prefilter": self.prefilter, "decay": p.decay, "scale": p.scale, "noise_variance": p.noise_variance,
+                "rows": p.rows}
+
+
+class ResponseEstimator:
+    """The plant's Markov parameters over the trial from the law's own trials (issue 21: the model may be wrong).
+
+    The plant starts every trial from the same state and meets the same
+    repeating disturbance, so the difference of two trials is the plant's
+    response to the difference of their inputs, exactly,
+
+        y_k - y_{k-1} = sum_{l=1}^{T} h_l (u_k - u_{k-1})(. - l) + (n_k - n_{k-1}),
+
+    whatever the initial state and the repeating disturbance. Every
+    difference so far is pooled into the normal equations of the ``T``
+    Markov parameters; :func:`pilc.robust.identification.tc_posterior`
+    shrinks them towards a prior mean (the learning model's hypothesis: with
+    little data the estimate stays there) with the TC kernel and gives their
+    posterior covariance. The feedback makes the input depend on earlier
+    noise only (the plant is strictly proper), so with white noise the
+    regressors are uncorrelated with the current noise; coloured noise
+    biases the estimate. It uses only the applied inputs and the measured
+    outputs.
+
+    Parameters
+    ----------
+    n_inputs, n_outputs : int
+    n_samples : int
+        Trial length ``T`` (the Markov parameters estimated).
+    noise_std : float or array_like, optional
+        Expected measurement noise (the difference has twice its variance);
+        ``None`` or 0: the noise variance is chosen from a grid relative to the
+        residual (:data:`RESPONSE_NOISE`).
+
+    References
+    ----------
+    T. Chen, H. Ohlsson and L. Ljung, "On the estimation of transfer
+    functions, regularizations and Gaussian processes - revisited",
+    Automatica 48(8), 2012.
+    """
+
+    def __init__(self, n_inputs, n_outputs, n_samples, noise_std=None):
+        self.n_inputs, self.n_outputs, self.n_samples = int(n_inputs), int(n_outputs), int(n_samples)
+        noise = 0.0 if noise_std is None else float(np.max(np.atleast_1d(np.asarray(noise_std, dtype=float))))
+        self.noise_variance = 2.0 * noise**2  # the difference of two trials
+        self.reset()
+
+    def reset(self):
+        """Forget every trial."""
+        p = self.n_samples * self.n_inputs
+        # Two noise models, two sets of normal equations: the trial differences as they are, and differenced
+        # once more along the trial.
+        self._statistics = {prefilter: [np.zeros((p, p)), np.zeros((p, self.n_outputs)), 0.0]
+                            for prefilter in ("none", "difference")}
+        self._rows = 0
+        self._previous = None
+        self.differences = 0
+
+    def update(self, inputs, outputs):
+        """Add one trial (``(T, m_u)`` applied inputs, ``(T, m_y)`` measured outputs)."""
+        from pilc.robust.identification import _regressor
+
+        inputs = np.asarray(inputs, dtype=float)
+        outputs = np.asarray(outputs, dtype=float)
+        if inputs.shape != (self.n_samples, self.n_inputs) or outputs.shape != (self.n_samples, self.n_outputs):
+            raise PilcValueError(f"inputs must be ({self.n_samples}, {self.n_inputs}) and outputs ({self.n_samples}, "
+                                 f"{self.n_outputs}), got {inputs.shape} and {outputs.shape}")
+        if self._previous is not None:
+            du, dy = inputs - self._previous[0], outputs - self._previous[1]
+            for prefilter, acc in self._statistics.items():
+                if prefilter == "difference":
+                    du, dy = StructuredEstimator._difference(du), StructuredEstimator._difference(dy)
+                Phi = _regressor(du, self.n_samples)
+                acc[0] += Phi.T @ Phi
+                acc[1] += Phi.T @ dy
+                acc[2] += float(np.sum(dy**2))
+            self._rows += self.n_samples
+            self.differences += 1
+        self._previous = (inputs.copy(), outputs.copy())
+
+    def estimate(self, prior_mean):
+        """The :class:`ResponseEstimate` shrunk towards ``prior_mean`` (``(T, m_y, m_u)`` Markov parameters), or
+        ``None`` before two trials.
+
+        Two noise models compete: white noise on the trial difference
+        (measurement noise), or on its difference along the trial as well
+        (a disturbance that drifts from trial to trial, whose difference is
+        far from white); ``D(q) = 1 - q^-1`` on both sides keeps ``h``, and
+        its lifted matrix has determinant 1, so the two marginal likelihoods
+        compare directly and the larger wins.
+        """
+        from pilc.robust.identification import tc_posterior
+
+        if self.differences == 0:
+            return None
+        prior_mean = np.asarray(prior_mean, dtype=float)
+        theta0 = prior_mean.transpose(0, 2, 1).reshape(-1, self.n_outputs)
+        level = max(float(np.max(prior_mean**2)), 1e-300)
+        best = None
+        for prefilter, (gram, cross, energy) in self._statistics.items():
+            residual = float(energy - 2.0 * np.sum(theta0 * cross) + np.sum(theta0 * (gram @ theta0)))
+            mean_square = max(residual / (self._rows * self.n_outputs), 1e-30 * energy / self._rows, 1e-300)
+            if self.noise_variance > 0:
+                # differenced once more, white noise of variance s^2 has 2 s^2 at lag 0 (the grid's upper end)
+                variances = [self.noise_variance * f for f in (1.0, 2.0, 4.0, 8.0)]
+            else:
+                variances = [mean_square * f for f in RESPONSE_NOISE]
+            posterior = tc_posterior(gram, cross, energy, self._rows, self.n_inputs, RESPONSE_DECAYS,
+                                     [level * s for s in RESPONSE_SCALES], variances, prior_mean)
+            if best is None or posterior.nll < best[0].nll:
+                best = (posterior, prefilter)
+        return ResponseEstimate(best[0], prior_mean, self.differences, best[1])

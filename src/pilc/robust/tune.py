@@ -115,7 +115,7 @@ CANDIDATES = (64, 32, 32)
 """Sobol sample sizes: the whole box, then boxes of 1/4 and 1/16 of its width around the best ``K_1`` and the
 best ``K_2`` so far (half of the sample around each)."""
 
-LAW_OPTIONS = {"estimate": "wide", "safeguard": True}
+LAW_OPTIONS = {"estimate": "wide", "safeguard": True, "refine_response": True}
 """Options of the tuned law beyond a :class:`~pilc.robust.RobustDesign` (see :class:`~pilc.robust.RobustPredictiveILC`)."""
 
 TUNE_CUTOFFS = tuple(sorted(set(CUTOFFS) | {0.07, 0.05}, reverse=True))
