@@ -110,6 +110,8 @@ LAW_CASES = [
     (dict(learning_gain="kalman"), PilcValueError, r"^learning_gain must be one of \['decreasing'\], got 'kalman'"),
     (dict(learning_gain=2.0), PilcValueError, r"^learning_gain must be 'decreasing' or a number in \(0, 1\], got 2\.0"),
     (dict(evidence_min="high"), PilcTypeError, r"^evidence_min must be a real number"),
+    (dict(refine_response=1), PilcTypeError, r"^refine_response must be True or False, got 1"),
+    (dict(response_contraction=1.0), PilcValueError, r"^response_contraction must lie in \(0, 1\), got 1\.0"),
 ]
 
 

@@ -118,8 +118,11 @@ def test_the_safeguard_returns_to_the_best_input_and_halves_the_gain():
     assert with_guard.E[k + 1] == pytest.approx(min(with_guard.E[1:k]), rel=1e-9)
 
 
-def test_the_safeguard_is_off_for_the_stored_designs():
-    assert RobustPredictiveILC.__init__.__defaults__[-2:] == ("set", False)
+def test_the_safeguard_and_the_response_refinement_are_off_for_the_stored_designs():
+    import inspect
+
+    defaults = {name: p.default for name, p in inspect.signature(RobustPredictiveILC).parameters.items()}
+    assert (defaults["estimate"], defaults["safeguard"], defaults["refine_response"]) == ("set", False, False)
 
 
 def test_the_wide_estimate_follows_a_plant_that_left_the_set():
@@ -321,3 +324,68 @@ def test_a_run_that_breaks_the_rule_is_flagged_in_results_and_tables():
     assert "DIVERGED" in outcome.table() and "above 100x" in outcome.to_dict()["laws"][0]["diverged"][0]
     fine = TrialResult(r, r[None] - 0.1 * errors[::-1], r[None] - 0.1 * errors[::-1], np.zeros((2, 10, 1)))
     assert fine.divergence is None
+
+
+# ---------------------------------------------------------------------------------------------
+# Learning from data where the model is wrong: the plant's response from the trials
+# ---------------------------------------------------------------------------------------------
+def _resonance(omega, damping=0.1):
+    return pilc.zoh(control.tf([omega**2], [1.0, 2 * damping * omega, omega**2]), DT)
+
+
+def _truncated_response(model, omega, n_lags):
+    from pilc.robust.refinement import markov_parameters
+
+    phases = np.exp(-1j * np.outer(omega, np.arange(1, n_lags + 1)))
+    return np.einsum("wk,kij->wij", phases, markov_parameters(model, n_lags))
+
+
+@pytest.mark.parametrize("noise_std", [1e-3, 1e-2])
+def test_the_response_estimate_lies_within_its_own_bound_on_a_known_plant(noise_std):
+    """Four trials of random input on a resonance at 1 rad/s (the model says 1.2), white noise of known size: the
+    estimate of the trial's frequency response is within its stated 3-sigma bound at every frequency, the bound
+    is far below the model's own error where that is large, and the white-noise model wins."""
+    from pilc.lti.models import forced_response
+    from pilc.robust.refinement import ResponseEstimator, markov_parameters
+
+    dt, n = 0.2, 120
+    plant = pilc.zoh(control.tf([1.0], [1.0, 0.2, 1.0]), dt)
+    model = pilc.zoh(control.tf([1.44], [1.0, 0.24, 1.44]), dt)
+    rng = np.random.default_rng(0)
+    estimator = ResponseEstimator(1, 1, n, noise_std=noise_std)
+    for _ in range(4):
+        u = rng.standard_normal((n, 1))
+        estimator.update(u, forced_response(plant, u) + noise_std * rng.standard_normal((n, 1)))
+    estimate = estimator.estimate(markov_parameters(model, n))
+    omega = np.linspace(1e-3, np.pi, 200)
+    true = _truncated_response(plant, omega, n)
+    error = np.abs(estimate.response(omega) - true)[:, 0, 0]
+    bound = estimate.bound(omega)
+    assert np.all(error <= bound)
+    model_error = np.abs(_truncated_response(model, omega, n) - true)[:, 0, 0]
+    wrong = model_error > 1.0  # around the two resonances (0.2 and 0.24 rad/sample)
+    assert wrong.sum() >= 5 and np.max(bound[wrong] / model_error[wrong]) < 0.2
+    assert estimate.prefilter == "none"
+
+
+def test_a_misplaced_resonance_does_not_stop_learning_with_the_response_refinement():
+    """The model puts the resonance at 6 rad/s, the plant has it at 4.5 (damping 0.1): the tuned law's learning
+    on the set's models crawls (E_10 above a tenth of E_1), on the response estimated from its trials it learns
+    to E_10 below 1e-3 E_1; and the learning it chose contracts on the true plant by no more than it claimed."""
+    from pilc.robust.learning import learning_matrix
+    from pilc.robust.loops import closed_loop
+
+    model, plant = _resonance(6.0), _resonance(4.5)
+    _, record = tune(model, REFERENCE, SET)
+    E = {}
+    for refine_response in (False, True):
+        law = record.law(model, REFERENCE, refine_response=refine_response)
+        E[refine_response] = pilc.simulate_trials(pilc.LinearPlant(plant), law, REFERENCE, 10).E
+    assert E[False][9] > 0.1 * E[False][0]
+    assert E[True][9] < 1e-3 * E[True][0]
+    used = [entry for entry in law.log if entry.get("response")]
+    assert used and all(entry["from_response"] for entry in law.log[1:])
+    learning = law._learners[0].learning
+    T_true = closed_loop(law.feedback.controller, plant).lifted("r", T)
+    exact = np.linalg.norm(learning.Q - learning.Q @ learning_matrix(learning.T, law.rho) @ T_true, 2)
+    assert exact <= learning.response["contraction"] <= law.response_contraction
