@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/tune_targets.py [siso] [dc_motor] [mimo] [robot] [chemical] [--json]
+    python benchmarks/tune_targets.py [siso] [dc_motor] [mimo] [robot] [chemical] [grid] [--json]
 
 (no case: all). Noise off, the file's or study's disturbance kept; the tuned
 law is what ``pilc.tune`` returns for the set named in each row:
@@ -19,6 +19,10 @@ law is what ``pilc.tune`` returns for the set named in each row:
 * ``chemical`` - the study's model, set and disturbance; the plant with
   -30% gain, and with +30% gain and one sample delay; tuned E_10 beside
   norm-optimal ILC (Q = 1, R = 0.01) on the same plant.
+* ``grid`` - the robot mismatch grid (``pilc reproduce robot --mismatch-grid``'s
+  cells: gains (+g, -g) for g = 0, 0.05, 0.3, delays 0-2, noise off and the
+  study's 1e-3) with the law tuned once on the study's model, set and noise;
+  10 trials, seed 0.
 
 Tune times are ``time.process_time()`` inside :func:`pilc.tune` with
 single-threaded BLAS (one core).
@@ -119,6 +123,41 @@ def robot():
             E[0] <= 1.0 and E[19] <= E[4])
 
 
+GRID_TARGETS = "E_1 <= 0.02 (gain <= 5%, no delay) / 0.3 (30%, no delay) / 1.0 (1-2 samples); E_10 <= 1.3x floor with noise"
+
+
+def grid():
+    """The robot mismatch grid with the tuned law: gains (+g, -g), delays, noise off / the study's, 10 trials, seed 0.
+
+    The law is tuned once, on the study's model and set with the study's noise (what ``pilc tune`` sees), as the
+    stored design serves the whole grid; the floor is ``T m_y sigma^2``.
+    """
+    from pilc.studies import robot as robot_study
+    from pilc.studies.robot import robust
+
+    base = robot_study.build(gain_error=(0.0, 0.0), delay=0, noise_std=robot_study.NOISE_STD)
+    law, seconds = tuned(base.model, base.reference, robust.uncertainty(base), "robot grid, the study's set and noise")
+    floor = base.reference.size * robot_study.NOISE_STD**2
+    for gain in (0.0, 0.05, 0.3):
+        for delay in (0, 1, 2):
+            limit = 1.0 if delay else (0.02 if gain <= 0.05 else 0.3)
+            for noise in (0.0, robot_study.NOISE_STD):
+                study = robot_study.build(gain_error=(gain, -gain), delay=delay, noise_std=noise)
+                law.reset()
+                result = pilc.simulate_trials(study.plant, law, study.reference, 10, noise_std=noise, seed=0,
+                                              on_divergence="flag")
+                E = result.E
+                text = f"E_1 {E[0]:.3g}, E_10 {E[9]:.3g}"
+                met = E[0] <= limit and result.diverged is None
+                target = f"E_1 <= {limit}"
+                if noise:
+                    text += f", E_10/floor {E[9] / floor:.3g}"
+                    met = met and E[9] <= 1.3 * floor
+                    target += ", E_10 <= 1.3x floor"
+                row(f"robot grid: gain (+{gain}, -{gain}), delay {delay}, noise {'on' if noise else 'off'}", text,
+                    target, met)
+
+
 def chemical():
     from pilc.studies import chemical as chemical_study
     from pilc.studies.chemical import robust
@@ -138,7 +177,7 @@ def chemical():
 
 CASES = {"siso": siso, "dc_motor": lambda: example("dc_motor.toml", "DC motor (examples/dc_motor.toml)"),
          "mimo": lambda: example("mimo_2x2.toml", "2x2 example (examples/mimo_2x2.toml)"),
-         "robot": robot, "chemical": chemical}
+         "robot": robot, "chemical": chemical, "grid": grid}
 
 
 def main(argv=None):
@@ -152,8 +191,8 @@ def main(argv=None):
     for name in args.cases or list(CASES):
         print(f"== {name}", flush=True)
         CASES[name]()
-    print(f"{sum(r['met'] for r in ROWS)} of {len(ROWS)} rows met; not measured here: the robot mismatch grid "
-          "(pilc reproduce robot --mismatch-grid) and the held-back servo and process plants")
+    print(f"{sum(r['met'] for r in ROWS)} of {len(ROWS)} rows met; not measured here: the held-back servo and "
+          "process plants")
     if args.json:
         print(json.dumps(ROWS))
 

@@ -251,6 +251,8 @@ class MarkovPosterior:
         Data rows the estimate rests on.
     nll : float
         ``-2 log`` marginal likelihood (without the constant) at the chosen hyperparameters.
+    kernel : str
+        The chosen kernel (``"tc"`` or ``"di"``).
     """
 
     markov: np.ndarray
@@ -260,9 +262,10 @@ class MarkovPosterior:
     noise_variance: float
     rows: int
     nll: float = float("nan")
+    kernel: str = "tc"
 
 
-def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_variances, prior_mean=None):
+def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_variances, prior_mean=None, kernels=("tc",)):
     """Regularised least squares of Markov parameters with the TC kernel, from sufficient statistics.
 
     The model is ``Y = Phi theta + E`` with ``E`` white of variance ``s^2``
@@ -295,6 +298,11 @@ def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_varianc
         The hyperparameter grid (``scales`` multiply the kernel).
     prior_mean : ndarray, shape (n_lags, m_y, m_u), optional
         ``theta_0`` (default 0).
+    kernels : sequence of {"tc", "di"}
+        Kernels the marginal likelihood chooses from: ``"tc"`` (above: a
+        smooth, decaying impulse response) and ``"di"``, the diagonal kernel
+        ``decay^k [k = l]`` (decaying, with no smoothness: an oscillation such
+        as a resonance the prior mean misplaces).
 
     Returns
     -------
@@ -307,8 +315,13 @@ def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_varianc
     rhs = cross - gram @ theta0
     residual_energy = max(float(energy - 2.0 * np.sum(theta0 * cross) + np.sum(theta0 * (gram @ theta0))), 0.0)
     best = None
-    for decay in decays:
-        F = _tc_factor(decay, n_lags, m_u)
+    for kernel, decay in ((k, d) for k in kernels for d in decays):
+        if kernel == "tc":
+            F = _tc_factor(decay, n_lags, m_u)
+        elif kernel == "di":
+            F = np.diag(np.repeat(decay ** (0.5 * np.arange(1, n_lags + 1, dtype=float)), m_u))
+        else:
+            raise PilcValueError(f"kernels must name 'tc' or 'di', got {kernel!r}")
         s, V = np.linalg.eigh(F.T @ gram @ F)
         s = np.maximum(s, 0.0)
         g = V.T @ (F.T @ rhs)
@@ -319,13 +332,14 @@ def tc_posterior(gram, cross, energy, n_rows, m_u, decays, scales, noise_varianc
                 quadratic = (residual_energy - float(np.sum(g**2 * shrink[:, None]))) / variance
                 nll = quadratic + m_y * log_det
                 if best is None or nll < best[0]:
-                    best = (nll, decay, scale, variance, F, V, shrink, g)
-    nll, decay, scale, variance, F, V, shrink, g = best
+                    best = (nll, decay, scale, variance, F, V, shrink, g, kernel)
+    nll, decay, scale, variance, F, V, shrink, g, kernel = best
     FV = F @ V
     theta = theta0 + FV @ (shrink[:, None] * g)
     covariance = variance * (FV * shrink[None, :]) @ FV.T
     markov = theta.reshape(n_lags, m_u, m_y).transpose(0, 2, 1)
-    return MarkovPosterior(markov, covariance, float(decay), float(scale), float(variance), int(n_rows), float(nll))
+    return MarkovPosterior(markov, covariance, float(decay), float(scale), float(variance), int(n_rows), float(nll),
+                           kernel)
 
 
 def era_model(h, order, dt=True):

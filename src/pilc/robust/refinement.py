@@ -259,7 +259,7 @@ class ResponseEstimate:
     def to_dict(self):
         """JSON types: the hyperparameters and the number of differences (not the parameters)."""
         p = self.posterior
-        return {"differences": self.differences, "prefilter": self.prefilter, "decay": p.decay, "scale": p.scale, "noise_variance": p.noise_variance,
+        return {"differences": self.differences, "prefilter": self.prefilter, "kernel": p.kernel, "decay": p.decay, "scale": p.scale, "noise_variance": p.noise_variance,
                 "rows": p.rows}
 
 
@@ -361,13 +361,13 @@ class ResponseEstimator:
         for prefilter, (gram, cross, energy) in self._statistics.items():
             residual = float(energy - 2.0 * np.sum(theta0 * cross) + np.sum(theta0 * (gram @ theta0)))
             mean_square = max(residual / (self._rows * self.n_outputs), 1e-30 * energy / self._rows, 1e-300)
+            # Relative to the residual, and around the expected noise when one is stated (differenced once more,
+            # white noise of variance s^2 has 2 s^2 at lag 0: the upper end of that grid).
+            variances = [mean_square * f for f in RESPONSE_NOISE]
             if self.noise_variance > 0:
-                # differenced once more, white noise of variance s^2 has 2 s^2 at lag 0 (the grid's upper end)
-                variances = [self.noise_variance * f for f in (1.0, 2.0, 4.0, 8.0)]
-            else:
-                variances = [mean_square * f for f in RESPONSE_NOISE]
+                variances += [self.noise_variance * f for f in (1.0, 2.0, 4.0, 8.0)]
             posterior = tc_posterior(gram, cross, energy, self._rows, self.n_inputs, RESPONSE_DECAYS,
-                                     [level * s for s in RESPONSE_SCALES], variances, prior_mean)
+                                     [level * s for s in RESPONSE_SCALES], variances, prior_mean, ("tc", "di"))
             if best is None or posterior.nll < best[0].nll:
                 best = (posterior, prefilter)
         return ResponseEstimate(best[0], prior_mean, self.differences, best[1])
