@@ -389,3 +389,33 @@ def test_a_misplaced_resonance_does_not_stop_learning_with_the_response_refineme
     T_true = closed_loop(law.feedback.controller, plant).lifted("r", T)
     exact = np.linalg.norm(learning.Q - learning.Q @ learning_matrix(learning.T, law.rho) @ T_true, 2)
     assert exact <= learning.response["contraction"] <= law.response_contraction
+
+
+def test_a_drifting_disturbance_makes_the_response_estimate_difference_along_the_trial():
+    """Each trial meets its own random-walk disturbance at the output: white on the trial difference it is not,
+    so the marginal likelihood picks the differenced noise model, and the estimate is then within its bound at every
+    frequency; with white measurement noise the plain model wins (the test above)."""
+    from pilc.lti.models import forced_response
+    from pilc.robust.refinement import ResponseEstimator, markov_parameters
+
+    dt, n = 0.2, 120
+    plant = pilc.zoh(control.tf([1.0], [1.0, 0.2, 1.0]), dt)
+    model = pilc.zoh(control.tf([1.44], [1.0, 0.24, 1.44]), dt)
+    rng = np.random.default_rng(1)
+    estimator = ResponseEstimator(1, 1, n)
+    for _ in range(4):
+        u = rng.standard_normal((n, 1))
+        drift = np.cumsum(0.01 * rng.standard_normal((n, 1)), axis=0)
+        estimator.update(u, forced_response(plant, u) + drift)
+    estimate = estimator.estimate(markov_parameters(model, n))
+    assert estimate.prefilter == "difference"
+    omega = np.linspace(1e-3, np.pi, 200)
+    error = np.abs(estimate.response(omega) - _truncated_response(plant, omega, n))[:, 0, 0]
+    assert np.all(error <= estimate.bound(omega))
+
+
+def test_regenerate_with_the_tuner_needs_an_output_file():
+    from pilc.studies import regenerate
+
+    with pytest.raises(SystemExit):
+        regenerate.main(["chemical", "--tuner"])

@@ -13,7 +13,11 @@ Cases:
   ``src/pilc/studies/chemical/robust_design.json``.
 
 Each takes minutes (differential evolution); progress goes to standard
-error. ``--out`` writes elsewhere; ``--popsize``, ``--maxiter`` and
+error. ``--tuner`` designs with :func:`pilc.tune` instead (seconds; a
+:class:`pilc.robust.TuneRecord` with its margins, ``--seed`` its seed) -
+write it with ``--out``: the studies' stored designs are
+:class:`~pilc.robust.RobustDesign` files whose claims ``docs/robustness.md``
+and the tests check. ``--out`` writes elsewhere; ``--popsize``, ``--maxiter`` and
 ``--maxfev`` shorten (or lengthen) the search; the design's log records
 the command.
 Set ``OPENBLAS_NUM_THREADS=1`` on a shared machine: the work is many small
@@ -56,7 +60,11 @@ def main(argv=None):
     parser.add_argument("--out", help="where to write the design (default: the package's file)")
     for name in ("popsize", "maxiter", "maxfev"):
         parser.add_argument(f"--{name}", type=int, help=f"{name} of the search (default: design_robust's)")
+    parser.add_argument("--tuner", action="store_true", help="design with pilc.tune (a TuneRecord; needs --out)")
+    parser.add_argument("--seed", type=int, default=0, help="with --tuner: the tuner's seed (default 0)")
     args = parser.parse_args(argv)
+    if args.tuner and not args.out:
+        parser.error("--tuner needs --out: the stored designs are design_robust's (docs/robustness.md checks them)")
     options = {}
     if args.case == "chemical":
         model, reference, uncertainty, path, extra, options = _chemical()
@@ -65,6 +73,15 @@ def main(argv=None):
     search = {name: getattr(args, name) for name in ("popsize", "maxiter", "maxfev") if getattr(args, name) is not None}
     options = {**options, **search}
     start = time.perf_counter()
+    if args.tuner:
+        from pilc.robust.tune import tune
+
+        _, record = tune(model, reference, uncertainty, seed=args.seed)
+        record.log["command"] = f"python -m pilc.studies.regenerate {args.case} --tuner --seed {args.seed}"
+        print(record, file=sys.stderr)
+        target = record.save(args.out)
+        print(f"wrote {target} after {time.perf_counter() - start:.0f} s", file=sys.stderr)
+        return 0
     design = design_robust(model, reference, uncertainty, verbose=True, **options)
     design.log["command"] = " ".join([f"python -m pilc.studies.regenerate {args.case}"]
                                      + [f"--{name} {value}" for name, value in search.items()])
