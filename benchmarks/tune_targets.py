@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/tune_targets.py [siso] [dc_motor] [mimo] [robot] [chemical] [grid] [--json]
+    python benchmarks/tune_targets.py [siso] [dc_motor] [mimo] [robot] [chemical] [grid] [held_back] [--json]
 
 (no case: all). Noise off, the file's or study's disturbance kept; the tuned
 law is what ``pilc.tune`` returns for the set named in each row:
@@ -23,6 +23,9 @@ law is what ``pilc.tune`` returns for the set named in each row:
   cells: gains (+g, -g) for g = 0, 0.05, 0.3, delays 0-2, noise off and the
   study's 1e-3) with the law tuned once on the study's model, set and noise;
   10 trials, seed 0.
+* ``held_back`` - a flexible-load servo and a process plant used nowhere in
+  pilc's design work, their models wrong in the dynamics
+  (:func:`held_back`), beside a Q-filter ILC designed from the same model.
 
 Tune times are ``time.process_time()`` inside :func:`pilc.tune` with
 single-threaded BLAS (one core).
@@ -175,9 +178,68 @@ def chemical():
             "tuned E_10 <= norm-optimal's", tuned_E[9] <= base_E[9])
 
 
+def qfilter_from_model(model, reference, bound=0.9):
+    """A textbook Q-filter ILC designed from ``model`` alone (Bristow, Tharayil and Alleyne 2006, eq. 5).
+
+    ``u_{k+1} = Q (u_k + gamma e_k(. + lead))``: ``lead`` the lag of the model's largest Markov parameter,
+    ``gamma`` half the inverse of the model's DC gain, and the highest cutoff of
+    :data:`pilc.robust.tune.TUNE_CUTOFFS` with ``|Q| |1 - gamma e^{jw lead} G| <= bound`` at every frequency
+    on the model (monotone convergence as the model predicts it). First input: the reference.
+    """
+    from pilc.lti.filters import ZeroPhaseLowPass
+    from pilc.lti.models import frequency_response
+    from pilc.robust.refinement import markov_parameters
+    from pilc.robust.tune import TUNE_CUTOFFS
+
+    h = markov_parameters(model, reference.shape[0])[:, 0, 0]
+    lead = int(np.argmax(np.abs(h))) + 1
+    omega = np.linspace(1e-3, np.pi, 400)
+    G = frequency_response(model, omega)[:, 0, 0]
+    gamma = 0.5 / abs(frequency_response(model, [1e-6])[0, 0, 0])
+    learning = np.abs(1.0 - gamma * np.exp(1j * omega * lead) * G)
+    for cutoff in sorted(TUNE_CUTOFFS, reverse=True):
+        if np.max(np.abs(ZeroPhaseLowPass(cutoff).response(np.exp(1j * omega))) * learning) <= bound:
+            break
+    return pilc.QFilterILC(gamma, lead=lead, cutoff=cutoff, first_input="reference"), (gamma, lead, cutoff)
+
+
+def held_back():
+    """Two plants used nowhere in pilc's design work, each with a model whose dynamics are wrong:
+
+    * a velocity servo with a flexible load, ``w^2 / ((0.2 s + 1)(s^2 + 2 0.05 w s + w^2))``, model load such that
+      ``w = 20`` rad/s, plant 50% heavier (``w = 20 / sqrt(1.5)``, motor lag 0.25 s), dt = 0.01 s, 300 samples;
+    * a process, model ``1 / ((10 s + 1)(3 s + 1))``, plant ``1 / ((13 s + 1)(3 s + 1)(s + 1))`` with one sample
+      of dead time, dt = 0.5 s, 240 samples.
+
+    Reference a smooth rise and return (``1 - cos``); the tuned law (default set) beside the model-designed
+    Q-filter ILC (:func:`qfilter_from_model`), 20 trials, noise off.
+    """
+    def servo(w, lag):
+        return control.tf([w * w], [lag, 1.0]) * control.tf([1.0], [1.0, 2 * 0.05 * w, w * w])
+
+    cases = {
+        "servo, load 50% heavier than modelled": (pilc.zoh(servo(20.0, 0.2), 0.01),
+                                                  pilc.zoh(servo(20.0 / np.sqrt(1.5), 0.25), 0.01), 300),
+        "process, slower lag, extra lag and dead time": (
+            pilc.zoh(control.tf([1.0], [30.0, 13.0, 1.0]), 0.5),
+            pilc.PerturbedPlant(pilc.zoh(control.tf([1.0], [39.0, 55.0, 17.0, 1.0]), 0.5), delay=1), 240)}
+    for name, (model, plant, n) in cases.items():
+        t = np.arange(n) / (n - 1)
+        reference = (0.5 * (1.0 - np.cos(2 * np.pi * t)))[:, None]
+        law, _ = tuned(model, reference, label=name)
+        baseline, (gamma, lead, cutoff) = qfilter_from_model(model, reference)
+        plant = plant if isinstance(plant, pilc.PerturbedPlant) else pilc.LinearPlant(plant)
+        E = pilc.simulate_trials(plant, law, reference, 20, on_divergence="flag").E
+        B = pilc.simulate_trials(plant, baseline, reference, 20, on_divergence="flag").E
+        row(f"held back: {name}",
+            f"tuned E_5 {E[4]:.3g}, E_20 {E[19]:.3g}; Q-filter (gain {gamma:.3g}, lead {lead}, cutoff {cutoff}) "
+            f"E_5 {B[4]:.3g}, E_20 {B[19]:.3g}", "E_5 <= 0.5x, E_20 <= 0.1x the Q-filter's",
+            E[4] <= 0.5 * B[4] and E[19] <= 0.1 * B[19])
+
+
 CASES = {"siso": siso, "dc_motor": lambda: example("dc_motor.toml", "DC motor (examples/dc_motor.toml)"),
          "mimo": lambda: example("mimo_2x2.toml", "2x2 example (examples/mimo_2x2.toml)"),
-         "robot": robot, "chemical": chemical, "grid": grid}
+         "robot": robot, "chemical": chemical, "grid": grid, "held_back": held_back}
 
 
 def main(argv=None):
@@ -191,8 +253,7 @@ def main(argv=None):
     for name in args.cases or list(CASES):
         print(f"== {name}", flush=True)
         CASES[name]()
-    print(f"{sum(r['met'] for r in ROWS)} of {len(ROWS)} rows met; not measured here: the held-back servo and "
-          "process plants")
+    print(f"{sum(r['met'] for r in ROWS)} of {len(ROWS)} rows met")
     if args.json:
         print(json.dumps(ROWS))
 
