@@ -422,7 +422,7 @@ class RobustPredictiveILC(LinearILCLaw):
            bound ``b(w)`` (three posterior standard deviations).
         2. **A realisation** - ERA (:func:`pilc.robust.era_model`) of order
            ``n_h + i m_u``, ``i = 0, 1, 2, 4`` (``n_h``: the hypothesis'
-           states): the stable one with the least relative bound
+           states): of those stable and held stable by ``K_2``, the one with the least relative bound
            ``W(w) = (b(w) + ||G_era - G_hat||_F) / sigma_min(G_era)`` summed
            over frequency (capped at 10 per frequency). ``W`` is the output
            multiplicative error of the realisation that the estimate allows.
@@ -460,8 +460,8 @@ class RobustPredictiveILC(LinearILCLaw):
                 realised = era_model(estimate.markov, order, self.model.dt)
             except (PilcValueError, np.linalg.LinAlgError, ValueError):
                 continue
-            if spectral_radius(realised.A) >= 1.0:
-                continue
+            if spectral_radius(realised.A) >= 1.0 or closed_loop(self.feedback.controller, realised).radius >= 1.0:
+                continue  # unstable, or K_2 would not hold it: no learning model (the plant ran stable)
             G = frequency_response_matrix(realised.A, realised.B, realised.C, omega)
             gap = np.linalg.norm(G - response, axis=(1, 2))
             smallest = np.linalg.svd(G, compute_uv=False)[:, -1]
@@ -482,9 +482,12 @@ class RobustPredictiveILC(LinearILCLaw):
             if cutoff not in values:
                 passband = np.abs(ZeroPhaseLowPass(cutoff).response(np.exp(1j * omega))) >= 1e-3
                 unc = Uncertainty(weight=np.where(passband, weight, 0.0), omega=omega)
-                values[cutoff] = learning_conditions("response learning", self.feedback.controller, realised, unc,
-                                                     self.n_samples, self.rho, self._filter(cutoff), cutoff,
-                                                     [nominal], lambda h: [h], spectral=False)[0].value
+                try:
+                    values[cutoff] = learning_conditions("response learning", self.feedback.controller, realised, unc,
+                                                         self.n_samples, self.rho, self._filter(cutoff), cutoff,
+                                                         [nominal], lambda h: [h], spectral=False)[0].value
+                except np.linalg.LinAlgError:
+                    values[cutoff] = np.inf
             return values[cutoff]
 
         low, high, chosen = 0, len(candidates) - 1, None
