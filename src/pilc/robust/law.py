@@ -422,7 +422,8 @@ class RobustPredictiveILC(LinearILCLaw):
            bound ``b(w)`` (three posterior standard deviations).
         2. **A realisation** - ERA (:func:`pilc.robust.era_model`) of order
            ``n_h + i m_u``, ``i = 0, 1, 2, 4`` (``n_h``: the hypothesis'
-           states): of those stable and held stable by ``K_2``, the one with the least relative bound
+           states): of those stable whose ``K_2`` loop grows less than 1e6-fold along the trial, the one with the least
+           relative bound
            ``W(w) = (b(w) + ||G_era - G_hat||_F) / sigma_min(G_era)`` summed
            over frequency (capped at 10 per frequency). ``W`` is the output
            multiplicative error of the realisation that the estimate allows.
@@ -460,8 +461,11 @@ class RobustPredictiveILC(LinearILCLaw):
                 realised = era_model(estimate.markov, order, self.model.dt)
             except (PilcValueError, np.linalg.LinAlgError, ValueError):
                 continue
-            if spectral_radius(realised.A) >= 1.0 or closed_loop(self.feedback.controller, realised).radius >= 1.0:
-                continue  # unstable, or K_2 would not hold it: no learning model (the plant ran stable)
+            # Unstable, or growing more than 1e6-fold along the trial in K_2's loop: no learning model (a loop
+            # slightly unstable along a finite trial, as the plant's own may be, is a finite lifted map).
+            if (spectral_radius(realised.A) >= 1.0
+                    or self.n_samples * math.log(closed_loop(self.feedback.controller, realised).radius) > math.log(1e6)):
+                continue
             G = frequency_response_matrix(realised.A, realised.B, realised.C, omega)
             gap = np.linalg.norm(G - response, axis=(1, 2))
             smallest = np.linalg.svd(G, compute_uv=False)[:, -1]

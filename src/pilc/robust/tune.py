@@ -42,8 +42,10 @@ The returned law estimates the plant beyond the set (``estimate="wide"``:
 delays up to twice the set's largest plus two, gains within
 :data:`pilc.robust.refinement.PLAUSIBLE_GAINS`) and has the safeguard on
 (``safeguard=True``: after two growing trials it returns to the best input
-so far and halves its learning gain). :func:`tune` sees only the model, the
-reference and the set - never the plant.
+so far and halves its learning gain) and learns on the plant's response
+estimated from its own trials where that certifies a higher filter cutoff
+(``refine_response=True``, :meth:`~pilc.robust.RobustPredictiveILC.response_learning_model`).
+:func:`tune` sees only the model, the reference and the set - never the plant.
 
 Examples
 --------
