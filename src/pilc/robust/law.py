@@ -146,11 +146,7 @@ class _Learner:
                 hypothesis, fallback = (gains, estimate.delay), False
         self.energies.append(float(errors @ errors))
         self.since_revert += 1
-        new_difference = 0.0
-        if self.response is not None:
-            if self.response._previous is not None:
-                new_difference = float(np.sum((inputs - self.response._previous[0]) ** 2))
-            self.response.update(inputs, outputs)
+        new_difference = 0.0 if self.response is None else self.response.update(inputs, outputs)
         if first:
             self.learning = self.structured = law.learning_model(hypothesis, fallback)
             self.base = law.base_feedforward(self.learning).reshape(-1)

@@ -318,7 +318,10 @@ class ResponseEstimator:
         self.differences = 0
 
     def update(self, inputs, outputs):
-        """Add one trial (``(T, m_u)`` applied inputs, ``(T, m_y)`` measured outputs)."""
+        """Add one trial (``(T, m_u)`` applied inputs, ``(T, m_y)`` measured outputs).
+
+        Returns the energy ``||u_k - u_{k-1}||^2`` of the input difference it added (0 on the first trial).
+        """
         from pilc.robust.identification import _regressor
 
         inputs = np.asarray(inputs, dtype=float)
@@ -326,8 +329,10 @@ class ResponseEstimator:
         if inputs.shape != (self.n_samples, self.n_inputs) or outputs.shape != (self.n_samples, self.n_outputs):
             raise PilcValueError(f"inputs must be ({self.n_samples}, {self.n_inputs}) and outputs ({self.n_samples}, "
                                  f"{self.n_outputs}), got {inputs.shape} and {outputs.shape}")
+        added = 0.0
         if self._previous is not None:
             du, dy = inputs - self._previous[0], outputs - self._previous[1]
+            added = float(np.sum(du**2))
             for prefilter, acc in self._statistics.items():
                 if prefilter == "difference":
                     du, dy = StructuredEstimator._difference(du), StructuredEstimator._difference(dy)
@@ -338,6 +343,7 @@ class ResponseEstimator:
             self._rows += self.n_samples
             self.differences += 1
         self._previous = (inputs.copy(), outputs.copy())
+        return added
 
     def estimate(self, prior_mean):
         """The :class:`ResponseEstimate` shrunk towards ``prior_mean`` (``(T, m_y, m_u)`` Markov parameters), or
