@@ -282,3 +282,18 @@ def test_first_input_reference_needs_square_plant():
     with pytest.raises(PilcValueError, match="reference"):
         NormOptimalILC((A, B[:, :1], C, 1.0), first_input="reference")
     assert pilc.NormOptimalILC((A, B, C, 1.0), first_input="reference").first_input == "reference"
+
+
+@pytest.mark.parametrize("method", ["riccati", "lifted"])
+def test_changed_weights_after_a_trial_are_used(method):
+    """The gains are cached by content: replacing R after a trial gives the update of a law built with the new R."""
+    model = (np.array([[0.9, 0.2], [0.0, 0.7]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), 1.0)
+    rng = np.random.default_rng(3)
+    u, e = rng.standard_normal((40, 1)), rng.standard_normal((40, 1))
+    law = NormOptimalILC(model, Q=1.0, R=1.0, method=method)
+    law._update(u, e)  # fills the cache for R = 1
+    fresh = NormOptimalILC(model, Q=1.0, R=0.01, method=method)
+    law.R = fresh.R
+    expected = fresh._update(u, e)
+    assert not np.allclose(expected, NormOptimalILC(model, Q=1.0, R=1.0, method=method)._update(u, e))
+    np.testing.assert_allclose(law._update(u, e), expected, rtol=1e-12, atol=0)

@@ -22,8 +22,9 @@ Time ``O(T n^2)`` per trial after an ``O(n_conv n^3)`` set-up.
 import numpy as np
 import scipy.linalg
 
-from pilc.engine import kernels
+from pilc._content import content_key
 from pilc._validation import as_weight, require_memory
+from pilc.engine import kernels
 from pilc.errors import PilcValueError
 from pilc.lti.models import as_discrete_model, lifted_matrix
 from pilc.laws.feedforward import TrialInputILC
@@ -32,6 +33,7 @@ from pilc.laws.weights import normalisation
 __all__ = ["NormOptimalILC", "riccati_norm_optimal_step"]
 
 METHODS = ("riccati", "lifted")
+_CACHE_ENTRIES = 4  # gains or factors per law: one per trial length and weights in use
 
 
 class NormOptimalILC(TrialInputILC):
@@ -85,11 +87,23 @@ class NormOptimalILC(TrialInputILC):
         if self.method == "lifted":
             return u + self._lifted_change(u, e)
         n_samples = u.shape[-2]
-        gains = self._cache.get(("riccati", n_samples))
+        key = self._cache_key("riccati", n_samples)
+        gains = self._cache.get(key)
         if gains is None:
             gains = _RiccatiGains(self.model, self.Q, self.R + self.S, n_samples)
-            self._cache[("riccati", n_samples)] = gains
+            self._remember(key, gains)
         return u + gains.solve(e, u @ self.S.T)
+
+    def _cache_key(self, method, n_samples):
+        # By content: a law whose Q, R, S or model is replaced after a trial never reuses the old gains.
+        model = self.model
+        return content_key(method, n_samples, model.A, model.B, model.C, np.asarray(self.Q, dtype=float),
+                           np.asarray(self.R, dtype=float), np.asarray(self.S, dtype=float))
+
+    def _remember(self, key, entry):
+        if len(self._cache) >= _CACHE_ENTRIES:
+            self._cache.pop(next(iter(self._cache)))  # the oldest
+        self._cache[key] = entry
 
     def _lifted_change(self, u, e):
         T = u.shape[-2]
@@ -140,10 +154,10 @@ class NormOptimalILC(TrialInputILC):
         return H, GtQ
 
     def _lifted_factor(self, T):
-        key = ("lifted", T)
+        key = self._cache_key("lifted", T)
         if key not in self._cache:
             H, GtQ = self.lifted_problem(T)
-            self._cache[key] = (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ)
+            self._remember(key, (scipy.linalg.cho_factor(H, overwrite_a=True), GtQ))
         return self._cache[key]
 
     def lifted_update(self, n_samples):
