@@ -14,7 +14,7 @@ Cases:
 
 Each takes minutes (differential evolution); progress goes to standard
 error. ``--tuner`` designs with :func:`pilc.tune` instead (seconds; a
-:class:`pilc.robust.TuneRecord` with its margins, ``--seed`` its seed) -
+``TuneRecord`` (:mod:`pilc.robust.tune`) with its margins, ``--seed`` its seed) -
 write it with ``--out``: the studies' stored designs are
 :class:`~pilc.robust.RobustDesign` files whose claims ``docs/robustness.md``
 and the tests check. ``--out`` writes elsewhere; ``--popsize``, ``--maxiter`` and
