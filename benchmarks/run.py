@@ -186,9 +186,9 @@ def python_control_loop(law, plant_model):
 
 def _kernel_seconds(plant, law, reference, noise_std, repeats):
     """Median time of the kernel call alone for one trial (the engine's inner loop)."""
-    structure = simulate._plant_structure(plant)
-    ints, floats = simulate._packed(law.controller, structure)
-    form = structure.form
+    form = plant.engine_form()
+    key, structure = simulate._form_structure(form)
+    ints, floats = simulate._packed(law.controller, key, structure)
     T, m_y = reference.shape
     m_u, m_f = law.n_inputs, law.controller.n_feedforward
     noise = np.random.default_rng(0).standard_normal((1, T, m_y)) * noise_std

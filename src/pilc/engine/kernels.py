@@ -27,10 +27,10 @@ import tempfile
 
 import numpy as np
 
-from pilc.engine.packing import HEADER
+from pilc.engine.packing import HEADER, OP_FILTER, OP_PRODUCT, OP_TRIANGULAR, OP_WIDTH
 
-__all__ = ["FAST", "closed_loop_trial", "riccati_sweep", "STOP_OUTPUT", "STOP_INPUT", "numba_cache_dir",
-           "COMPILE_NOTICE"]
+__all__ = ["FAST", "closed_loop_trial", "campaign", "learning_update", "riccati_sweep", "upper_solve", "STOP_OUTPUT", "STOP_INPUT",
+           "STOP_UPDATE", "numba_cache_dir", "COMPILE_NOTICE"]
 
 PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE = 0, 1, 2, 3
 """The four packed products of one sample (:func:`pilc.engine.packing.pack`): ``C_p`` on ``x``;
@@ -436,3 +436,232 @@ def riccati_sweep(A, B, K, M_inv, closed_T, K_T, drive, s):
         _dense_mv(z_next, B, work, S)
         z, z_next = z_next, z
     return change
+
+
+# The learning update between trials, as a program -------------------------------------------------
+STOP_UPDATE = 3
+"""Status reason: the learning update produced a non-finite value where the law requires finite ones."""
+
+
+@_compile
+def _product(store, S, T, out, n_out, source, n_in, shift, matrix, accumulate):
+    """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)``; zero outside the trial."""
+    for s in range(S):
+        for p in range(T):
+            q = p + shift
+            for i in range(n_out):
+                total = 0.0
+                if 0 <= q < T:
+                    for j in range(n_in):
+                        total += matrix[i * n_in + j] * store[s, q, source + j]
+                if accumulate == 1:
+                    store[s, p, out + i] += total
+                else:
+                    store[s, p, out + i] = total
+
+
+@_compile
+def _filter_pass(store, S, T, out, n_ch, source, order, reverse, coefficients):
+    """``lfilter(b, a)`` (transposed direct form II, ``a[0] = 1``, zero initial state) per channel, forwards or backwards."""
+    b = coefficients[: order + 1]
+    a = coefficients[order + 1 : 2 * order + 2]
+    state = np.zeros(order + 1)
+    for s in range(S):
+        for c in range(n_ch):
+            for i in range(order + 1):
+                state[i] = 0.0
+            for n in range(T):
+                p = T - 1 - n if reverse == 1 else n
+                x = store[s, p, source + c]
+                y = state[0] + b[0] * x
+                for i in range(order - 1):
+                    state[i] = state[i + 1] + b[i + 1] * x - a[i + 1] * y
+                if order > 0:
+                    state[order - 1] = b[order] * x - a[order] * y
+                store[s, p, out + c] = y
+
+
+@_compile
+def upper_solve(matrix, rhs):
+    """``U^-1 b`` for every row ``b`` of ``rhs`` ``(rows, n)``, ``U`` upper triangular ``(n, n)`` (back substitution).
+
+    The one triangular solve of the learning updates: the predictive law's
+    projected reading calls it between trials in Python, the campaign kernel
+    inside its update, so both paths give the same numbers.
+    """
+    rows, n = rhs.shape
+    out = np.empty((rows, n))
+    for r in range(rows):
+        for i in range(n - 1, -1, -1):
+            total = rhs[r, i]
+            for j in range(i + 1, n):
+                total -= matrix[i, j] * out[r, j]
+            out[r, i] = total / matrix[i, i]
+    return out
+
+
+@_compile
+def _triangular_solve(store, S, T, out, n, source, matrix):
+    """``out(p) = U^-1 source(p)`` on columns of ``store`` (:func:`upper_solve`)."""
+    rhs = np.empty((S * T, n))
+    for s in range(S):
+        for p in range(T):
+            for i in range(n):
+                rhs[s * T + p, i] = store[s, p, source + i]
+    solution = upper_solve(np.ascontiguousarray(matrix).reshape((n, n)), rhs)
+    for s in range(S):
+        for p in range(T):
+            for i in range(n):
+                store[s, p, out + i] = solution[s * T + p, i]
+
+
+@_compile
+def _riccati_op(store, S, T, out, drive, step, n, m_u, n_gains, floats, start):
+    """The norm-optimal change of :func:`riccati_sweep` from ``drive`` (``n``) and ``step`` (``m_u``) columns."""
+    A = np.ascontiguousarray(floats[start : start + n * n]).reshape((n, n))
+    start += n * n
+    B = np.ascontiguousarray(floats[start : start + n * m_u]).reshape((n, m_u))
+    start += n * m_u
+    K = np.ascontiguousarray(floats[start : start + n_gains * m_u * n]).reshape((n_gains, m_u, n))
+    start += n_gains * m_u * n
+    M_inv = np.ascontiguousarray(floats[start : start + n_gains * m_u * m_u]).reshape((n_gains, m_u, m_u))
+    start += n_gains * m_u * m_u
+    closed_T = np.ascontiguousarray(floats[start : start + n_gains * n * n]).reshape((n_gains, n, n))
+    start += n_gains * n * n
+    K_T = np.ascontiguousarray(floats[start : start + n_gains * n * m_u]).reshape((n_gains, n, m_u))
+    d = np.empty((S, T, n))
+    u = np.empty((S, T, m_u))
+    for s in range(S):
+        for p in range(T):
+            for i in range(n):
+                d[s, p, i] = store[s, p, drive + i]
+            for i in range(m_u):
+                u[s, p, i] = store[s, p, step + i]
+    change = riccati_sweep(A, B, K, M_inv, closed_T, K_T, d, u)
+    for s in range(S):
+        for p in range(T):
+            for i in range(m_u):
+                store[s, p, out + i] = change[s, p, i]
+
+
+@_compile
+def learning_update(program, floats, store):
+    """Run a packed learning update (:func:`pilc.engine.packing.pack_update`) on ``store`` ``(S, T, W)``."""
+    S, T = store.shape[0], store.shape[1]
+    for o in range(program.shape[0] // OP_WIDTH):
+        op = program[o * OP_WIDTH : (o + 1) * OP_WIDTH]
+        code = op[0]
+        if code == OP_PRODUCT:
+            size = op[2] * op[4]
+            _product(store, S, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + size], op[7])
+        elif code == OP_FILTER:
+            _filter_pass(store, S, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + 2 * op[4] + 2])
+        elif code == OP_TRIANGULAR:
+            _triangular_solve(store, S, T, op[1], op[2], op[3], floats[op[6] : op[6] + op[2] * op[2]])
+        else:
+            _riccati_op(store, S, T, op[1], op[2], op[3], op[4], op[5], op[7], floats, op[6])
+
+
+@_compile
+def campaign(
+    ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, noise, error_limit, fallback,
+    first, inputs, true_outputs, measured, status, program, program_floats, store, columns, dead, updates,
+):
+    """Trials ``first .. K - 1`` of a linear law, its learning update between them, for ``S`` seeds, in one call.
+
+    Each trial is :func:`closed_loop_trial` with the feedforward held in
+    ``store``; after it the trial's measured outputs, reference, inputs,
+    recorded signals and errors ``r - y`` are written to their columns of
+    ``store`` (``(S, T, W)``) and the packed update ``program`` runs on it
+    (:func:`learning_update`), leaving the next trial's feedforward in its
+    columns. A seed that stopped learns from zeros (its later trials are not
+    run), so the batch stays finite, as the per-trial path does.
+
+    Parameters
+    ----------
+    ints, floats, delay, lower, upper, quantum, limit, reference, error_limit, fallback
+        As for :func:`closed_loop_trial`.
+    d_in, d_out : ndarray, shape (trials or 1, T, .)
+        Disturbances, one per trial or one for all.
+    noise : ndarray, shape (K, S, T, m_y)
+    first : int
+        The first trial to run.
+    inputs, true_outputs, measured : ndarray, shape (S, K, T, .)
+    status : ndarray of int64, shape (K, S, 3)
+        Per trial, as :func:`closed_loop_trial` writes it; ``(-2, 0, -1)`` for a trial not run.
+    program, program_floats : ndarray
+        The packed update.
+    store : ndarray, shape (S, T, W)
+        The update's buffers; the feedforward's columns hold the first trial's on entry.
+    columns : ndarray of int64
+        ``(outputs, reference, inputs, signals, errors, feedforward, check, n_check)`` column offsets
+        (``check`` the first column that must stay finite, ``n_check`` how many; 0 for none).
+    dead : ndarray of bool, shape (S,)
+        Seeds stopped before ``first`` (updated).
+    updates : ndarray of int64, shape (1,)
+        Written: the number of learning updates done; negative ``-(trial + 1)`` when an update of that
+        trial produced a non-finite value in the checked columns.
+    """
+    K, S, T, m_y = noise.shape
+    m_u = lower.shape[0]
+    n_s = ints[HEADER * CONTROLLER_OUTPUT] - m_u
+    c_y, c_r, c_u, c_s, c_e, c_f, c_check, n_check = (columns[0], columns[1], columns[2], columns[3], columns[4],
+                                                      columns[5], columns[6], columns[7])
+    m_f = ints[HEADER * CONTROLLER_STATE + 1] - ints[HEADER * CONTROLLER_STATE] - 2 * m_y - m_u
+    feedforward = np.empty((S, T, m_f))
+    signals = np.empty((S, T, n_s))
+    trial_in = np.empty((1, T, d_in.shape[2]))
+    trial_out = np.empty((1, T, d_out.shape[2]))
+    trial_status = np.empty((S, 3), dtype=np.int64)
+    for k in range(status.shape[0]):
+        for s in range(S):
+            status[k, s, 0] = -2
+            status[k, s, 1] = 0
+            status[k, s, 2] = -1
+    updates[0] = 0
+    for k in range(first, K):
+        for s in range(S):
+            for p in range(T):
+                for i in range(m_f):
+                    feedforward[s, p, i] = store[s, p, c_f + i]
+        row_in, row_out = k % d_in.shape[0], k % d_out.shape[0]
+        for p in range(T):
+            for i in range(d_in.shape[2]):
+                trial_in[0, p, i] = d_in[row_in, p, i]
+            for i in range(d_out.shape[2]):
+                trial_out[0, p, i] = d_out[row_out, p, i]
+        closed_loop_trial(ints, floats, delay, lower, upper, quantum, limit, reference, feedforward, trial_in,
+                          trial_out, noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals,
+                          trial_status)
+        all_dead = True
+        for s in range(S):
+            for j in range(3):
+                status[k, s, j] = trial_status[s, j]
+            if trial_status[s, 0] >= 0:
+                dead[s] = True
+            if not dead[s]:
+                all_dead = False
+        if all_dead:
+            break
+        for s in range(S):
+            live = not dead[s]
+            for p in range(T):
+                for i in range(m_y):
+                    y = measured[s, k, p, i] if live else 0.0
+                    store[s, p, c_y + i] = y
+                    store[s, p, c_r + i] = reference[p, i]
+                    store[s, p, c_e + i] = reference[p, i] - y
+                for i in range(m_u):
+                    store[s, p, c_u + i] = inputs[s, k, p, i] if live else 0.0
+                for i in range(n_s):
+                    store[s, p, c_s + i] = signals[s, p, i] if live else 0.0
+        learning_update(program, program_floats, store)
+        updates[0] += 1
+        if n_check > 0:
+            for s in range(S):
+                for p in range(T):
+                    for i in range(n_check):
+                        if not np.isfinite(store[s, p, c_check + i]):
+                            updates[0] = -(k + 1)
+            if updates[0] < 0:
+                break

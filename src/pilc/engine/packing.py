@@ -38,10 +38,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["StructuredMatrix", "structure", "pack", "HEADER"]
+__all__ = ["StructuredMatrix", "structure", "pack", "pack_update", "HEADER"]
 
 HEADER = 8
 """Integers per matrix in the header of :func:`pack`."""
+
+OP_PRODUCT, OP_FILTER, OP_TRIANGULAR, OP_RICCATI = 0, 1, 2, 3
+"""Operation codes of a packed learning update (:func:`pack_update`)."""
+
+OP_WIDTH = 8
+"""Integers per operation of a packed learning update."""
 
 _BLOCK_COST = 40
 """Cost of starting one block, in stored-entry equivalents."""
@@ -259,3 +265,87 @@ def pack(matrices):
     ints = np.array(header + tail, dtype=np.int64)
     values = np.concatenate(floats) if floats else np.zeros(0)
     return ints, np.ascontiguousarray(values, dtype=float)
+
+
+def pack_update(update, n_seeds, reference, n_inputs, n_signals):
+    """A :class:`~pilc.laws.description.LearningUpdate` as the arrays of :func:`pilc.engine.kernels.campaign`.
+
+    Parameters
+    ----------
+    update : LearningUpdate
+    n_seeds : int
+    reference : ndarray, shape (T, m_y)
+    n_inputs, n_signals : int
+        ``m_u`` and the controller's ``n_s``.
+
+    Returns
+    -------
+    program : ndarray of int64
+        :data:`pilc.engine.OP_WIDTH` integers per operation.
+    floats : ndarray
+        The operations' matrices.
+    store : ndarray, shape (S, T, W)
+        Every buffer's columns, the state buffers holding their values.
+    columns : ndarray of int64
+        As :func:`pilc.engine.kernels.campaign` reads it.
+    layout : dict
+        ``name -> (first column, channels)``.
+    """
+    T, m_y = reference.shape
+    layout, width = {}, 0
+    buffers = [("outputs", m_y), ("reference", m_y), ("inputs", n_inputs), ("signals", n_signals),
+               ("errors", m_y)]
+    buffers += [(name, channels) for name, channels, _ in update.state] + list(update.scratch)
+    for name, channels in buffers:
+        layout[name] = (width, int(channels))
+        width += int(channels)
+    store = np.zeros((n_seeds, T, width))
+    for name, channels, value in update.state:
+        if value is None:
+            continue
+        first = layout[name][0]
+        value = reference if isinstance(value, str) else np.asarray(value, dtype=float)
+        store[:, :, first : first + channels] = value
+
+    def column(name, channels, start=0):
+        if name not in layout:
+            raise ValueError(f"the learning update uses an unknown buffer {name!r}")
+        first, size = layout[name]
+        if start + channels > size:
+            raise ValueError(f"the learning update reads {channels} channels of {name!r} from {start}, "
+                             f"which has {size}")
+        return first + start
+
+    program, floats, n_floats = [], [], 0
+    for op in update.operations:
+        if op.kind == "product":
+            rows, cols = op.matrix.shape
+            program += [OP_PRODUCT, column(op.out, rows), rows, column(op.source, cols, op.start), cols,
+                        op.shift, n_floats, int(op.accumulate)]
+            values = op.matrix.ravel()
+        elif op.kind == "filter":
+            channels = layout[op.source][1]
+            order = op.b.size - 1
+            program += [OP_FILTER, column(op.out, channels), channels, column(op.source, channels), order,
+                        int(op.reverse), n_floats, 0]
+            values = np.concatenate([op.b, op.a])
+        elif op.kind == "triangular":
+            n = op.matrix.shape[0]
+            program += [OP_TRIANGULAR, column(op.out, n), n, column(op.source, n), 0, 0, n_floats, 0]
+            values = op.matrix.ravel()
+        else:
+            A, B, K = op.gains[:3]
+            n, m_u = B.shape
+            program += [OP_RICCATI, column(op.out, m_u), column(op.drive, n), column(op.step, m_u), n, m_u,
+                        n_floats, K.shape[0]]
+            values = np.concatenate([g.ravel() for g in op.gains])
+        floats.append(values)
+        n_floats += values.size
+    check = [layout[name] for name in update.finite]
+    if len(check) > 1:
+        raise ValueError("a learning update checks at most one buffer")
+    check_first, check_size = check[0] if check else (0, 0)
+    columns = np.array([layout[name][0] for name in ("outputs", "reference", "inputs", "signals", "errors")]
+                       + [layout[update.feedforward][0], check_first, check_size], dtype=np.int64)
+    values = np.concatenate(floats) if floats else np.zeros(0)
+    return np.array(program, dtype=np.int64), np.ascontiguousarray(values), store, columns, layout

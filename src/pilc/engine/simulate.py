@@ -48,7 +48,7 @@ from pilc.errors import DivergenceError, PilcTypeError, PilcValueError
 from pilc.laws.base import ILCLaw, LinearILCLaw
 from pilc.laws.description import TrialRecord
 from pilc.lti.models import modal_form
-from pilc.engine.packing import pack, structure
+from pilc.engine.packing import pack, pack_update, structure
 from pilc.engine.steps import _generator  # noqa: F401  (tests compare its stream with default_rng)
 from pilc.engine.steps import TrialSignals, as_noise_std, run_steps, seed_value, trial_signal
 from pilc.lti.plants import as_plant
@@ -354,58 +354,43 @@ def _batched(array, n_samples, n_channels):
     return np.ascontiguousarray(array.reshape(-1, n_samples, n_channels))
 
 
+def _watchdog_arrays(run, watchdog, T, m_u):
+    """``(error_limit, fallback)`` of a plan's watchdog as the kernel takes them."""
+    if watchdog is None:
+        return np.inf, np.zeros((1, T, m_u))
+    if isinstance(watchdog.fallback, str):
+        return float(watchdog.error_limit), run.reference[None]
+    if watchdog.fallback is not None:
+        return float(watchdog.error_limit), _batched(watchdog.fallback, T, m_u)
+    return float(watchdog.error_limit), np.zeros((1, T, m_u))
+
+
 def _run_compiled(run, law, noise):
     """All trials in the compiled kernel for ``S`` seeds: ``noise`` is ``(trial, seed, time, m_y)``.
+
+    While the law describes its update (:meth:`~pilc.laws.base.LinearILCLaw.learning_update`)
+    the remaining trials and their learning run in one compiled call
+    (:func:`pilc.engine.kernels.campaign`); otherwise one trial runs and the
+    law learns in Python, and the law is asked again before the next.
 
     Returns ``(inputs, true_outputs, measured, stops)`` with arrays
     ``(seed, trial, time, channel)`` and per seed ``(trial, sample, reason)`` or ``None``.
     """
     K, S, T, m_y = noise.shape
     m_u = run.plant.n_inputs
-    form = run.form
-    plant_key, plant_structure = _form_structure(form)
     inputs = np.empty((S, K, T, m_u))
     true_outputs = np.empty((S, K, T, m_y))
     measured = np.empty((S, K, T, m_y))
-    status = np.empty((S, 3), dtype=np.int64)
     stops = [None] * S
     dead = np.zeros(S, dtype=bool)
-    zeros_u = np.zeros((1, T, m_u))
-    for k in range(K):
-        plan = law.trial_plan(T)
-        controller = plan.controller
-        ints, floats = _packed(controller, plant_key, plant_structure)
-        m_f = controller.n_feedforward
-        feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
-        error_limit, fallback = np.inf, zeros_u
-        if plan.watchdog is not None:
-            error_limit = float(plan.watchdog.error_limit)
-            if isinstance(plan.watchdog.fallback, str):
-                fallback = run.reference[None]
-            elif plan.watchdog.fallback is not None:
-                fallback = _batched(plan.watchdog.fallback, T, m_u)
-        signals = np.empty((S, T, controller.n_signals))
-        kernels.closed_loop_trial(
-            ints, floats, form.delay, form.lower, form.upper, form.quantum, run.limit, run.reference,
-            feedforward, run.d_in[k % run.d_in.shape[0]][None], run.d_out[k % run.d_out.shape[0]][None],
-            noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals, status,
-        )
-        stopped = status[:, 0] >= 0
-        if stopped.any():
-            for s in np.flatnonzero(stopped & ~dead):
-                stops[s] = (k, int(status[s, 0]), int(status[s, 1]))
-            dead |= stopped
-            if dead.all():
-                break
-        if S == 1:
-            record = TrialRecord.trusted(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
-        else:
-            outputs_k, inputs_k = measured[:, k], inputs[:, k]
-            if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
-                outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
-                outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
-            record = TrialRecord.trusted(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
-        law.complete_trial(record)
+    k = 0
+    while k < K and not dead.all():
+        update = law.learning_update(T)
+        if update is not None:
+            _campaign(run, law, update, noise, k, inputs, true_outputs, measured, stops, dead)
+            break
+        _one_trial(run, law, noise, k, inputs, true_outputs, measured, stops, dead)
+        k += 1
     for s, stop in enumerate(stops):
         if stop is not None:
             trial, sample, _ = stop
@@ -413,6 +398,84 @@ def _run_compiled(run, law, noise):
                 array[s, trial, sample:] = np.nan
                 array[s, trial + 1 :] = np.nan
     return inputs, true_outputs, measured, stops
+
+
+def _record_stops(status, k, stops, dead):
+    """Note the seeds that stopped on trial ``k`` (``status`` ``(S, 3)``); whether every seed has stopped."""
+    stopped = status[:, 0] >= 0
+    for s in np.flatnonzero(stopped & ~dead):
+        stops[s] = (k, int(status[s, 0]), int(status[s, 1]))
+    dead |= stopped
+    return dead.all()
+
+
+def _one_trial(run, law, noise, k, inputs, true_outputs, measured, stops, dead):
+    """Trial ``k`` of ``law``'s plan in the kernel, then ``law.complete_trial`` in Python."""
+    K, S, T, m_y = noise.shape
+    m_u = run.plant.n_inputs
+    form = run.form
+    plant_key, plant_structure = _form_structure(form)
+    plan = law.trial_plan(T)
+    controller = plan.controller
+    ints, floats = _packed(controller, plant_key, plant_structure)
+    m_f = controller.n_feedforward
+    feedforward = np.zeros((1, T, m_f)) if plan.feedforward is None else _batched(plan.feedforward, T, m_f)
+    error_limit, fallback = _watchdog_arrays(run, plan.watchdog, T, m_u)
+    signals = np.empty((S, T, controller.n_signals))
+    status = np.empty((S, 3), dtype=np.int64)
+    kernels.closed_loop_trial(
+        ints, floats, form.delay, form.lower, form.upper, form.quantum, run.limit, run.reference,
+        feedforward, run.d_in[k % run.d_in.shape[0]][None], run.d_out[k % run.d_out.shape[0]][None],
+        noise[k], error_limit, fallback, k, inputs, true_outputs, measured, signals, status,
+    )
+    if _record_stops(status, k, stops, dead):
+        return
+    if S == 1:
+        record = TrialRecord.trusted(measured[0, k], run.reference, inputs[0, k], signals[0], int(status[0, 2]))
+    else:
+        outputs_k, inputs_k = measured[:, k], inputs[:, k]
+        if dead.any():  # a diverged seed learns from zeros so that the batch stays finite
+            outputs_k, inputs_k = outputs_k.copy(), inputs_k.copy()
+            outputs_k[dead], inputs_k[dead], signals[dead] = 0.0, 0.0, 0.0
+        record = TrialRecord.trusted(outputs_k, run.reference, inputs_k, signals, status[:, 2].copy())
+    law.complete_trial(record)
+
+
+def _campaign(run, law, update, noise, first, inputs, true_outputs, measured, stops, dead):
+    """Trials ``first ..`` with their learning in one :func:`pilc.engine.kernels.campaign` call."""
+    K, S, T, m_y = noise.shape
+    m_u = run.plant.n_inputs
+    form = run.form
+    plant_key, plant_structure = _form_structure(form)
+    controller = update.controller
+    ints, floats = _packed(controller, plant_key, plant_structure)
+    program, program_floats, store, columns, layout = pack_update(update, S, run.reference, m_u,
+                                                                   controller.n_signals)
+    error_limit, fallback = _watchdog_arrays(run, update.watchdog, T, m_u)
+    status = np.empty((K, S, 3), dtype=np.int64)
+    updates = np.zeros(1, dtype=np.int64)
+    kernels.campaign(
+        ints, floats, form.delay, form.lower, form.upper, form.quantum, run.limit, run.reference,
+        np.ascontiguousarray(run.d_in), np.ascontiguousarray(run.d_out), noise, error_limit, fallback, first, inputs, true_outputs, measured, status, program,
+        program_floats, store, columns, dead, updates,
+    )
+    # The kernel marked the dead seeds itself; record each seed's first stop from the trial statuses.
+    for k in range(first, K):
+        for s in range(S):
+            if stops[s] is None and status[k, s, 0] >= 0:
+                stops[s] = (k, int(status[k, s, 0]), int(status[k, s, 1]))
+    n_updates = int(updates[0])
+    failed = n_updates < 0
+    if failed:
+        n_updates = -n_updates - first
+    learned = {}
+    for name, channels, _ in update.state:
+        column = layout[name][0]
+        value = store[:, :, column : column + channels].copy()
+        learned[name] = value[0] if S == 1 else value
+    if failed:
+        raise PilcValueError("the learning update produced a non-finite input")
+    law.finish_campaign(learned, n_updates, T)
 
 
 _PENDING_JOBS = []

@@ -328,6 +328,50 @@ class LinearILCLaw(ILCLaw):
             self._require_length(n_samples)
         return self._plan(n_samples)
 
+    def learning_update(self, n_samples):
+        """The coming trials' plan and the update between them as data, or ``None`` (the default).
+
+        A law whose plan stays the same from trial to trial (only its
+        feedforward changes) and whose update is linear in the recorded
+        signals returns a :class:`~pilc.laws.description.LearningUpdate`:
+        the engine then runs all remaining trials, learning included, in one
+        compiled call (:func:`pilc.simulate_trials`) and writes the learned
+        state back with :meth:`finish_campaign`. ``None`` (a non-linear
+        step, an estimator that refits, a trial that differs from the next)
+        runs the coming trial through :meth:`trial_plan` and
+        :meth:`complete_trial`, and asks again before the next one.
+
+        Parameters
+        ----------
+        n_samples : int
+            Length of the coming trials.
+        """
+        self._require_length(n_samples)
+        return self._learning_update(n_samples)
+
+    def _learning_update(self, n_samples):
+        return None
+
+    def finish_campaign(self, learned, n_updates, n_samples):
+        """Take the learned state after ``n_updates`` updates run outside Python (:meth:`learning_update`).
+
+        Parameters
+        ----------
+        learned : dict
+            ``attribute -> array`` of the update's state buffers, ``(time, channels)`` or
+            ``(seed, time, channels)``.
+        n_updates : int
+            Trials learnt from.
+        n_samples : int
+            Their length.
+        """
+        if n_updates <= 0:
+            return
+        for name, value in learned.items():
+            setattr(self, name, value)
+        self.trial_length = n_samples
+        self.trials_completed += n_updates
+
     def complete_trial(self, record):
         """Learn from a trial run outside the step API (the engine, or logged data).
 

@@ -35,7 +35,8 @@ from pilc._validation import (
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import DiscreteModel
 
-__all__ = ["LTIController", "TrialPlan", "TrialRecord", "Watchdog", "INJECTIONS"]
+__all__ = ["LTIController", "TrialPlan", "TrialRecord", "Watchdog", "INJECTIONS", "LearningUpdate", "Product",
+           "FilterPass", "TriangularSolve", "RiccatiSweep", "RECORDED"]
 
 INJECTIONS = ("reference", "input")
 """Where a signal enters a closed loop: added to the reference the controller sees, or to the plant input."""
@@ -335,3 +336,183 @@ class TrialRecord:
     def n_samples(self):
         """Trial length."""
         return self.outputs.shape[-2]
+
+
+# The learning update as data ------------------------------------------------------------------------
+RECORDED = ("outputs", "reference", "inputs", "signals", "errors")
+"""Buffers every learning update can read: a trial's measured outputs, reference, applied inputs, recorded
+signals and errors ``r - y`` (:class:`TrialRecord`)."""
+
+
+def _matrix(value, name):
+    matrix = np.array(as_real_matrix(value, name), dtype=float)
+    if not np.all(np.isfinite(matrix)):
+        raise PilcValueError(f"{name} must be finite")
+    return matrix
+
+
+@dataclass(frozen=True)
+class Product:
+    """``out(p) = M source(p + shift)`` (``+=`` with ``accumulate``), zero where ``p + shift`` is outside the trial.
+
+    A lifted block-diagonal (``shift = 0``) or block-shift matrix product on
+    stacked signals; a sum of them is an FIR filter along the trial.
+
+    Attributes
+    ----------
+    out, source : str
+        Buffer names (different buffers).
+    matrix : ndarray, shape (channels of out, channels of source)
+    shift : int
+        Samples ahead (negative: behind).
+    accumulate : bool
+    start : int
+        The first channel of ``source`` read (``matrix`` reads as many as it has columns).
+    """
+
+    kind = "product"
+    """What the engine runs (:func:`pilc.engine.packing.pack_update`)."""
+
+    out: str
+    source: str
+    matrix: np.ndarray
+    shift: int = 0
+    accumulate: bool = False
+    start: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "matrix", _matrix(self.matrix, "Product.matrix"))
+        object.__setattr__(self, "shift", int(self.shift))
+        object.__setattr__(self, "start", as_int(self.start, "Product.start", 0))
+        if self.out == self.source:
+            raise PilcValueError(f"Product writes {self.out!r} while reading it; use another buffer")
+
+
+@dataclass(frozen=True)
+class FilterPass:
+    """``out = lfilter(b, a, source)`` along the trial per channel from zero state, backwards when ``reverse``.
+
+    The recursion of ``scipy.signal.lfilter`` (transposed direct form II)
+    with ``a[0] = 1``; a forward and a reverse pass make a zero-phase filter.
+    """
+
+    kind = "filter"
+    """What the engine runs (:func:`pilc.engine.packing.pack_update`)."""
+
+    out: str
+    source: str
+    b: np.ndarray
+    a: np.ndarray
+    reverse: bool = False
+
+    def __post_init__(self):
+        b = np.atleast_1d(np.array(self.b, dtype=float))
+        a = np.atleast_1d(np.array(self.a, dtype=float))
+        if b.ndim != 1 or a.shape != b.shape or a[0] == 0 or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise PilcValueError("FilterPass needs finite b and a of the same length with a[0] != 0")
+        object.__setattr__(self, "b", b / a[0])
+        object.__setattr__(self, "a", a / a[0])
+
+
+@dataclass(frozen=True)
+class TriangularSolve:
+    """``out(p) = U^-1 source(p)`` at every sample, ``U`` upper triangular (back substitution)."""
+
+    kind = "triangular"
+    """What the engine runs (:func:`pilc.engine.packing.pack_update`)."""
+
+    out: str
+    source: str
+    matrix: np.ndarray
+
+    def __post_init__(self):
+        matrix = _matrix(self.matrix, "TriangularSolve.matrix")
+        if matrix.shape[0] != matrix.shape[1] or np.any(np.tril(matrix, -1)) or not np.all(np.diag(matrix)):
+            raise PilcValueError("TriangularSolve.matrix must be square upper triangular with a nonzero diagonal")
+        object.__setattr__(self, "matrix", matrix)
+
+
+@dataclass(frozen=True)
+class RiccatiSweep:
+    """The norm-optimal input change: the backward adjoint and forward passes of :func:`pilc.engine.kernels.riccati_sweep`.
+
+    ``drive`` holds ``e C^T Q`` (``n`` channels), ``step`` holds ``u S``
+    (``m_u``); ``gains`` is ``(A, B, K, M_inv, closed_T, K_T)`` as the
+    kernel takes them (the time-varying gains of the last samples, the last
+    standing for every earlier sample).
+    """
+
+    kind = "riccati"
+    """What the engine runs (:func:`pilc.engine.packing.pack_update`)."""
+
+    out: str
+    drive: str
+    step: str
+    gains: tuple
+
+    def __post_init__(self):
+        arrays = tuple(np.ascontiguousarray(np.array(g, dtype=float)) for g in self.gains)
+        if len(arrays) != 6:
+            raise PilcValueError("RiccatiSweep.gains must be (A, B, K, M_inv, closed_T, K_T)")
+        object.__setattr__(self, "gains", arrays)
+
+
+OPERATIONS = (Product, FilterPass, TriangularSolve, RiccatiSweep)
+"""The operations a :class:`LearningUpdate` is made of."""
+
+
+@dataclass(frozen=True, eq=False)
+class LearningUpdate:
+    """A law's whole between-trial update as data, so that the engine runs trials and learning in one compiled call.
+
+    The law's plan is the same on every trial: ``controller`` and
+    ``watchdog``, with the feedforward held in the buffer named
+    ``feedforward``. After a trial the :data:`RECORDED` buffers hold what
+    the law saw and ``operations`` run in order; every buffer is
+    ``(time, channels)`` per seed. ``state`` names the law's learned
+    attributes (:attr:`pilc.laws.base.ILCLaw._learned`) that are buffers
+    kept from trial to trial, with their values before the coming trial
+    (``None``: zeros); the engine writes them back to the law after the
+    call, so the law is where the per-trial path would have left it.
+    ``scratch`` names the other buffers with their channels.
+
+    Attributes
+    ----------
+    controller : LTIController
+    watchdog : Watchdog or None
+    feedforward : str
+        The state buffer the controller reads as ``f``.
+    state : tuple of (str, int, value)
+        ``(attribute, channels, value)``, ``value`` an array ``(time, channels)``
+        (or ``(seed, time, channels)``), ``None`` for zeros or ``"reference"``
+        for the run's reference.
+    scratch : tuple of (str, int)
+    operations : tuple
+        Of :data:`OPERATIONS`.
+    finite : tuple of str
+        State buffers an update must leave finite (else the law's own
+        update would raise): the engine raises the law's error.
+    """
+
+    controller: LTIController
+    watchdog: object
+    feedforward: str
+    state: tuple
+    scratch: tuple
+    operations: tuple
+    finite: tuple = ()
+
+    def __post_init__(self):
+        if not isinstance(self.controller, LTIController):
+            raise PilcTypeError(f"controller must be an LTIController, got {type(self.controller).__name__}")
+        if self.watchdog is not None and not isinstance(self.watchdog, Watchdog):
+            raise PilcTypeError(f"watchdog must be a Watchdog or None, got {type(self.watchdog).__name__}")
+        names = [name for name, _, _ in self.state] + [name for name, _ in self.scratch]
+        if len(set(names)) != len(names) or set(names) & set(RECORDED):
+            raise PilcValueError(f"LearningUpdate buffer names must be distinct and not {RECORDED}, got {names}")
+        if self.feedforward not in [name for name, _, _ in self.state]:
+            raise PilcValueError(f"feedforward {self.feedforward!r} must be a state buffer")
+        for operation in self.operations:
+            if not isinstance(operation, OPERATIONS):
+                raise PilcTypeError(f"operations must be of {[op.__name__ for op in OPERATIONS]}, got "
+                                    f"{type(operation).__name__}")

@@ -19,7 +19,7 @@ import numpy as np
 from pilc._validation import as_real_array, as_signal, require_finite
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import LinearILCLaw
-from pilc.laws.description import LTIController, TrialPlan
+from pilc.laws.description import LearningUpdate, LTIController, Product, TrialPlan
 
 __all__ = ["TrialInputILC", "FIRST_INPUTS", "feedforward_controllers"]
 
@@ -115,6 +115,42 @@ class TrialInputILC(LinearILCLaw):
         if not np.all(np.isfinite(next_input)):
             raise PilcValueError("the learning update produced a non-finite input")
         self._input = next_input
+
+    def _learning_update(self, n_samples):
+        """:meth:`update` as data (:meth:`update_operations`), the stored input as the feedforward of ``u = f``.
+
+        A first trial's ``u = 0`` or ``u = r`` is ``u = f`` with ``f`` zeros or the reference.
+        """
+        if self._input is not None and self._input.shape[-2] != n_samples:
+            return None
+        described = self.update_operations("inputs", "errors", "_input", n_samples)
+        if described is None:
+            return None
+        scratch, operations = described
+        first = self.first_input if self._input is None else self._input
+        first = None if isinstance(first, str) and first == "zeros" else first
+        return LearningUpdate(self._controllers["feedforward"], None, "_input", (("_input", self.n_inputs, first),),
+                              scratch, operations, finite=("_input",))
+
+    def update_operations(self, inputs, errors, out, n_samples):
+        """:meth:`update` as :class:`~pilc.laws.description.LearningUpdate` operations, or ``None``.
+
+        Parameters
+        ----------
+        inputs, errors : str
+            Buffers holding ``u_k`` and ``e_k``.
+        out : str
+            The buffer ``u_{k+1}`` is written to (not one of the two).
+        n_samples : int
+            The trial length.
+
+        Returns
+        -------
+        (scratch, operations) or None
+            The scratch buffers ``((name, channels), ...)`` the operations use
+            (names prefixed with ``out``, so two updates can share a store) and the operations.
+        """
+        return None
 
     def update(self, u, e):
         """The next trial's input ``u_{k+1}`` from this trial's input and error.

@@ -26,6 +26,7 @@ from pilc.engine import kernels
 from pilc._validation import as_weight, require_memory
 from pilc.errors import PilcValueError
 from pilc.lti.models import as_discrete_model, lifted_matrix
+from pilc.laws.description import Product, RiccatiSweep
 from pilc.laws.feedforward import TrialInputILC
 from pilc.laws.weights import normalisation
 
@@ -85,11 +86,35 @@ class NormOptimalILC(TrialInputILC):
         if self.method == "lifted":
             return u + self._lifted_change(u, e)
         n_samples = u.shape[-2]
+        return u + self._riccati_gains(n_samples).solve(e, u @ self.S.T)
+
+    def _riccati_gains(self, n_samples):
         gains = self._cache.get(("riccati", n_samples))
         if gains is None:
             gains = _RiccatiGains(self.model, self.Q, self.R + self.S, n_samples)
             self._cache[("riccati", n_samples)] = gains
-        return u + gains.solve(e, u @ self.S.T)
+        return gains
+
+    def update_operations(self, inputs, errors, out, n_samples):
+        """The Riccati update (``method="riccati"``; ``None`` for the lifted one): ``out = u + v``.
+
+        ``v`` from the backward and forward passes of
+        :func:`pilc.engine.kernels.riccati_sweep` on ``e C^T Q`` and ``u S``.
+        """
+        if self.method != "riccati":
+            return None
+        gains = self._riccati_gains(n_samples)
+        drive, step, change = out + ".drive", out + ".step", out + ".change"
+        n, m_u = self.model.n_states, self.n_inputs
+        operations = [
+            Product(drive, errors, gains.CtQ),
+            Product(step, inputs, self.S),
+            RiccatiSweep(change, drive, step, (gains.model.A, gains.model.B, gains.K, gains.M_inv, gains.closed_T,
+                                               gains.K_T)),
+            Product(out, inputs, np.eye(m_u)),
+            Product(out, change, np.eye(m_u), accumulate=True),
+        ]
+        return ((drive, n), (step, m_u), (change, m_u)), operations
 
     def _lifted_change(self, u, e):
         T = u.shape[-2]

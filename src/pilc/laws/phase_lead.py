@@ -16,6 +16,7 @@ import numpy as np
 from pilc._validation import as_int, as_real_array, as_real_matrix
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import as_discrete_model
+from pilc.laws.description import Product
 from pilc.laws.feedforward import TrialInputILC
 from pilc.laws.weights import normalisation
 
@@ -133,6 +134,18 @@ class PhaseLeadILC(TrialInputILC):
     def _update(self, u, e):
         return u + self._learning_signal(e) @ self.gain.T
 
+    def _signal_operations(self, errors, out):
+        """:meth:`_learning_signal` as operations: ``out = e(p + lead)``."""
+        return [Product(out, errors, np.eye(self.n_outputs), shift=self.lead)]
+
+    def update_operations(self, inputs, errors, out, n_samples):
+        """``out = u + Gamma s`` with the learning signal ``s`` (:meth:`_learning_signal`) in a scratch buffer."""
+        signal = out + ".signal"
+        operations = self._signal_operations(errors, signal)
+        operations += [Product(out, inputs, np.eye(self.n_inputs)),
+                       Product(out, signal, self.gain, accumulate=True)]
+        return ((signal, self.n_outputs),), operations
+
     def lifted_update(self, n_samples):
         """``(M_u, M_e) = (I, S_lead kron Gamma)``."""
         M_e = np.kron(self._learning_shift(n_samples), self.gain)
@@ -164,6 +177,11 @@ class DTypeILC(PhaseLeadILC):
 
     def _learning_signal(self, e):
         return _shift(e, self.lead) - _shift(e, self.lead - 1)
+
+    def _signal_operations(self, errors, out):
+        eye = np.eye(self.n_outputs)
+        return [Product(out, errors, eye, shift=self.lead),
+                Product(out, errors, -eye, shift=self.lead - 1, accumulate=True)]
 
     def _learning_shift(self, n_samples):
         return _shift_matrix(n_samples, self.lead) - _shift_matrix(n_samples, self.lead - 1)

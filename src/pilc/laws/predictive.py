@@ -17,6 +17,7 @@ import warnings
 
 import numpy as np
 
+from pilc.engine import kernels
 from pilc._validation import as_float, as_int, as_weight
 from pilc.design.gains import check_scaling, lqr_equivalent_gain, predictive_gains, weight_scale_hint
 from pilc.design.internal_model import InternalModel, augment
@@ -27,7 +28,7 @@ from pilc.laws.weights import normalisation
 from pilc.errors import PilcTypeError, PilcValueError, PoleRadiusWarning
 from pilc.lti.models import as_discrete_model, modal_form, spectral_radius
 from pilc.laws.base import LinearILCLaw
-from pilc.laws.description import LTIController, TrialPlan
+from pilc.laws.description import LearningUpdate, LTIController, Product, TrialPlan, TriangularSolve
 
 __all__ = ["PredictiveILC", "PREVIOUS_TRIAL_READINGS", "SUGGEST_NOTE"]
 
@@ -230,6 +231,7 @@ class PredictiveILC(LinearILCLaw):
         K_eta = self.gains.K_eta.copy()
         K_eta[:, : aug.n1] = K_eta[:, : aug.n1] @ self._modal_basis
         self._K_eta_modal = K_eta
+        self._upper = np.ascontiguousarray(np.triu(self.gains.triangular))
         self._reset()
 
     @staticmethod
@@ -472,6 +474,32 @@ class PredictiveILC(LinearILCLaw):
         self._coefficient_feedforward, self._feedforward = self.next_feedforward(
             eta, record.signals[..., self._K_eta_modal.shape[1]:])
 
+    def _learning_update(self, n_samples):
+        """:meth:`_learn` as data: (20) as a product on the recorded state, (22) in either reading.
+
+        ``eta = -K_eta x + c``, then ``c = Omega^-1 R_L eta`` (stored) or the
+        window sum over ``u^s`` solved with the design's triangular factor
+        (projected), then ``f = L^T(0) c``.
+        """
+        n_x = self._K_eta_modal.shape[1]
+        n_eta, m_u = self.laguerre.n_coefficients, self.n_inputs
+        state = (("_feedforward", m_u, self._feedforward),
+                 ("_coefficient_feedforward", n_eta, self._coefficient_feedforward),
+                 ("_eta_previous", n_eta, self._eta_previous))
+        operations = [Product("_eta_previous", "signals", -self._K_eta_modal),
+                      Product("_eta_previous", "_coefficient_feedforward", np.eye(n_eta), accumulate=True)]
+        scratch = ()
+        if self.previous_trial == "stored":
+            operations.append(Product("_coefficient_feedforward", "_eta_previous", self.gains.learn))
+        else:
+            window = self.gains.projection_weights
+            scratch = (("weighted", n_eta),)
+            operations += [Product("weighted", "signals", window[m], shift=m, accumulate=m > 0, start=n_x)
+                           for m in range(min(window.shape[0], n_samples))]
+            operations.append(TriangularSolve("_coefficient_feedforward", "weighted", self._upper))
+        operations.append(Product("_feedforward", "_coefficient_feedforward", self.laguerre.L0.T))
+        return LearningUpdate(self._controller, None, "_feedforward", state, scratch, tuple(operations))
+
     def state_coefficients(self, signals):
         """``-K_eta x`` of (20) from the controller's recorded signals (state (7) with ``xi``, then ``u^s``).
 
@@ -510,15 +538,16 @@ class PredictiveILC(LinearILCLaw):
 
         Window samples past the end of the previous trial count as zero.
         Solved with the QR factors of the design (see
-        :func:`~pilc.design.gains.predictive_gains`), not with ``Omega``.
+        :func:`~pilc.design.gains.predictive_gains`), not with ``Omega``, by
+        :func:`pilc.engine.kernels.upper_solve`, the solve the compiled campaign runs too.
         """
         n_samples = filtered_inputs.shape[-2]
         window = self.gains.projection_weights
         weighted = np.zeros(filtered_inputs.shape[:-1] + (self.laguerre.n_coefficients,))
         for m in range(min(window.shape[0], n_samples)):
             weighted[..., : n_samples - m, :] += filtered_inputs[..., m:, :] @ window[m].T
-        flat = weighted.reshape(-1, weighted.shape[-1])
-        return self.gains.solve_triangular(flat.T).T.reshape(weighted.shape)
+        flat = np.ascontiguousarray(weighted.reshape(-1, weighted.shape[-1]))
+        return kernels.upper_solve(self._upper, flat).reshape(weighted.shape)
 
     @property
     def previous_coefficients(self):

@@ -19,6 +19,7 @@ quadratic-criterion ILC ("Q-ILC"), which is the norm-optimal family of
 
 import numpy as np
 
+from pilc.laws.description import FilterPass
 from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.laws.phase_lead import PhaseLeadILC
 
@@ -56,6 +57,14 @@ class QFilterILC(PhaseLeadILC):
 
     def _update(self, u, e):
         return self._filter(super()._update(u, e))
+
+    def update_operations(self, inputs, errors, out, n_samples):
+        """The phase-lead update into a scratch buffer, then the forward and the backward Butterworth pass."""
+        raw, forward = out + ".unfiltered", out + ".forward"
+        scratch, operations = super().update_operations(inputs, errors, raw, n_samples)
+        b, a = self._lowpass.b, self._lowpass.a
+        operations += [FilterPass(forward, raw, b, a), FilterPass(out, forward, b, a, reverse=True)]
+        return tuple(scratch) + ((raw, self.n_inputs), (forward, self.n_inputs)), operations
 
     def filter_matrix(self, n_samples):
         """The lifted zero-phase filter ``Q`` on one channel, ``(T, T)``."""
