@@ -37,7 +37,7 @@ import numpy as np
 
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.laws.base import LinearILCLaw
-from pilc.laws.description import INJECTIONS, TrialPlan
+from pilc.laws.description import INJECTIONS, LearningUpdate, Product, TrialPlan
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.predictive import PredictiveILC
 
@@ -115,6 +115,17 @@ class SerialPredictiveILC(LinearILCLaw):
 
     def _plan(self, n_samples):
         return TrialPlan(self._controller, self._learned)
+
+    def _learning_update(self, n_samples):
+        """The norm-optimal update of ``w`` (Riccati form) as data; ``None`` with ``method="lifted"``."""
+        described = self.learning.update_operations("_learned.previous", "errors", "_learned", n_samples)
+        if described is None:
+            return None
+        scratch, operations = described
+        m = self.learning.n_inputs
+        operations = [Product("_learned.previous", "_learned", np.eye(m))] + list(operations)
+        return LearningUpdate(self._controller, None, "_learned", (("_learned", m, self._learned),),
+                              (("_learned.previous", m),) + tuple(scratch), tuple(operations))
 
     def _learn(self, record):
         current = self._learned

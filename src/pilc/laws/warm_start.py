@@ -38,7 +38,7 @@ from pilc.lti.filters import ZeroPhaseLowPass
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.lti.models import forced_response
 from pilc.laws.base import LinearILCLaw
-from pilc.laws.description import TrialPlan, Watchdog
+from pilc.laws.description import LearningUpdate, TrialPlan, Watchdog
 from pilc.laws.feedforward import feedforward_controllers
 from pilc.laws.norm_optimal import NormOptimalILC
 from pilc.laws.predictive import PredictiveILC
@@ -164,6 +164,17 @@ class PredictiveWarmStartILC(LinearILCLaw):
         if self._input is not None:
             return TrialPlan(self._feedforward_controller, self._input)
         return TrialPlan(self.feedback.controller, None, self._watchdog())
+
+    def _learning_update(self, n_samples):
+        """After trial 1 (run in Python: its plan differs), the norm-optimal update of the input as data."""
+        if self._input is None or self._input.shape[-2] != n_samples:
+            return None
+        described = self.learning.update_operations("inputs", "errors", "_input", n_samples)
+        if described is None:
+            return None
+        scratch, operations = described
+        return LearningUpdate(self._feedforward_controller, None, "_input", (("_input", self.n_inputs, self._input),),
+                              scratch, operations)
 
     def _learn(self, record):
         if self._input is not None:
