@@ -58,7 +58,8 @@ import numpy as np
 import scipy.signal
 
 import pilc
-from pilc.engine import kernels, simulate
+from pilc.engine import kernels
+from pilc.engine import simulate as simulate_module
 from pilc.studies import robot
 
 
@@ -187,8 +188,8 @@ def python_control_loop(law, plant_model):
 def _kernel_seconds(plant, law, reference, noise_std, repeats):
     """Median time of the kernel call alone for one trial (the engine's inner loop)."""
     form = plant.engine_form()
-    key, structure = simulate._form_structure(form)
-    ints, floats = simulate._packed(law.controller, key, structure)
+    key, structure = simulate_module._form_structure(form)
+    ints, floats = simulate_module._packed(law.controller, key, structure)
     T, m_y = reference.shape
     m_u, m_f = law.n_inputs, law.controller.n_feedforward
     noise = np.random.default_rng(0).standard_normal((1, T, m_y)) * noise_std
@@ -201,36 +202,150 @@ def _kernel_seconds(plant, law, reference, noise_std, repeats):
     return timed(lambda: kernels.closed_loop_trial(*args), repeats)[0]
 
 
-def trial_sim_row(name, plant, law, reference, noise_std, quick, target):
+TRIALS_PER_CALL = 10
+"""Trials of one ``simulate_trials`` call in the trial_sim rows (learning between them included)."""
+
+
+@numba.njit(cache=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
+def _limit_campaign(A, B, C, delay, quantum, M, n_c, m_u, n_x, K_eta, learn, L0, reference, noise, inputs, outputs):
+    """The expert's loop for one case: plant, the law's step matrix and the stored-reading update, dense.
+
+    ``M`` is the controller's step matrix ``[u; s; z'] = M [z; y; r; f]``;
+    the update is eqs. (20)-(22): ``eta = -K_eta x + c``, ``c = learn eta``,
+    ``f = L0^T c``. Returns nothing; writes ``inputs`` and ``outputs``.
+    """
+    K, T, m_y = noise.shape
+    n = A.shape[0]
+    n_eta = learn.shape[0]
+    n_v = 2 * m_y + m_u
+    n_out = M.shape[0]
+    f = np.zeros((T, m_u))
+    c = np.zeros((T, n_eta))
+    states = np.zeros((T, n_x))
+    x = np.zeros(n)
+    x_next = np.zeros(n)
+    w = np.zeros(n_c + n_v)
+    out = np.zeros(n_out)
+    for k in range(K):
+        x[:] = 0.0
+        w[:] = 0.0
+        for p in range(T):
+            for i in range(m_y):
+                total = 0.0
+                for j in range(n):
+                    total += C[i, j] * x[j]
+                if quantum > 0.0:
+                    total = quantum * np.rint(total / quantum)
+                outputs[k, p, i] = total
+                w[n_c + i] = total + noise[k, p, i]
+                w[n_c + m_y + i] = reference[p, i]
+            for i in range(m_u):
+                w[n_c + 2 * m_y + i] = f[p, i]
+            for i in range(n_out):
+                total = 0.0
+                for j in range(n_c + n_v):
+                    total += M[i, j] * w[j]
+                out[i] = total
+            for i in range(m_u):
+                inputs[k, p, i] = out[i]
+            for i in range(n_x):
+                states[p, i] = out[m_u + i]
+            for i in range(n_c):
+                w[i] = out[n_out - n_c + i]
+            source = p - delay
+            for i in range(n):
+                total = 0.0
+                for j in range(n):
+                    total += A[i, j] * x[j]
+                if source >= 0:
+                    for j in range(m_u):
+                        total += B[i, j] * inputs[k, source, j]
+                x_next[i] = total
+            for i in range(n):
+                x[i] = x_next[i]
+        for p in range(T):
+            eta = np.zeros(n_eta)
+            for i in range(n_eta):
+                total = c[p, i]
+                for j in range(n_x):
+                    total -= K_eta[i, j] * states[p, j]
+                eta[i] = total
+            for i in range(n_eta):
+                total = 0.0
+                for j in range(n_eta):
+                    total += learn[i, j] * eta[j]
+                c[p, i] = total
+            for i in range(m_u):
+                total = 0.0
+                for j in range(n_eta):
+                    total += L0[j, i] * c[p, j]
+                f[p, i] = total
+
+
+def limit_loop(plant, law, reference, noise):
+    """The hand-written loop of ``plant`` and ``law`` (stored reading) as a function of nothing; checked against pilc."""
+    form = plant.engine_form()
+    model = form.model
+    controller = law.controller
+    M = controller.step_matrix
+    n_x = law._K_eta_modal.shape[1]
+    K, T, m_y = noise.shape
+    m_u = law.n_inputs
+    inputs, outputs = np.empty((K, T, m_u)), np.empty((K, T, m_y))
+    args = (np.ascontiguousarray(model.A), np.ascontiguousarray(model.B), np.ascontiguousarray(model.C), form.delay,
+            float(form.quantum), M, controller.n_states, m_u, n_x, np.ascontiguousarray(law._K_eta_modal),
+            np.ascontiguousarray(law.gains.learn), np.ascontiguousarray(law.laguerre.L0), reference, noise, inputs,
+            outputs)
+    return lambda: _limit_campaign(*args), inputs, outputs
+
+
+def trial_sim_row(name, plant, make_law, reference, noise_std, quick, target, limit=False):
+    """``simulate_trials`` of one call of TRIALS_PER_CALL trials (learning included), per sample, vs forced_response
+    and dlsim of one trial of the same closed loop (per sample), and the hand-written limit loop (``limit``)."""
     T = reference.shape[0]
-    simulate_one = lambda: pilc.simulate_trials(plant, law, reference, 1, noise_std=noise_std, seed=0)  # noqa: E731
-    simulate_one()
+    K = TRIALS_PER_CALL
+    law = make_law()
+    simulate = lambda: pilc.simulate_trials(plant, law, reference, K, noise_std=noise_std, seed=0)  # noqa: E731
+    result = simulate()
     loop = python_control_loop(law, plant.as_linear() if hasattr(plant, "as_linear") else plant.model)
-    noise = np.random.default_rng(0).standard_normal((T, reference.shape[1])) * noise_std
-    U = np.vstack([reference.T, noise.T])
+    noise = np.random.default_rng(0).standard_normal((K, T, reference.shape[1])) * noise_std
+    U = np.vstack([reference.T, noise[0].T])
     A, B, C, D = (np.asarray(loop.A), np.asarray(loop.B), np.asarray(loop.C), np.asarray(loop.D))
     repeats = 5 if quick else 30
-    pilc_s, forced_s, dlsim_s = [], [], []
+    extra = {}
+    if limit:
+        run_limit, limit_inputs, _ = limit_loop(plant, law, np.ascontiguousarray(reference), noise)
+        run_limit()
+        # The same campaign: pilc's inputs and the limit loop's agree to the loop's rounding.
+        extra["limit_max_input_difference"] = float(np.max(np.abs(limit_inputs - result.inputs)))
+    pilc_s, forced_s, dlsim_s, limit_s = [], [], [], []
     for _ in range(repeats):  # interleaved
-        pilc_s.append(timed(simulate_one, 1)[0])
-        forced_s.append(timed(lambda: control.forced_response(loop, U=U), 1)[0])
-        dlsim_s.append(timed(lambda: scipy.signal.dlsim((A, B, C, D, loop.dt), U.T), 1)[0])
-    pilc_s, forced_s, dlsim_s = (statistics.median(x) / T for x in (pilc_s, forced_s, dlsim_s))
+        pilc_s.append(timed(simulate, 1)[0] / (K * T))
+        forced_s.append(timed(lambda: control.forced_response(loop, U=U), 1)[0] / T)
+        dlsim_s.append(timed(lambda: scipy.signal.dlsim((A, B, C, D, loop.dt), U.T), 1)[0] / T)
+        if limit:
+            limit_s.append(timed(run_limit, 1)[0] / (K * T))
+    pilc_s, forced_s, dlsim_s = (statistics.median(x) for x in (pilc_s, forced_s, dlsim_s))
     # Interleaved with forced_response, every pilc call starts with cold caches; a loop of
     # simulate_trials calls (what a user runs) does not, so that is reported beside it.
-    back_to_back_s = timed(simulate_one, repeats)[0] / T
+    back_to_back_s = timed(simulate, repeats)[0] / (K * T)
     forced_back_to_back_s = timed(lambda: control.forced_response(loop, U=U), repeats)[0] / T
+    if limit:
+        limit_b2b = timed(run_limit, repeats)[0] / (K * T)
+        extra.update(limit_s=statistics.median(limit_s), limit_ratio=statistics.median(limit_s) / pilc_s,
+                     limit_back_to_back_s=limit_b2b, limit_back_to_back_ratio=limit_b2b / back_to_back_s)
     kernel_s = _kernel_seconds(plant, law, reference, noise_std, repeats) / T
-    flops = simulate.engine_flops(plant, law.controller)
+    flops = simulate_module.engine_flops(plant, law.controller)
     return row(name, pilc_s, forced_s, "s per sample", dlsim_s=dlsim_s, dlsim_ratio=dlsim_s / pilc_s,
                back_to_back_s=back_to_back_s, forced_back_to_back_s=forced_back_to_back_s,
-               back_to_back_ratio=forced_back_to_back_s / back_to_back_s,
-               kernel_s=kernel_s, overhead_s_per_trial=(pilc_s - kernel_s) * T, flops_per_sample=flops,
+               back_to_back_ratio=forced_back_to_back_s / back_to_back_s, trials_per_call=K,
+               kernel_s=kernel_s, overhead_s_per_call=(pilc_s - kernel_s) * K * T, flops_per_sample=flops,
                dense_flops_per_sample=2 * loop.nstates * (loop.nstates + loop.ninputs) + 2 * loop.noutputs * (
                    loop.nstates + loop.ninputs),
                kernel_gflops=flops / kernel_s / 1e9, closed_loop_states=loop.nstates,
-               reference_note="control.forced_response of the interconnected closed loop (inputs r, noise)",
-               target=target)
+               reference_note="control.forced_response of the interconnected closed loop (inputs r, noise), one "
+                              "trial; pilc: one call of 10 trials with the learning between them",
+               target=target, **extra)
 
 
 def random_mimo_case(order, seed=0):
@@ -249,12 +364,12 @@ def random_mimo_case(order, seed=0):
 
 
 def bench_trial_sim(study, quick):
-    rows = [trial_sim_row("trial_sim_robot", study.plant, robot_law(study), study.reference, study.noise_std, quick,
-                          "ratio >= 20")]
-    for order, target in ((10, 15), (20, 15), (50, 8)):
+    rows = [trial_sim_row("trial_sim_robot", study.plant, lambda: robot_law(study), study.reference, study.noise_std,
+                          quick, "ratio >= 20, within 1.5x of the limit loop", limit=True)]
+    for order, target in ((10, 20), (20, 20), (50, 10)):
         plant, law, reference = random_mimo_case(order)
-        rows.append(trial_sim_row(f"trial_sim_mimo_n{order}", plant, law, reference, 1e-3, quick,
-                                  f"ratio >= {target}"))
+        rows.append(trial_sim_row(f"trial_sim_mimo_n{order}", plant, lambda law=law: law, reference, 1e-3, quick,
+                                  f"ratio >= {target}", limit=True))
     return rows
 
 
@@ -451,7 +566,8 @@ def text_report(rows, meta):
               format_number(entry["ratio"])] for entry in rows]
     lines += text_table(["benchmark", "pilc", "reference", "ratio"], table)
     lines.append("")
-    extras_keys = ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample", "dlsim_ratio", "overhead_s_per_trial",
+    extras_keys = ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample", "dlsim_ratio", "back_to_back_ratio",
+                   "limit_ratio", "limit_back_to_back_ratio", "limit_max_input_difference", "overhead_s_per_call",
                    "trials_per_second")
     for entry in rows:
         lines.append(wrap(f"{entry['name']}: {entry['unit']}; target {entry['target']}"))

@@ -445,19 +445,28 @@ STOP_UPDATE = 3
 
 @_compile
 def _product(store, S, T, out, n_out, source, n_in, shift, matrix, accumulate):
-    """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)``; zero outside the trial."""
+    """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)``; zero outside the trial.
+
+    Row by row of the sample: both the matrix row and the source are contiguous, so the dot products vectorise.
+    """
     for s in range(S):
         for p in range(T):
             q = p + shift
-            for i in range(n_out):
-                total = 0.0
-                if 0 <= q < T:
+            target = store[s, p]
+            if 0 <= q < T:
+                values = store[s, q]
+                for i in range(n_out):
+                    line = _U(i * n_in)
+                    total = 0.0
                     for j in range(n_in):
-                        total += matrix[i * n_in + j] * store[s, q, source + j]
-                if accumulate == 1:
-                    store[s, p, out + i] += total
-                else:
-                    store[s, p, out + i] = total
+                        total += matrix[line + _U(j)] * values[_U(source + j)]
+                    if accumulate == 1:
+                        target[_U(out + i)] += total
+                    else:
+                        target[_U(out + i)] = total
+            elif accumulate != 1:
+                for i in range(n_out):
+                    target[_U(out + i)] = 0.0
 
 
 @_compile
@@ -553,7 +562,8 @@ def learning_update(program, floats, store):
         code = op[0]
         if code == OP_PRODUCT:
             size = op[2] * op[4]
-            _product(store, S, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + size], op[7])
+            _product(store, S, T, op[1], op[2], op[3], op[4], op[5], np.ascontiguousarray(floats[op[6] : op[6] + size]),
+                     op[7])
         elif code == OP_FILTER:
             _filter_pass(store, S, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + 2 * op[4] + 2])
         elif code == OP_TRIANGULAR:
