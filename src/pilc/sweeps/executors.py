@@ -21,12 +21,13 @@ import logging
 import multiprocessing
 import os
 import pickle
+import sys
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
 
 from pilc.errors import PilcTypeError, PilcValueError
 from pilc.sweeps.processes import init_pool_worker, single_threaded_blas
-from pilc.sweeps.worker import register, run_chunk, unregister
+from pilc.sweeps.worker import register, run_chunk, unregister, warm_up
 
 __all__ = ["dask_executor", "executing", "Execution"]
 
@@ -82,11 +83,10 @@ def _pickled(spec):
 
 
 def _dask_client_type():
-    try:
-        import distributed
-    except ImportError:
-        return None
-    return distributed.Client
+    # A Client exists only once distributed has been imported: importing it here (about half a
+    # second) only to compare types would delay every sweep's first cell.
+    distributed = sys.modules.get("distributed")
+    return None if distributed is None else distributed.Client
 
 
 def _terminate(pool):
@@ -125,6 +125,8 @@ def executing(executor, workers, spec, key):
                                    initargs=(os.getpid(),))
         clean = False
         try:
+            for _ in range(workers):  # the workers start now and load the kernels before the first cell
+                pool.submit(warm_up)
             yield Execution(pool, payload, workers, f"process pool ({workers} {context.get_start_method()}ed workers)")
             clean = True
         finally:

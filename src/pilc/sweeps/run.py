@@ -48,6 +48,14 @@ def _adapted(results, runs, workers, floor):
     return int(max(floor, min(LARGEST_BATCH, WINDOW_SECONDS * workers / max(seconds, 1e-6))))
 
 
+def _require_store_packages():
+    """The sweep extra's store packages, found without importing them (the import comes with the store)."""
+    import importlib.util
+
+    if importlib.util.find_spec("xarray") is None or importlib.util.find_spec("h5netcdf") is None:
+        _xarray()  # raises the store's own message
+
+
 def _next_chunk(spec, queue, runs_per_chunk):
     """Pop consecutive pending tasks of about ``runs_per_chunk`` runs (at least one task)."""
     indices, runs = [], 0
@@ -90,6 +98,7 @@ def _execute(execution, spec, store, pending, batch, progress):
     floor = _smallest_batch(workers, spec.seed_group)
     adaptive, batch = batch is None, batch or floor
     queue = deque(pending)
+    queued_runs = sum(spec.task_runs(i) for i in queue)
     in_flight, finished, finished_runs = {}, [], 0
 
     def flush():
@@ -103,12 +112,15 @@ def _execute(execution, spec, store, pending, batch, progress):
     try:
         while queue or in_flight:
             in_flight_runs = sum(in_flight.values())
-            runs_per_chunk = max(1, batch // (4 * workers))
+            # Guided chunks: never more than a share of what is left, so that near the end the
+            # chunks shrink and every worker takes cells until the queue is empty.
+            runs_per_chunk = max(1, min(batch // (4 * workers), queued_runs // (2 * workers)))
             while queue and (in_flight_runs + finished_runs + spec.task_runs(queue[0]) <= batch
                              or not (in_flight or finished)):
                 indices, runs = _next_chunk(spec, queue, min(runs_per_chunk, batch - in_flight_runs - finished_runs))
                 in_flight[execution.submit(indices)] = runs
                 in_flight_runs += runs
+                queued_runs -= runs
             if not in_flight:
                 flush()
                 continue
@@ -188,7 +200,7 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
 
     if not isinstance(experiment, Experiment):
         raise PilcTypeError(f"experiment must be a pilc.Experiment, got {type(experiment).__name__}")
-    _xarray()
+    _require_store_packages()
     _threadpoolctl()
     if n_trials is not None:
         experiment = experiment.with_changes(n_trials=as_int(n_trials, "n_trials", 1))
@@ -210,30 +222,33 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
         description = spec.describe()
     fingerprint = spec.fingerprint(description)
     attrs = sweep_attrs(spec, description, fingerprint)
-    sweep_store = SweepStore(path, spec, attrs, consolidate_every)
-    opened = False
-    try:
-        state = sweep_store.open()
-        opened = True
-        firsts = spec.first_cells()
-        pending = [int(i) for i in np.flatnonzero(state.done[firsts] == 0)]
-        resumed_runs = spec.n_runs - sum(spec.task_runs(i) for i in pending)
-        start = time.perf_counter()
-        meter = Progress(sum(spec.task_runs(i) for i in pending), progress, resumed_runs)
-        name, n_workers, last_batch = "none (all cells stored)", 0, 0
+    # The workers start (and load the compiled kernels) while this process imports the store's
+    # packages and reads the store; a sweep with every cell stored starts them for nothing.
+    with executing(executor, workers, spec, fingerprint) as execution:
+        _xarray()
+        sweep_store = SweepStore(path, spec, attrs, consolidate_every)
+        opened = False
         try:
-            if pending:
-                with executing(executor, workers, spec, fingerprint) as execution:
+            state = sweep_store.open()
+            opened = True
+            firsts = spec.first_cells()
+            pending = [int(i) for i in np.flatnonzero(state.done[firsts] == 0)]
+            resumed_runs = spec.n_runs - sum(spec.task_runs(i) for i in pending)
+            start = time.perf_counter()
+            meter = Progress(sum(spec.task_runs(i) for i in pending), progress, resumed_runs)
+            name, n_workers, last_batch = "none (all cells stored)", 0, 0
+            try:
+                if pending:
                     name, n_workers = execution.name, execution.workers
                     last_batch = _execute(execution, spec, sweep_store, pending, batch, meter)
+            finally:
+                meter.close()
+            sweep_store.attrs.update(last_session_runs=meter.done, last_session_resumed_runs=resumed_runs,
+                                     last_session_seconds=time.perf_counter() - start, last_session_executor=name,
+                                     last_session_workers=n_workers, last_session_batch=last_batch)
         finally:
-            meter.close()
-        sweep_store.attrs.update(last_session_runs=meter.done, last_session_resumed_runs=resumed_runs,
-                                 last_session_seconds=time.perf_counter() - start, last_session_executor=name,
-                                 last_session_workers=n_workers, last_session_batch=last_batch)
-    finally:
-        if opened:
-            sweep_store.close()
-        else:
-            sweep_store.release()
+            if opened:
+                sweep_store.close()
+            else:
+                sweep_store.release()
     return sweep_store.dataset()

@@ -149,6 +149,21 @@ def run_task(key, spec, index):
     return TaskResult(index, E, E_true, diverged, failed, reason, _warning_text(caught), seconds)
 
 
+def warm_up():
+    """Load the compiled kernels in this worker (from numba's cache) with a two-sample campaign.
+
+    Submitted once per worker when a pool starts, so that a worker's first
+    cells do not wait for the kernels while the parent is still opening the store.
+    """
+    pin_blas()
+    from pilc.engine.simulate import simulate_trials
+    from pilc.laws.phase_lead import PhaseLeadILC
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulate_trials((np.array([[0.5]]), np.array([[1.0]]), np.array([[1.0]])), PhaseLeadILC(0.5), np.ones(2), 2)
+
+
 def run_chunk(payload, indices, pin=True):
     """Run the tasks ``indices`` of the sweep named by ``payload`` (module docstring).
 
