@@ -16,18 +16,22 @@ Benchmarks (targets of the engine issue):
   numpy step with the precomputed ``K_mpc`` of (23), the observer (25) and
   the internal-model recursion ``u = u^s / D``. Target >= 2x, median <= 5 us
   (p99 reported).
-* ``trial_sim_robot`` - ``simulate_trials`` of one robot trial, per sample,
-  vs ``control.forced_response`` and ``scipy.signal.dlsim`` of the same closed
-  loop (plant and the law's first-trial controller, built with python-control,
-  inputs reference and measurement noise). Target >= 20x.
-  Timed interleaved (pilc, forced_response, dlsim, repeated), which leaves
+* ``trial_sim_robot`` - ``simulate_trials`` of one call of 10 robot trials,
+  learning between them included, per sample, vs ``control.forced_response``
+  and ``scipy.signal.dlsim`` of one trial of the same closed loop (plant and
+  the law's first-trial controller, built with python-control, inputs
+  reference and measurement noise), per sample. Target >= 20x. Timed
+  interleaved (pilc, forced_response, dlsim, limit, repeated), which leaves
   each call cold caches, and also back to back (``back_to_back_ratio``), as a
-  loop of calls runs.
+  loop of calls runs. Beside them the **limit**: a hand-written numba loop of
+  the same closed loop and the same learning update (dense matrices, what an
+  expert writes for one case; ``limit_ratio`` = limit / pilc, target >= 1/1.5;
+  its inputs are checked against pilc's, ``limit_max_input_difference``).
+  ``flops_per_sample`` is what the kernel multiplies per sample (the
+  realisation it runs), ``kernel_share_of_peak`` its GFLOP/s against a tight
+  numba dense matrix-vector loop of the closed loop's size (target >= 0.5).
 * ``trial_sim_mimo_n`` - the same on random stable 2x2 plants of order 10, 20
-  and 50 with a predictive law. Targets >= 15x (10, 20), >= 8x (50).
-* ``kernel_peak`` - GFLOP/s of a tight numba dense matrix-vector loop of
-  the robot closed loop's size, against which the engine's GFLOP/s (flops of
-  the realisation it runs, per second of kernel time) are reported.
+  and 50 with a predictive law. Targets >= 20x, 20x, 10x.
 * ``monte_carlo`` - 256 seeds x 5 robot trials: ``simulate_seeds`` (all seeds
   in one kernel call) vs sequential ``simulate_trials`` calls, one process;
   and ``simulate_seeds`` on two processes. Target >= 3x on one core.
@@ -336,13 +340,15 @@ def trial_sim_row(name, plant, make_law, reference, noise_std, quick, target, li
                      limit_back_to_back_s=limit_b2b, limit_back_to_back_ratio=limit_b2b / back_to_back_s)
     kernel_s = _kernel_seconds(plant, law, reference, noise_std, repeats) / T
     flops = simulate_module.engine_flops(plant, law.controller)
+    peak = dense_peak_gflops(loop.nstates, quick)
     return row(name, pilc_s, forced_s, "s per sample", dlsim_s=dlsim_s, dlsim_ratio=dlsim_s / pilc_s,
                back_to_back_s=back_to_back_s, forced_back_to_back_s=forced_back_to_back_s,
                back_to_back_ratio=forced_back_to_back_s / back_to_back_s, trials_per_call=K,
                kernel_s=kernel_s, overhead_s_per_call=(pilc_s - kernel_s) * K * T, flops_per_sample=flops,
                dense_flops_per_sample=2 * loop.nstates * (loop.nstates + loop.ninputs) + 2 * loop.noutputs * (
                    loop.nstates + loop.ninputs),
-               kernel_gflops=flops / kernel_s / 1e9, closed_loop_states=loop.nstates,
+               kernel_gflops=flops / kernel_s / 1e9, closed_loop_states=loop.nstates, peak_gflops=peak,
+               kernel_share_of_peak=flops / kernel_s / 1e9 / peak,
                reference_note="control.forced_response of the interconnected closed loop (inputs r, noise), one "
                               "trial; pilc: one call of 10 trials with the learning between them",
                target=target, **extra)
@@ -384,6 +390,16 @@ def _dense_loop(A, x, y, reps):
             y[i] = total
         for i in range(n):
             x[i] = 0.5 * y[i] / (1.0 + abs(y[i]))
+
+
+def dense_peak_gflops(n, quick):
+    """GFLOP/s of :func:`_dense_loop` at size ``n`` (a tight numba dense matrix-vector loop)."""
+    rng = np.random.default_rng(0)
+    A, x, y = rng.standard_normal((n, n)) / n, rng.standard_normal(n), np.zeros(n)
+    reps = max(1000, (2_000_000 if quick else 20_000_000) // (n * n))
+    _dense_loop(A, x, y, 10)
+    seconds = timed(lambda: _dense_loop(A, x, y, reps), 3)[0]
+    return 2 * n * n * reps / seconds / 1e9
 
 
 def bench_kernel_peak(study, quick):
@@ -568,6 +584,7 @@ def text_report(rows, meta):
     lines.append("")
     extras_keys = ("pilc_p99", "kernel_gflops", "gflops", "flops_per_sample", "dlsim_ratio", "back_to_back_ratio",
                    "limit_ratio", "limit_back_to_back_ratio", "limit_max_input_difference", "overhead_s_per_call",
+                   "peak_gflops", "kernel_share_of_peak",
                    "trials_per_second")
     for entry in rows:
         lines.append(wrap(f"{entry['name']}: {entry['unit']}; target {entry['target']}"))

@@ -448,12 +448,22 @@ def _product(store, S, T, out, n_out, source, n_in, shift, matrix, accumulate):
     """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)``; zero outside the trial.
 
     Row by row of the sample: both the matrix row and the source are contiguous, so the dot products vectorise.
+    ``accumulate`` + 2 marks ``M = I`` (an elementwise copy or sum).
     """
+    identity = accumulate >= 2
+    accumulate = accumulate % 2
     for s in range(S):
         for p in range(T):
             q = p + shift
             target = store[s, p]
-            if 0 <= q < T:
+            if identity and 0 <= q < T:  # M = I: an elementwise copy or sum, as numpy's + is
+                values = store[s, q]
+                for i in range(n_out):
+                    if accumulate == 1:
+                        target[_U(out + i)] += values[_U(source + i)]
+                    else:
+                        target[_U(out + i)] = values[_U(source + i)]
+            elif 0 <= q < T:
                 values = store[s, q]
                 for i in range(n_out):
                     line = _U(i * n_in)
@@ -604,8 +614,10 @@ def campaign(
     store : ndarray, shape (S, T, W)
         The update's buffers; the feedforward's columns hold the first trial's on entry.
     columns : ndarray of int64
-        ``(outputs, reference, inputs, signals, errors, feedforward, check, n_check)`` column offsets
-        (``check`` the first column that must stay finite, ``n_check`` how many; 0 for none).
+        ``(outputs, reference, inputs, signals, errors, feedforward, check, n_check, reads_outputs,
+        reads_inputs)``: column offsets (``check`` the first column that must stay finite, ``n_check``
+        how many; 0 for none), then whether the program reads the outputs, reference or errors, and
+        the inputs (the others are not written).
     dead : ndarray of bool, shape (S,)
         Seeds stopped before ``first`` (updated).
     updates : ndarray of int64, shape (1,)
@@ -617,6 +629,7 @@ def campaign(
     n_s = ints[HEADER * CONTROLLER_OUTPUT] - m_u
     c_y, c_r, c_u, c_s, c_e, c_f, c_check, n_check = (columns[0], columns[1], columns[2], columns[3], columns[4],
                                                       columns[5], columns[6], columns[7])
+    reads_outputs, reads_inputs = columns[8] == 1, columns[9] == 1
     m_f = ints[HEADER * CONTROLLER_STATE + 1] - ints[HEADER * CONTROLLER_STATE] - 2 * m_y - m_u
     feedforward = np.empty((S, T, m_f))
     signals = np.empty((S, T, n_s))
@@ -656,15 +669,18 @@ def campaign(
         for s in range(S):
             live = not dead[s]
             for p in range(T):
-                for i in range(m_y):
-                    y = measured[s, k, p, i] if live else 0.0
-                    store[s, p, c_y + i] = y
-                    store[s, p, c_r + i] = reference[p, i]
-                    store[s, p, c_e + i] = reference[p, i] - y
-                for i in range(m_u):
-                    store[s, p, c_u + i] = inputs[s, k, p, i] if live else 0.0
+                row = store[s, p]
+                if reads_outputs:
+                    for i in range(m_y):
+                        y = measured[s, k, p, i] if live else 0.0
+                        row[c_y + i] = y
+                        row[c_r + i] = reference[p, i]
+                        row[c_e + i] = reference[p, i] - y
+                if reads_inputs:
+                    for i in range(m_u):
+                        row[c_u + i] = inputs[s, k, p, i] if live else 0.0
                 for i in range(n_s):
-                    store[s, p, c_s + i] = signals[s, p, i] if live else 0.0
+                    row[c_s + i] = signals[s, p, i] if live else 0.0
         learning_update(program, program_floats, store)
         updates[0] += 1
         if n_check > 0:

@@ -320,8 +320,9 @@ def pack_update(update, n_seeds, reference, n_inputs, n_signals):
     for op in update.operations:
         if op.kind == "product":
             rows, cols = op.matrix.shape
+            identity = rows == cols and np.array_equal(op.matrix, np.eye(rows))
             program += [OP_PRODUCT, column(op.out, rows), rows, column(op.source, cols, op.start), cols,
-                        op.shift, n_floats, int(op.accumulate)]
+                        op.shift, n_floats, int(op.accumulate) + 2 * int(identity)]
             values = op.matrix.ravel()
         elif op.kind == "filter":
             channels = layout[op.source][1]
@@ -341,11 +342,16 @@ def pack_update(update, n_seeds, reference, n_inputs, n_signals):
             values = np.concatenate([g.ravel() for g in op.gains])
         floats.append(values)
         n_floats += values.size
+    read = set()
+    for op in update.operations:
+        read |= {getattr(op, name) for name in ("source", "drive", "step") if hasattr(op, name)}
     check = [layout[name] for name in update.finite]
     if len(check) > 1:
         raise ValueError("a learning update checks at most one buffer")
     check_first, check_size = check[0] if check else (0, 0)
     columns = np.array([layout[name][0] for name in ("outputs", "reference", "inputs", "signals", "errors")]
-                       + [layout[update.feedforward][0], check_first, check_size], dtype=np.int64)
+                       + [layout[update.feedforward][0], check_first, check_size,
+                          int(bool(read & {"outputs", "reference", "errors"})), int("inputs" in read)],
+                       dtype=np.int64)
     values = np.concatenate(floats) if floats else np.zeros(0)
     return np.array(program, dtype=np.int64), np.ascontiguousarray(values), store, columns, layout

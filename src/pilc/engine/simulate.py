@@ -23,6 +23,13 @@ Two ways to run a trial, with the same result to rounding
   (:func:`pilc.lti.models.modal_form`), every matrix stored by its nonzeros
   (:mod:`pilc.engine.packing`); several noise seeds of one law run in one call
   (:func:`simulate_seeds`);
+  when the law also describes its update between trials
+  (:meth:`~pilc.laws.base.LinearILCLaw.learning_update`, a
+  :class:`~pilc.laws.description.LearningUpdate`), all trials and all
+  updates run in one compiled call (:func:`pilc.engine.kernels.campaign`),
+  for every seed of :func:`simulate_seeds` at once; a law that does not (a
+  refitting estimator, a first trial unlike the next) learns in Python
+  between trial calls and is asked again before the next trial;
 * **steps** - otherwise, sample by sample through the law's step API and the
   plant's ``output``/``advance``, in the step protocol's one trial loop
   (:func:`pilc.engine.steps.run_trial`, which the machine runner runs too).
