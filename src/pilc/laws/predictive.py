@@ -481,11 +481,20 @@ class PredictiveILC(LinearILCLaw):
         window sum over ``u^s`` solved with the design's triangular factor
         (projected), then ``f = L^T(0) c``.
         """
-        n_x = self._K_eta_modal.shape[1]
         n_eta, m_u = self.laguerre.n_coefficients, self.n_inputs
         state = (("_feedforward", m_u, self._feedforward),
                  ("_coefficient_feedforward", n_eta, self._coefficient_feedforward),
                  ("_eta_previous", n_eta, self._eta_previous))
+        # The operations follow from the design alone: built once per trial length.
+        memo = self.__dict__.setdefault("_operations_by_length", {})
+        if n_samples not in memo:
+            memo[n_samples] = self._update_operations(n_samples)
+        scratch, operations = memo[n_samples]
+        return LearningUpdate(self._controller, None, "_feedforward", state, scratch, operations)
+
+    def _update_operations(self, n_samples):
+        n_x = self._K_eta_modal.shape[1]
+        n_eta = self.laguerre.n_coefficients
         operations = [Product("_eta_previous", "signals", -self._K_eta_modal),
                       Product("_eta_previous", "_coefficient_feedforward", np.eye(n_eta), accumulate=True)]
         scratch = ()
@@ -498,7 +507,7 @@ class PredictiveILC(LinearILCLaw):
                            for m in range(min(window.shape[0], n_samples))]
             operations.append(TriangularSolve("_coefficient_feedforward", "weighted", self._upper))
         operations.append(Product("_feedforward", "_coefficient_feedforward", self.laguerre.L0.T))
-        return LearningUpdate(self._controller, None, "_feedforward", state, scratch, tuple(operations))
+        return scratch, tuple(operations)
 
     def state_coefficients(self, signals):
         """``-K_eta x`` of (20) from the controller's recorded signals (state (7) with ``xi``, then ``u^s``).
