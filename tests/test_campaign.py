@@ -191,6 +191,7 @@ def test_a_diverging_campaign_stops_where_the_per_trial_path_does(chem):
     np.testing.assert_array_equal(np.isnan(one_call.inputs), np.isnan(per_trial.inputs))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_a_non_finite_update_raises_the_laws_error_on_both_paths(chem):
     # A gain of 1e300 makes the second update overflow before any output leaves the limit.
     for law in (pilc.PhaseLeadILC(1e300, lead=0), _per_trial(pilc.PhaseLeadILC(1e300, lead=0))):

@@ -206,7 +206,8 @@ def test_compiled_kernels_equal_their_plain_python_form(chem, arm, monkeypatch):
         pilc.simulate_trials(arm.plant, law(), arm.reference, 1, noise_std=arm.noise_std, seed=1),
         pilc.simulate_trials(chem.plant, pilc.NormOptimalILC(chem.model, R=0.01), chem.reference, 2),
     ]
-    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch", "riccati_sweep", "_dense_mv"):
+    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch", "riccati_sweep", "_dense_mv", "campaign",
+                 "learning_update", "_product", "_filter_pass", "_triangular_solve", "upper_solve", "_riccati_op"):
         monkeypatch.setattr(kernels, name, getattr(kernels, name).py_func)
     plain = [
         pilc.simulate_trials(chem.plant, chemical.design(chem, 2), chem.reference, 2, input_disturbance=chem.disturbance,

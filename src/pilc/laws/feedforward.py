@@ -123,10 +123,7 @@ class TrialInputILC(LinearILCLaw):
         """
         if self._input is not None and self._input.shape[-2] != n_samples:
             return None
-        memo = self.__dict__.setdefault("_operations_by_length", {})  # from the parameters alone: once per length
-        if n_samples not in memo:
-            memo[n_samples] = self.update_operations("inputs", "errors", "_input", n_samples)
-        described = memo[n_samples]
+        described = self.update_operations("inputs", "errors", "_input", n_samples)
         if described is None:
             return None
         scratch, operations = described

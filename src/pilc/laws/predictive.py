@@ -485,11 +485,7 @@ class PredictiveILC(LinearILCLaw):
         state = (("_feedforward", m_u, self._feedforward),
                  ("_coefficient_feedforward", n_eta, self._coefficient_feedforward),
                  ("_eta_previous", n_eta, self._eta_previous))
-        # The operations follow from the design alone: built once per trial length.
-        memo = self.__dict__.setdefault("_operations_by_length", {})
-        if n_samples not in memo:
-            memo[n_samples] = self._update_operations(n_samples)
-        scratch, operations = memo[n_samples]
+        scratch, operations = self._update_operations(n_samples)
         return LearningUpdate(self._controller, None, "_feedforward", state, scratch, operations)
 
     def _update_operations(self, n_samples):
