@@ -281,7 +281,7 @@ def pack_update(update, n_seeds, reference, n_inputs, n_signals):
     Returns
     -------
     program : ndarray of int64
-        :data:`pilc.engine.OP_WIDTH` integers per operation.
+        ``OP_WIDTH`` integers per operation.
     floats : ndarray
         The operations' matrices.
     store : ndarray, shape (S, T, W)

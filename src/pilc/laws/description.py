@@ -470,7 +470,7 @@ class LearningUpdate:
     ``feedforward``. After a trial the :data:`RECORDED` buffers hold what
     the law saw and ``operations`` run in order; every buffer is
     ``(time, channels)`` per seed. ``state`` names the law's learned
-    attributes (:attr:`pilc.laws.base.ILCLaw._learned`) that are buffers
+    attributes (the ``_learned`` names of :class:`pilc.laws.base.ILCLaw`) that are buffers
     kept from trial to trial, with their values before the coming trial
     (``None``: zeros); the engine writes them back to the law after the
     call, so the law is where the per-trial path would have left it.

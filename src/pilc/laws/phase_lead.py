@@ -135,11 +135,11 @@ class PhaseLeadILC(TrialInputILC):
         return u + self._learning_signal(e) @ self.gain.T
 
     def _signal_operations(self, errors, out):
-        """:meth:`_learning_signal` as operations: ``out = e(p + lead)``."""
+        """``_learning_signal`` as operations: ``out = e(p + lead)``."""
         return [Product(out, errors, np.eye(self.n_outputs), shift=self.lead)]
 
     def update_operations(self, inputs, errors, out, n_samples):
-        """``out = u + Gamma s`` with the learning signal ``s`` (:meth:`_learning_signal`) in a scratch buffer."""
+        """``out = u + Gamma s`` with the learning signal ``s`` (``_learning_signal``) in a scratch buffer."""
         signal = out + ".signal"
         operations = self._signal_operations(errors, signal)
         operations += [Product(out, inputs, np.eye(self.n_inputs)),
