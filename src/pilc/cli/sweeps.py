@@ -42,11 +42,12 @@ def add_commands(commands):
     plot = commands.add_parser("plot-sweep", help="heat maps and convergence bands of a sweep store (PNG, SVG)")
     plot.add_argument("store", type=Path, help="the sweep's .nc store")
     plot.add_argument("--trial", type=positive_int, default=None, help="trial of the heat maps (default: the last)")
-    plot.add_argument("--x", default=None, help="axis along x (default: the first with several values)")
-    plot.add_argument("--y", default=None, help="axis along y (default: the next)")
+    plot.add_argument("--x", default=None, help="axis along x, or law (default: the first with several values)")
+    plot.add_argument("--y", default=None, help="axis along y, or law (default: the next; law when there is one)")
     plot.add_argument("--at", action="append", default=[], metavar="NAME=VALUE",
                       help="value of an axis not drawn (default: its first)")
-    plot.add_argument("--out", type=Path, default=None, help="folder for the figures (default: the store's)")
+    plot.add_argument("--out", type=Path, default=None,
+                      help="folder for the figures, created if missing (default: the store's)")
     json_flag(plot)
     plot.set_defaults(handler=run_plot_sweep)
 
@@ -205,10 +206,11 @@ def run_plot_sweep(args):
         if len(values) != 1:
             raise PilcValueError(f"--at {text!r} needs one value (NAME=VALUE)")
         at[name] = values[0]
-    dataset = open_sweep(args.store)
     folder = args.out or args.store.parent
-    if not folder.is_dir():
-        raise PilcValueError(f"--out {str(folder)!r} is not an existing folder")
+    if folder.exists() and not folder.is_dir():
+        raise PilcValueError(f"--out {str(folder)!r} is a file, not a folder")
+    dataset = open_sweep(args.store)
+    folder.mkdir(parents=True, exist_ok=True)  # as pilc run and pilc compare do
     paths = write_maps(dataset, folder, stem=args.store.stem, trial=args.trial, x=args.x, y=args.y, at=at)
     if args.json:
         print(json.dumps({"figures": [str(p) for p in paths]}))

@@ -69,8 +69,10 @@ def heat_maps(dataset, trial=None, x=None, y=None, at=None):
     trial : int, optional
         1-based (default: the last).
     x, y : str, optional
-        Axes to draw (default: the first two with more than one value; with
-        one axis, the laws form the rows of a single panel).
+        Axes to draw, or ``"law"`` (default: the first two with more than
+        one value; with one axis, the laws form the rows of a single panel).
+        With ``"law"`` as one of them every law is a row (or column) of a
+        single panel; otherwise each law has its own panel.
     at : dict, optional
         Values of the other axes.
     """
@@ -84,20 +86,24 @@ def heat_maps(dataset, trial=None, x=None, y=None, at=None):
     axes = sweep_axes(dataset)
     if not axes:
         raise PilcValueError("the sweep has no axes to map (only laws and seeds); see the convergence bands")
+    allowed = axes + ["law"]
+    for option, name in (("x", x), ("y", y)):
+        if name is not None and name not in allowed:
+            raise PilcValueError(f"{option}: axis {name!r} is not in the sweep; its axes are {allowed}")
     wide = [name for name in axes if dataset.sizes[name] > 1] or axes
-    x = x or wide[0]
-    y = y or next((name for name in wide if name != x), None)
-    for name in (x, y):
-        if name is not None and name not in axes:
-            raise PilcValueError(f"axis {name!r} is not in the sweep; its axes are {axes}")
+    if x is None:
+        x = next((name for name in wide if name != y), "law")
+    if y is None:
+        y = wide[0] if x == "law" else next((name for name in wide if name != x), "law")
     if x == y:
         raise PilcValueError(f"x and y must be different axes, got {x!r} twice")
     data, held = _select(dataset, at, {x, y})
     data = data.sel(trial=trial)
-    one_panel = y is None
+    # One panel when the laws are one of the two drawn axes, else one panel per law.
+    one_panel = "law" in (x, y)
     laws = list(data["law"].values)
     panels = [None] if one_panel else laws
-    order = (["law", x, "seed"] if one_panel else ["law", y, x, "seed"])
+    order = [y, x, "seed"] if one_panel else ["law", y, x, "seed"]
     E = np.asarray(data["E"].transpose(*order).values, dtype=float)
     diverged = np.asarray(data["diverged"].transpose(*order).values, dtype=bool)
     failed = np.asarray(data["failed"].transpose(*order).values, dtype=bool)
@@ -117,9 +123,7 @@ def heat_maps(dataset, trial=None, x=None, y=None, at=None):
     image = None
     for index, law in enumerate(panels):
         ax = grid.flat[index]
-        values = median[:, 0] if one_panel else median[index]
-        shares = share[:, 0] if one_panel else share[index]
-        broken_cells = broken[:, 0] if one_panel else broken[index]
+        values, shares, broken_cells = median[index], share[index], broken[index]
         masked = np.ma.masked_invalid(np.where(values > 0, values, np.nan))
         image = ax.imshow(masked, origin="lower", aspect="auto", cmap=cmap, norm=norm, interpolation="nearest")
         rows_at, cols_at = np.nonzero(shares > 0)
@@ -132,14 +136,10 @@ def heat_maps(dataset, trial=None, x=None, y=None, at=None):
         ax.plot(cols_at, rows_at, linestyle="none", marker="s", markerfacecolor="none", markeredgecolor="black",
                 markersize=11)
         ax.set_xticks(range(data.sizes[x]), _labels(data[x].values), rotation=45, fontsize=8)
+        ax.set_yticks(range(data.sizes[y]), _labels(data[y].values), fontsize=8)
         ax.set_xlabel(x)
-        if one_panel:
-            ax.set_yticks(range(len(laws)), [str(label) for label in laws], fontsize=8)
-            ax.set_title(f"E_{trial}")
-        else:
-            ax.set_yticks(range(data.sizes[y]), _labels(data[y].values), fontsize=8)
-            ax.set_ylabel(y)
-            ax.set_title(f"{law}: E_{trial}", fontsize=10)
+        ax.set_ylabel(y)
+        ax.set_title(f"E_{trial}" if one_panel else f"{law}: E_{trial}", fontsize=10)
     for ax in list(grid.flat)[len(panels):]:
         ax.set_visible(False)
     if image is not None and norm is not None:
