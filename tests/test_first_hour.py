@@ -66,3 +66,78 @@ def test_plot_sweep_creates_out_and_accepts_law_as_an_axis(one_axis_store, tmp_p
     assert drawn.shape == (3, 2)  # gain_error along y, the two laws along x
     assert [t.get_text() for t in figure.axes[0].get_xticklabels()] == ["norm_optimal", "phase_lead"]
     figure.clear()
+
+
+# ---- tables and flags ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def flagged():
+    """A law that settles near its noise floor (feeding the noise back) and one whose E climbs back up."""
+    laws = {"norm_optimal_settles_at_floor": pilc.LawSpec("norm_optimal", {"Q": 1.0, "R": 0.01}),
+            "phase_lead_g1": pilc.LawSpec("phase_lead", {"gain": 1.0, "lead": 1})}
+    model = (np.array(A), np.array(B), np.array(C), DT)
+    reference = np.sin(np.linspace(0.0, np.pi, 60)) ** 2
+    experiment = pilc.Experiment("flags", model, model, reference, laws, n_trials=12, seeds=(0,), noise_std=1e-2)
+    return pilc.run_experiment(experiment)
+
+
+def test_tables_head_columns_with_the_labels_and_keep_codes_for_labels_no_line_can_hold(flagged):
+    from pilc.viz.tables import column_headers
+
+    table = flagged.table()
+    header = next(line for line in table.splitlines() if line.startswith("trial"))
+    assert header.split() == ["trial", "norm_optimal_settles_at_floor", "phase_lead_g1"]
+    assert "L1" not in table and "L2" not in table
+    # The rule: only a label longer than the width beside the first column gets a code.
+    long = "x" * 120
+    assert column_headers(["a", long]) == (["a", "L2"], [f"L2 = {long}"])
+
+
+# E of the robot study's runs, `pilc reproduce robot --trials 10 --json` on 12f1901 (noise floor 4.420e-4).
+ROBUST_AT_FLOOR = [0.002938, 4.251e-04, 4.766e-04, 5.023e-04, 4.809e-04, 4.626e-04, 4.712e-04, 4.928e-04,
+                   4.397e-04, 4.775e-04]
+SERIAL = [0.08721, 0.09762, 0.1736, 0.3655, 0.6452, 0.8336, 1.142, 1.402, 1.639, 2.209]
+
+
+def test_the_robust_law_at_its_noise_floor_is_not_flagged_and_the_serial_law_is():
+    from pilc.studies.reports import robot_noise_floor
+    from pilc.viz.tables import grows
+
+    floor, scatter = robot_noise_floor(1e-3, 221)
+    assert floor == pytest.approx(4.42e-4, rel=1e-12)
+    assert not grows(ROBUST_AT_FLOOR, floor, scatter)
+    assert grows(SERIAL, floor, scatter) and grows(SERIAL[:5], floor, scatter)
+
+
+def test_a_loop_at_its_noise_floor_is_flagged_in_well_under_one_run_in_a_hundred():
+    """E of a perfect tracker is sigma^2 chi^2_n: 2000 such runs of 10 trials at the robot's n = 442."""
+    from pilc.viz.tables import grows, noise_floor
+
+    floor, scatter = noise_floor([1e-3, 1e-3], 221)
+    E = 1e-6 * np.random.default_rng(26).chisquare(442, size=(2000, 10))
+    false_flags = sum(grows(run, floor, scatter) for run in E)
+    assert false_flags < 20  # 3-sigma one-sided on the last trial: about 0.2 % expected, 1 % allowed
+
+
+def test_the_flag_is_one_rule_in_the_table_the_json_summary_and_the_figure(flagged, tmp_path):
+    from pilc.viz.tables import GROWS_RULE, flag_legend
+
+    assert flagged.flags == ["", "GROWS"]
+    table = flagged.table()
+    flag_row = next(line for line in table.splitlines() if line.startswith("flag "))
+    assert flag_row.split() == ["flag", "GROWS"]
+    assert " ".join(table.split()).count(" ".join(GROWS_RULE.split())) == 1
+
+    flagged.save(tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert [law["flag"] for law in summary["laws"]] == ["", "GROWS"]
+    assert summary["flag_rule"]["GROWS"] == GROWS_RULE
+    floor, _ = flagged.noise_floor
+    assert summary["noise_floor"] == pytest.approx(60 * 1e-4, rel=1e-12) == floor
+
+    figure = flagged.plot()
+    legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
+    assert legend == ["norm_optimal_settles_at_floor", "phase_lead_g1 (GROWS)"]
+    notes = " ".join(" ".join(text.get_text().split()) for text in figure.axes[0].texts)
+    assert " ".join(flag_legend(["GROWS"]).split()) in notes
+    figure.clear()

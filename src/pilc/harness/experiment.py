@@ -281,6 +281,27 @@ class ExperimentResult:
         return {label: E.mean(axis=0) for label, E in self.E_per_seed.items()}
 
     @property
+    def noise_floor(self):
+        """``(floor, scatter)``: E of a perfect tracker under the experiment's measurement noise, mean over the
+        seeds, and its trial-to-trial standard deviation (:func:`pilc.viz.tables.noise_floor`)."""
+        from pilc.engine.steps import as_noise_std
+        from pilc.viz.tables import noise_floor
+
+        experiment = self.experiment
+        std = as_noise_std(experiment.noise_std, experiment.plant.n_outputs)
+        return noise_floor(std, experiment.reference.shape[0], len(experiment.seeds))
+
+    @property
+    def flags(self):
+        """The flag of every law, in label order: ``"DIVERGED"``, ``"GROWS"`` or ``""``
+        (:func:`pilc.viz.tables.trend`, the rule the table, the figure and ``summary.json`` share)."""
+        from pilc.viz.tables import trend
+
+        floor, scatter = self.noise_floor
+        E, diverged = self.E, self.diverged
+        return [trend(E[label], any(diverged[label]), floor, scatter) for label in self.labels]
+
+    @property
     def diverged(self):
         """``label ->`` divergence message per seed: ``None`` for a run that completed within the divergence rule
         (:attr:`pilc.TrialResult.divergence`: stopped, or E above 100x ``sum r^2`` or 10x the previous trial)."""
@@ -321,24 +342,29 @@ class ExperimentResult:
         return experiment_table(self)
 
     def to_dict(self):
-        """``{"case": name, "seeds": [...], "laws": [{"label", "law", "E", "E_per_seed", "diverged", "seconds"}]}``.
+        """``{"case", "seeds", "n_trials", "settings", "noise_floor", "flag_rule", "laws": [...]}``.
 
-        ``E`` is the mean over seeds (``null`` for a trial where a seed
-        diverged).
+        Each law: ``{"label", "law", "E", "E_per_seed", "diverged", "flag", "seconds"}``. ``E`` is the mean
+        over seeds (``null`` for a trial where a seed diverged); ``flag`` is the table's (:attr:`flags`),
+        ``flag_rule`` says what it means, ``noise_floor`` is :attr:`noise_floor`'s floor.
         """
+        from pilc.viz.tables import DIVERGED_RULE, GROWS_RULE
+
         laws = []
-        E_mean, E_per_seed, diverged = self.E, self.E_per_seed, self.diverged
-        for label in self.labels:
+        E_mean, E_per_seed, diverged, flags = self.E, self.E_per_seed, self.diverged, self.flags
+        for label, flag in zip(self.labels, flags):
             laws.append({
                 "label": label,
                 "law": self.runs[label][0].metadata.get("law"),
                 "E": [None if not np.isfinite(e) else float(e) for e in E_mean[label]],
                 "E_per_seed": [[None if not np.isfinite(e) else float(e) for e in row] for row in E_per_seed[label]],
                 "diverged": diverged[label],
+                "flag": flag,
                 "seconds": self.seconds[label],
             })
         return {"case": self.name, "seeds": list(self.seeds), "n_trials": self.experiment.n_trials,
-                "settings": self.experiment.settings, "laws": laws}
+                "settings": self.experiment.settings, "noise_floor": self.noise_floor[0],
+                "flag_rule": {"GROWS": GROWS_RULE, "DIVERGED": DIVERGED_RULE}, "laws": laws}
 
     def to_json(self):
         """:meth:`to_dict` as a JSON string."""

@@ -2,13 +2,43 @@
 
 Every table goes through :func:`pilc.viz.tables.text_table` (aligned columns,
 wrapped into blocks when wide) and :func:`pilc.viz.tables.format_number` (four
-significant digits in every cell). A run whose E grows over its last trials
-or whose loop diverged is flagged in the table itself.
+significant digits in every cell). A run whose E grows at its end or whose
+loop diverged is flagged in the table itself, by the one rule of
+:func:`pilc.viz.tables.trend` (against the noise floor and the run's own
+scatter), said in the table's legend as :func:`pilc.viz.tables.flag_legend`
+says it.
 """
 
-from pilc.viz.tables import columns_to_rows, format_column, format_number, text_table, trend, wrap
+from pilc.viz.tables import (column_headers, columns_to_rows, flag_legend, format_column, format_number,
+                             noise_floor, text_table, trend, wrap)
 
-__all__ = ["chemical_report", "robot_report", "robot_tables_report", "mismatch_grid_report"]
+__all__ = ["chemical_report", "robot_report", "robot_tables_report", "mismatch_grid_report", "robot_noise_floor",
+           "robot_flag"]
+
+
+def robot_noise_floor(noise_std, n_samples):
+    """``(floor, scatter)`` of the robot's measured E: both joints carry noise of ``noise_std`` rad.
+
+    Parameters
+    ----------
+    noise_std : float
+    n_samples : int
+        Samples of a trial.
+    """
+    return noise_floor([noise_std, noise_std], n_samples)
+
+
+def robot_flag(E, study, diverged=False):
+    """The flag of a run of the robot study (:func:`pilc.viz.tables.trend` at the study's noise floor).
+
+    Parameters
+    ----------
+    E : array_like or None
+    study : pilc.studies.robot.RobotStudy
+    diverged : bool
+    """
+    floor, scatter = robot_noise_floor(study.noise_std, study.reference.shape[0])
+    return trend(E, diverged or E is None, floor, scatter)
 
 
 def _lines(lines):
@@ -47,7 +77,7 @@ def chemical_report(results, reading, seed, integrators):
             header.append(f"{name} paper")
             columns.append([paper[min(k, 2)] for k in range(len(results[label].E))])
     rows = [[str(k + 1)] + row for k, row in enumerate(columns_to_rows([format_column(c) for c in columns]))]
-    flags = [trend(results[label].E, results[label].diverged is not None) for label in labels]
+    flags = [trend(results[label].E, results[label].diverged is not None) for label in labels]  # no measurement noise
     lines = [f"Chemical-process study (Sec. 5), disturbance seed {seed}, reading {reading.name!r}",
              f"reading: {reading.summary()}"]
     if reading.is_fitted:
@@ -58,6 +88,7 @@ def chemical_report(results, reading, seed, integrators):
     lines += text_table(header, rows)
     if any(flags):
         lines.append("flags: " + ", ".join(f"{label} {flag}" for label, flag in zip(labels, flags) if flag))
+        lines.append(flag_legend(flags))
     if {"double_integrator", "single_integrator"} <= set(labels):
         double, single = results["double_integrator"].E, results["single_integrator"].E
         lines.append("")
@@ -105,11 +136,12 @@ def robot_report(runs, sweep, study, mismatch, seed):
     rows, stopped = [], []
     for run, cells in zip(runs, columns_to_rows(columns) if n_trials else [[] for _ in runs]):
         radius = "-" if run.pole_radius is None else f"{run.pole_radius:.3f}"
-        rows.append([run.label, radius, trend(run.E, run.E is None)] + cells)
+        rows.append([run.label, radius, robot_flag(run.E, study)] + cells)
         if run.E is None:
             stopped.append(f"{run.label}: {run.diverged}")
     lines += text_table(header, rows)
-    lines.append("flag: GROWS = E rises over the last trials; DIVERGED = the loop blew up")
+    flags = [row[2] for row in rows]
+    lines += [flag_legend(flags)] if any(flags) else []
     lines += stopped
     lines += ["", "phase-lead sweep (40), lead 3, u_1 = r; rho: spectral radius of the lifted trial operator"]
     n_sweep = max((len(row["E"]) for row in sweep if row["E"] is not None), default=0)
@@ -118,8 +150,10 @@ def robot_report(runs, sweep, study, mismatch, seed):
     rows = []
     for row, cells in zip(sweep, columns_to_rows(columns) if n_sweep else [[] for _ in sweep]):
         rho = "-" if row["spectral_radius"] is None else f"{row['spectral_radius']:.4f}"
-        rows.append([f"{row['gain']:g}", rho, trend(row["E"], row["E"] is None)] + cells)
+        rows.append([f"{row['gain']:g}", rho, robot_flag(row["E"], study)] + cells)
     lines += text_table(header, rows)
+    flags = [row[2] for row in rows]
+    lines += [flag_legend(flags)] if any(flags) else []
     finished = [row for row in sweep if row["E"] is not None]
     if finished:
         best = min(finished, key=lambda row: min(row["E"]))
@@ -167,30 +201,39 @@ def robot_tables_report(harmonics_rows, pole_radius_table):
     return _lines(lines)
 
 
-def mismatch_grid_report(rows):
+def mismatch_grid_report(rows, n_samples=None):
     """The table of ``pilc reproduce robot --mismatch-grid``: E_1 / E_last per run and plant.
 
     Parameters
     ----------
     rows : list of dict
         :func:`pilc.studies.robot.mismatch_grid`.
+    n_samples : int, optional
+        Samples of a trial, for the noise floor of the flags (default: the
+        robot's reference, :func:`pilc.studies.robot.arm.paper_pick_and_place`).
 
     Returns
     -------
     str
     """
+    if n_samples is None:
+        from pilc.studies.robot.arm import paper_pick_and_place
+
+        n_samples = paper_pick_and_place().joint_angles.shape[0]
     labels = [run["label"] for run in rows[0]["runs"]]
-    codes = [f"L{index}" for index in range(1, len(labels) + 1)]
-    table = []
+    codes, legend = column_headers(labels, first=len("gain delay noise"))
+    table, flags = [], []
     for row in rows:
         cells = []
         for run in row["runs"]:
             E = run["E"]
             if E is None:
                 cells.append("DIVERGED")
+                flags.append("DIVERGED")
             else:
-                flag = " GROWS" if trend(E) == "GROWS" else ""
-                cells.append(f"{format_number(E[0], 3)}/{format_number(E[-1], 3)}{flag}")
+                flag = trend(E, False, *robot_noise_floor(row.get("noise_std", 0.0), n_samples))
+                flags.append(flag)
+                cells.append(f"{format_number(E[0], 3)}/{format_number(E[-1], 3)}" + (f" {flag}" if flag else ""))
         table.append([f"{row['gain_error']:g}", str(row["delay"]), "on" if row["noise"] else "off"] + cells)
     # The first three columns are one key: keep them together in every block.
     merged_header = ["gain delay noise"] + codes
@@ -199,5 +242,6 @@ def mismatch_grid_report(rows):
              ""]
     lines += text_table(merged_header, merged)
     lines.append("")
-    lines += [f"{code} = {label}" for code, label in zip(codes, labels)]
+    lines += [flag_legend(flags)] if any(flags) else []
+    lines += legend
     return _lines(lines)

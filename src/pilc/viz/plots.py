@@ -12,6 +12,8 @@ returns the :class:`matplotlib.figure.Figure` it drew on, whether it made the
 figure or was given axes to draw on: its axes are ``figure.axes``.
 """
 
+import textwrap
+
 import numpy as np
 
 from pilc.viz.style import (Units, axis_label, integer_trials, legend_outside, log_axis, save_figure, series_style,
@@ -191,6 +193,9 @@ def plot_inputs(result, trials=None, ax=None, units=None, title=None):
 def plot_experiment(result, ax=None, units=None, title=None):
     """E_k against trial for every law of an experiment (log scale, mean over seeds).
 
+    A law's legend entry carries its flag (``GROWS``, ``DIVERGED``), the
+    table's (:attr:`pilc.ExperimentResult.flags`).
+
     Parameters
     ----------
     result : ExperimentResult
@@ -208,9 +213,12 @@ def plot_experiment(result, ax=None, units=None, title=None):
     units = units or Units()
     if ax is None:
         _, ax = plt.subplots(figsize=(8.4, 4.6), layout="constrained")
-    for index, label in enumerate(result.labels):
+    from pilc.viz.tables import flag_legend
+
+    flags = result.flags
+    for index, (label, flag) in enumerate(zip(result.labels, flags)):
         E = result.E[label]
-        ax.plot(np.arange(1, len(E) + 1), E, label=label, **series_style(index))
+        ax.plot(np.arange(1, len(E) + 1), E, label=f"{label} ({flag})" if flag else label, **series_style(index))
     log_axis(ax)
     ax.set_xlabel("trial k")
     ax.set_ylabel(_e_label(units))
@@ -220,6 +228,9 @@ def plot_experiment(result, ax=None, units=None, title=None):
     ax.grid(True, which="major", alpha=0.3)
     ax.grid(True, which="minor", alpha=0.08)
     legend_outside(ax)
+    if any(flags):
+        ax.annotate(textwrap.fill(flag_legend(flags), 110), (0.0, -0.14), xycoords="axes fraction", va="top",
+                    fontsize="x-small")
     return ax.figure
 
 

@@ -5,6 +5,7 @@ the joints' position demands to their inner position loops (DC gain I), also
 in rad. Each title names the case, the law, its parameters and D(z).
 """
 
+from pilc.viz.tables import noise_floor, trend
 from pilc.viz.style import Units, axis_label, integer_trials, legend_outside, log_axis, series_style
 
 __all__ = ["UNITS", "CASE", "D_LABEL", "write_figures"]
@@ -17,7 +18,7 @@ CASE = "Sec. 6 robot (simulated)"
 D_LABEL = r"$D(z)$: integrator + fundamental + 2 harmonics"
 
 
-def _phase_lead_figure(sweep):
+def _phase_lead_figure(sweep, floor):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8.4, 4.6), layout="constrained")
@@ -25,8 +26,8 @@ def _phase_lead_figure(sweep):
         if row["E"] is None:
             continue
         E = row["E"]
-        growing = len(E) > 1 and E[-1] > E[-2]
-        ax.plot(range(1, len(E) + 1), E, label=f"gain {row['gain']:g}" + (" (grows)" if growing else ""),
+        flag = trend(E, False, *floor)
+        ax.plot(range(1, len(E) + 1), E, label=f"gain {row['gain']:g}" + (f" ({flag})" if flag else ""),
                 **series_style(index))
     log_axis(ax)
     ax.set(xlabel="trial k", ylabel=axis_label(r"$E_k$", UNITS.error_norm))
@@ -98,5 +99,7 @@ def write_figures(runs, sweep, out_dir):
             figures[first + offset] = lambda label=label, law=law, channel=channel: plot_trials(
                 by_label[label], trials=shown, channels=[channel], units=UNITS,
                 title=f"{CASE}, {law}: joint {channel + 1}")
-    figures[25] = lambda: _phase_lead_figure(sweep)
+    any_run = next(iter(by_label.values()))
+    floor = noise_floor(any_run.metadata.get("noise_std"), any_run.reference.shape[0])
+    figures[25] = lambda: _phase_lead_figure(sweep, floor)
     return [save_numbered_figures({number: draw()}, out_dir)[0] for number, draw in sorted(figures.items())]
