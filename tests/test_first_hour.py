@@ -141,3 +141,43 @@ def test_the_flag_is_one_rule_in_the_table_the_json_summary_and_the_figure(flagg
     notes = " ".join(" ".join(text.get_text().split()) for text in figure.axes[0].texts)
     assert " ".join(flag_legend(["GROWS"]).split()) in notes
     figure.clear()
+
+
+# ---- PoleRadiusWarning: pilc run and pilc reproduce robot say the same ----------------------------
+
+def test_the_robot_design_misses_its_pole_radius_and_both_commands_say_so():
+    from types import SimpleNamespace
+
+    from pilc.errors import PoleRadiusWarning
+    from pilc.studies.reports import robot_report
+
+    experiment = pilc.load_experiment(ROOT / "examples" / "robot.toml")
+    with pytest.warns(PoleRadiusWarning, match=r"closed-loop pole radius 0\.8726 exceeds pole_radius=0\.7"):
+        law = experiment.laws["predictive"].build(experiment)  # what `pilc run examples/robot.toml` prints
+    # `pilc reproduce robot` designs the same law with the warning silenced; its report says it instead.
+    result = SimpleNamespace(E=np.array([0.09, 0.08, 0.085]), metadata={"law": law.describe()})
+    run = SimpleNamespace(label="predictive", result=result, E=result.E, pole_radius=law.achieved_pole_radius,
+                          diverged=None)
+    study = SimpleNamespace(noise_std=1e-3, reference=np.zeros((221, 2)), noise_floor=4.42e-4)
+    mismatch = {"gain_error": (0.05, -0.05), "delay": 0, "noise_std": 1e-3, "quantisation": 0.0}
+    sweep = [{"gain": 0.5, "E": [2.87, 0.89, 0.30], "diverged": False, "spectral_radius": 1.02}]
+    report = " ".join(robot_report([run], sweep, study, mismatch, 0).split())
+    assert "PoleRadiusWarning: closed-loop pole radius above the pole_radius asked for: predictive 0.8726 > 0.7" \
+        in report
+
+
+# ---- examples/mimo_2x2.toml: why two laws diverge at trial 1 -------------------------------------
+
+def test_the_mimo_example_diverges_at_trial_1_for_the_delay_alone():
+    experiment = pilc.load_experiment(ROOT / "examples" / "mimo_2x2.toml")
+    laws = ["predictive", "serial"]
+    as_given = pilc.run_experiment(experiment, laws=laws, n_trials=2, seeds=[0])
+    for label in laws:
+        (reason,) = as_given.diverged[label]
+        assert "at trial 1" in reason and "unstable" in reason
+    without_delay = experiment.with_changes(plant=experiment.plant.replace(delay=0))
+    assert without_delay.plant.gain_error.tolist() == [0.1, -0.1]  # the gain error stays
+    result = pilc.run_experiment(without_delay, laws=laws, n_trials=2, seeds=[0])
+    assert result.diverged == {label: [None] for label in laws}
+    text = (ROOT / "examples" / "mimo_2x2.toml").read_text()
+    assert "diverge at trial 1" in text and "one sample of delay, not the gain error" in text

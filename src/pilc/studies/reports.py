@@ -13,7 +13,7 @@ from pilc.viz.tables import (column_headers, columns_to_rows, flag_legend, forma
                              noise_floor, text_table, trend, wrap)
 
 __all__ = ["chemical_report", "robot_report", "robot_tables_report", "mismatch_grid_report", "robot_noise_floor",
-           "robot_flag"]
+           "robot_flag", "missed_pole_radius"]
 
 
 def robot_noise_floor(noise_std, n_samples):
@@ -107,6 +107,38 @@ def chemical_report(results, reading, seed, integrators):
     return _lines(lines)
 
 
+def missed_pole_radius(law_description):
+    """``(achieved, asked)`` when a law's design missed its ``pole_radius`` (the PoleRadiusWarning case), else ``None``.
+
+    Parameters
+    ----------
+    law_description : dict or None
+        A law's ``describe()`` (a run's ``metadata["law"]``); a law with a
+        trial-1 feedback design describes it under ``"feedback"``.
+    """
+    if not law_description:
+        return None
+    feedback = law_description.get("feedback", law_description)
+    asked, achieved = feedback.get("pole_radius"), feedback.get("achieved_pole_radius")
+    if asked is None or achieved is None or not achieved > asked:
+        return None
+    return float(achieved), float(asked)
+
+
+def _missed_radius(runs):
+    """The PoleRadiusWarning of the designs, said once in the report (the study designs them with it silenced)."""
+    missed = []
+    for run in runs:
+        pair = missed_pole_radius(None if run.result is None else run.result.metadata.get("law"))
+        if pair is not None:
+            missed.append(f"{run.label} {pair[0]:.4f} > {pair[1]:g}")
+    if not missed:
+        return []
+    return [f"PoleRadiusWarning: closed-loop pole radius above the pole_radius asked for: {', '.join(missed)}; "
+            "N and Np do not reach the Riccati gain of eq. (36) (Table 1's design, kept as the paper gives it; "
+            "`pilc run examples/robot.toml` warns the same)"]
+
+
 def robot_report(runs, sweep, study, mismatch, seed):
     """The tables of ``pilc reproduce robot``: E_k per run, then the phase-lead sweep.
 
@@ -143,6 +175,7 @@ def robot_report(runs, sweep, study, mismatch, seed):
     flags = [row[2] for row in rows]
     lines += [flag_legend(flags)] if any(flags) else []
     lines += stopped
+    lines += _missed_radius(runs)
     lines += ["", "phase-lead sweep (40), lead 3, u_1 = r; rho: spectral radius of the lifted trial operator"]
     n_sweep = max((len(row["E"]) for row in sweep if row["E"] is not None), default=0)
     header = ["gain", "rho", "flag"] + [f"E_{k + 1}" for k in range(n_sweep)]
