@@ -181,3 +181,31 @@ def test_the_mimo_example_diverges_at_trial_1_for_the_delay_alone():
     assert result.diverged == {label: [None] for label in laws}
     text = (ROOT / "examples" / "mimo_2x2.toml").read_text()
     assert "diverge at trial 1" in text and "one sample of delay, not the gain error" in text
+
+
+# ---- InternalModel.from_reference: trend first, then the period -----------------------------------
+
+def test_from_reference_removes_a_ramp_before_it_looks_for_the_period():
+    t = np.arange(400)
+    model = pilc.InternalModel.from_reference(np.sin(2 * np.pi * t / 40) + 0.01 * t)
+    selection = model.selection
+    # The period is refined by least squares within one sample of the autocorrelation peak; what is left of
+    # the ramp after its removal shifts it by far less than a twentieth of a sample.
+    assert abs(selection.period - 40.0) < 0.05 and selection.period_from == "autocorrelation"
+    assert (selection.harmonics, selection.trend_order, selection.integrators) == (1, 1, 2)
+    assert model.integrators == 2 and len(model.frequencies) == 1
+    np.testing.assert_allclose(model.frequencies[0][0], 2 * np.pi / 40, rtol=0.05 / 40)
+    text = str(selection)
+    assert "period 40" in text and "a linear trend removed, 2 integrator(s)" in text
+    assert "repeats only once a polynomial of order 1 is removed" in selection.why
+    # D(z) annihilates the reference: the filtered reference vanishes after the filter's start-up.
+    filtered = model.filter(np.sin(2 * np.pi * t / 40) + 0.01 * t)[model.degree:]
+    assert np.max(np.abs(filtered)) < 1e-2  # the period is 40 within 0.05 samples: the residual stays small
+
+
+def test_from_reference_says_when_a_trend_alone_holds_the_reference_and_when_integrators_fall_short():
+    ramp = pilc.InternalModel.from_reference(0.01 * np.arange(100))
+    assert ramp.selection.period_from == "trend" and ramp.integrators == 2 and len(ramp.frequencies) == 0
+    t = np.arange(400)
+    short = pilc.InternalModel.from_reference(np.sin(2 * np.pi * t / 40) + 0.01 * t, integrators=1)
+    assert short.integrators == 1 and "cannot track a trend of order 1" in str(short.selection)

@@ -24,6 +24,8 @@ __all__ = [
     "AugmentedModel",
     "augment",
     "find_period",
+    "remove_trend",
+    "MAX_TREND_ORDER",
     "harmonic_energy_fraction",
     "harmonics_for_energy",
 ]
@@ -121,15 +123,23 @@ class InternalModel:
         return cls(integrators=integrators, frequencies=[i * omega for i in range(1, harmonics + 1)])
 
     @classmethod
-    def from_reference(cls, reference, dt=None, energy_fraction=0.99, max_harmonics=None, integrators=1, period=None):
-        """D(z) for a repeating reference: its fundamental period and the fewest harmonics holding its energy.
+    def from_reference(cls, reference, dt=None, energy_fraction=0.99, max_harmonics=None, integrators=None, period=None,
+                       trend_order=None):
+        """D(z) for a repeating reference: its trend, its fundamental period and the fewest harmonics holding its energy.
 
-        The period is found from the signal (:func:`find_period`: the first
-        strong peak of the autocorrelation), not assumed to be the trial
-        length; then the smallest ``l`` whose DC + harmonics ``1..l`` of
-        ``2 pi / period`` hold ``energy_fraction`` of the energy
-        (:func:`harmonics_for_energy`) is embedded (Remark 1, eq. 1). What was
-        chosen and why is in the result's :attr:`selection`.
+        A reference may repeat on top of a polynomial trend (a sine riding on
+        a ramp). The trend of the lowest order ``d`` (0, 1 or 2) after whose
+        removal (least squares) the reference repeats is taken off first;
+        then the period is found from what is left (:func:`find_period`: the
+        first strong peak of the autocorrelation), not assumed to be the
+        trial length, and the smallest ``l`` whose DC + harmonics ``1..l`` of
+        ``2 pi / period`` hold ``energy_fraction`` of the energy left
+        (:func:`harmonics_for_energy`) is embedded (Remark 1, eq. 1) with
+        ``d + 1`` factors ``1 - z^-1``, which track a polynomial of order
+        ``d`` (internal model principle). Without a repeat at any order the
+        trial is one period and no trend is removed. What was found and why
+        is in the result's :attr:`selection` (:class:`ReferenceSelection`;
+        ``print(model.selection)`` says it in a sentence).
 
         Parameters
         ----------
@@ -141,10 +151,17 @@ class InternalModel:
             Fraction of the energy the embedded frequencies must hold, in (0, 1).
         max_harmonics : int, optional
             Upper limit on ``l``.
-        integrators : int, default 1
-            Factors ``1 - z^-1`` (constants).
+        integrators : int, optional
+            Factors ``1 - z^-1`` (default: the trend order + 1; 1 without a
+            trend, as :meth:`constant`). Fewer than the trend order + 1 track
+            the trend with an error that the selection's message names.
         period : float, optional
-            The period in samples, when known (skips the search).
+            The period in samples, when known (skips the search; the trend
+            is then the lowest order after whose removal the reference
+            repeats with this period).
+        trend_order : int, optional
+            The polynomial order to remove, when known (default: searched,
+            0 to :data:`MAX_TREND_ORDER`).
 
         Returns
         -------
@@ -154,25 +171,65 @@ class InternalModel:
         --------
         >>> t = np.arange(400)
         >>> im = InternalModel.from_reference(np.sin(2 * np.pi * t / 100) + 0.3 * np.sin(4 * np.pi * t / 100))
-        >>> round(im.selection.period, 4), im.selection.harmonics
-        (100.0, 2)
+        >>> round(im.selection.period, 4), im.selection.harmonics, im.selection.trend_order
+        (100.0, 2, 0)
+
+        A sine of period 40 samples on a ramp: the ramp is removed, the
+        period found, and two integrators track the ramp.
+
+        >>> im = InternalModel.from_reference(np.sin(2 * np.pi * t / 40) + 0.01 * t)
+        >>> round(im.selection.period, 3), im.selection.harmonics, im.selection.trend_order, im.integrators
+        (40.0, 1, 1, 2)
         """
         array = _unit_signal(reference)
         if array.shape[0] < 4:
             raise PilcValueError(f"reference must have at least 4 samples to find its period, got {array.shape[0]}")
         if dt is not None:
             dt = as_positive(dt, "dt")
-        if period is None:
-            period, how = find_period(array)
-        else:
-            period, how = _period_samples(period), "given"
+        if period is not None:
+            period = _period_samples(period)
             if period > array.shape[0]:
                 raise PilcValueError(f"period must be at most the reference's {array.shape[0]} samples, got {period:g}")
-        harmonics = harmonics_for_energy(array, energy_fraction, max_harmonics, period=period)
-        fraction = harmonic_energy_fraction(array, harmonics, period=period)
-        model = cls.periodic(period, harmonics, integrators=integrators)
+        if trend_order is None:
+            orders = range(MAX_TREND_ORDER + 1)
+        else:
+            orders = [as_int(trend_order, "trend_order", 0, maximum=min(MAX_TREND_ORDER, array.shape[0] - 2))]
+        fraction_asked = as_float(energy_fraction, "energy_fraction")
+        if not 0.0 < fraction_asked < 1.0:
+            raise PilcValueError(f"energy_fraction must lie in (0, 1), got {fraction_asked}")
+        total = float(np.sum(array**2))
+        if total == 0:
+            raise PilcValueError("reference is identically zero; it has no harmonics to embed")
+        found = None
+        for order in orders:
+            residual = remove_trend(array, order)
+            left = float(np.sum((residual - residual.mean(axis=0)) ** 2)) if order == 0 else float(np.sum(residual**2))
+            if left <= (1.0 - fraction_asked) * total:  # the trend alone holds the energy: integrators only
+                found = order, None, float(array.shape[0]), "trend", 0, 1.0 - left / total
+                break
+            if period is None:
+                lag, how = find_period(residual)
+            else:
+                lag, how = period, "given"
+            if how not in ("autocorrelation", "given") and trend_order is None:
+                continue
+            harmonics = harmonics_for_energy(residual, fraction_asked, max_harmonics, period=lag)
+            fraction = harmonic_energy_fraction(residual, harmonics, period=lag)
+            if fraction >= fraction_asked or trend_order is not None:
+                found = order, residual, lag, how, harmonics, fraction
+                break
+        if found is None:  # no repeat at any order: the trial is one period, nothing removed (as order 0)
+            lag, how = find_period(array) if period is None else (period, "given")
+            harmonics = harmonics_for_energy(array, fraction_asked, max_harmonics, period=lag)
+            found = 0, array, lag, how, harmonics, harmonic_energy_fraction(array, harmonics, period=lag)
+        order, residual, period, how, harmonics, fraction = found
+        needed = order + 1
+        integrators = needed if integrators is None else as_int(integrators, "integrators", 0, maximum=MAX_FACTORS)
+        model = cls.periodic(period, harmonics, integrators=integrators) if harmonics else cls(integrators=integrators)
         seconds = None if dt is None else period * dt
-        model.selection = ReferenceSelection(period, seconds, harmonics, fraction, float(energy_fraction), how)
+        model.selection = ReferenceSelection(period, seconds, harmonics, fraction, float(energy_fraction), how,
+                                             order, integrators, _why(order, how, trend_order is not None,
+                                                                     integrators, needed, found[1] is array))
         return model
 
     @property
@@ -222,7 +279,7 @@ class InternalModel:
 
 @dataclass(frozen=True)
 class ReferenceSelection:
-    """What :meth:`InternalModel.from_reference` found and chose.
+    """What :meth:`InternalModel.from_reference` found and chose, and why (``str()`` says it in a sentence).
 
     Attributes
     ----------
@@ -233,13 +290,23 @@ class ReferenceSelection:
     harmonics : int
         Harmonics ``l`` of the fundamental embedded (eq. 1).
     energy_fraction : float
-        Fraction of the reference's energy at DC and those harmonics.
+        Fraction of the energy left after the trend's removal at DC and
+        those harmonics.
     target_fraction : float
         The fraction asked for.
     period_from : str
         How the period was found: ``"autocorrelation"``, ``"trial"`` (no
         shorter period; the trial repeats), ``"trial - 1"`` (the same, with
-        the last sample equal to the first) or ``"given"``.
+        the last sample equal to the first), ``"given"``, or ``"trend"``
+        (the polynomial trend alone holds the energy: no frequency, only
+        integrators; ``harmonics`` is 0).
+    trend_order : int
+        Order of the polynomial trend removed before the period was sought
+        (0: the mean only).
+    integrators : int
+        Factors ``1 - z^-1`` embedded.
+    why : str
+        Why this trend order and period, in words.
     """
 
     period: float
@@ -248,13 +315,72 @@ class ReferenceSelection:
     energy_fraction: float
     target_fraction: float
     period_from: str
+    trend_order: int = 0
+    integrators: int = 1
+    why: str = ""
+
+    @property
+    def message(self):
+        """The selection in a sentence (``str(selection)``)."""
+        return str(self)
 
     def __str__(self):
         seconds = "" if self.period_seconds is None else f" ({self.period_seconds:.6g} s)"
-        return (
-            f"period {self.period:.6g} samples{seconds} ({self.period_from}); {self.harmonics} harmonic(s) "
-            f"hold {self.energy_fraction:.4f} of the energy (asked for {self.target_fraction:g})"
+        trend = {0: "no trend", 1: "a linear trend", 2: "a quadratic trend"}.get(self.trend_order,
+                                                                                 f"a trend of order {self.trend_order}")
+        text = (
+            f"period {self.period:.4g} samples{seconds} ({self.period_from}); {self.harmonics} harmonic(s) "
+            f"hold {self.energy_fraction:.4f} of the energy (asked for {self.target_fraction:g}); "
+            f"{trend} removed, {self.integrators} integrator(s)"
         )
+        return f"{text}: {self.why}" if self.why else text
+
+
+MAX_TREND_ORDER = 2
+"""Highest polynomial order :meth:`InternalModel.from_reference` removes before it looks for a period."""
+
+
+def remove_trend(reference, order):
+    """The reference minus its least-squares polynomial of ``order`` in the sample index (per channel).
+
+    Order 0 returns the reference itself: :func:`find_period` removes the
+    mean, and DC is one of the embedded frequencies.
+
+    Parameters
+    ----------
+    reference : array_like, shape (time,) or (time, channel)
+    order : int
+
+    Returns
+    -------
+    ndarray, shape (time, channel)
+    """
+    array = as_signal(reference, "reference")
+    order = as_int(order, "order", 0, maximum=max(0, array.shape[0] - 2))
+    if order == 0:
+        return array
+    x = np.linspace(-1.0, 1.0, array.shape[0])  # well-conditioned Vandermonde columns
+    basis = np.vander(x, order + 1)
+    return array - basis @ np.linalg.lstsq(basis, array, rcond=None)[0]
+
+
+def _why(order, how, order_given, integrators, needed, fallback):
+    if how == "trend":
+        text = f"a polynomial of order {order} holds the energy asked for; it repeats nothing, so no frequency"
+    elif fallback and how in ("trial", "trial - 1"):
+        text = (f"no shorter period, even with a trend of order up to {MAX_TREND_ORDER} removed: the trial is "
+                "one period, so every harmonic of the trial that holds energy is embedded")
+    elif order_given:
+        text = f"trend order {order} as given"
+    elif order == 0:
+        text = "the reference repeats as it is"
+    else:
+        text = (f"the reference repeats only once a polynomial of order {order} is removed (with a lower order "
+                "the trend hides the period, or its harmonics cannot hold the energy)")
+    if integrators < needed:
+        text += (f"; {integrators} integrator(s) cannot track a trend of order {order} without error "
+                 f"(it needs {needed})")
+    return text
 
 
 _PERIODICITY = 0.9
@@ -294,12 +420,7 @@ def find_period(reference):
     returns = bool(np.all(np.abs(array[-1] - array[0]) <= 1e-9 * scale))
     if energy <= 0 or T < 8:
         return (float(T - 1) if returns and T > 4 else float(T)), ("trial - 1" if returns and T > 4 else "trial")
-    spectrum = np.fft.rfft(centred, n=2 * T, axis=0)
-    cross = np.fft.irfft(np.sum(np.abs(spectrum) ** 2, axis=1), n=2 * T)[:T]
-    power = np.cumsum(np.sum(centred**2, axis=1))
-    head = power[::-1]  # energy of samples 0 .. T-1-lag
-    tail = power[-1] - np.concatenate([[0.0], power[:-1]])  # energy of samples lag .. T-1
-    correlation = cross / np.sqrt(np.maximum(head * tail, 1e-300))
+    correlation = _autocorrelation(centred)
     for lag in range(3, T // 2 + 1):
         if (correlation[lag] >= _PERIODICITY and correlation[lag] >= correlation[lag - 1]
                 and correlation[lag] >= correlation[lag + 1]
@@ -311,6 +432,17 @@ def find_period(reference):
             )
             return float(fit.x), "autocorrelation"
     return (float(T - 1), "trial - 1") if returns else (float(T), "trial")
+
+
+def _autocorrelation(centred):
+    """Correlation coefficient of a centred ``(time, channel)`` signal with itself shifted by each lag 0..T-1."""
+    T = centred.shape[0]
+    spectrum = np.fft.rfft(centred, n=2 * T, axis=0)
+    cross = np.fft.irfft(np.sum(np.abs(spectrum) ** 2, axis=1), n=2 * T)[:T]
+    power = np.cumsum(np.sum(centred**2, axis=1))
+    head = power[::-1]  # energy of samples 0 .. T-1-lag
+    tail = power[-1] - np.concatenate([[0.0], power[:-1]])  # energy of samples lag .. T-1
+    return cross / np.sqrt(np.maximum(head * tail, 1e-300))
 
 
 def _fourier_basis(n_samples, harmonics, period):

@@ -516,9 +516,10 @@ def _internal_model(experiment, internal_model):
     if not isinstance(internal_model, dict):
         raise PilcTypeError(f"internal_model must be an InternalModel or a table, got {type(internal_model).__name__}")
     spec = dict(internal_model)
-    integrators = spec.pop("integrators", 1)
+    integrators = spec.pop("integrators", None)  # from_reference: its trend order + 1 unless given
     if spec.pop("from_reference", False):
         return InternalModel.from_reference(experiment.reference, dt=experiment.dt, integrators=integrators, **spec)
+    integrators = 1 if integrators is None else integrators
     if "period" in spec or "harmonics" in spec:
         if experiment.dt is not None and spec.pop("period_in_seconds", False):
             spec["period"] = spec["period"] / experiment.dt
