@@ -35,6 +35,11 @@ __all__ = [
 ]
 
 
+def __dir__():
+    """What ``dir(pilc.analysis)`` and tab completion show: the public names, not the imports (``np``, ...)."""
+    return sorted(__all__)
+
+
 def trial_operator(law, plant, n_samples):
     """Trial-to-trial operator ``T = M_u - M_e G`` of a law's learning on a plant model.
 

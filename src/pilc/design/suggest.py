@@ -80,7 +80,15 @@ class DesignSuggestion:
         return {"a": self.a, "N": self.N, "Np": self.Np, "pole_radius": self.pole_radius, "alpha": self.alpha}
 
     def __str__(self):
-        return "\n".join(f"{name} = {value!r}: {self.reasons[name]}" for name, value in self.parameters.items())
+        """One line per parameter, its value to 4 significant digits (``parameters`` holds the full values)."""
+        return "\n".join(f"{name} = {_rounded(value)}: {self.reasons[name]}" for name, value in self.parameters.items())
+
+
+def _rounded(value):
+    """An integer as it is, a float to 4 significant digits (what a reader copies into a file)."""
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return f"{float(value):.4g}"
 
 
 def dominant_time_constant(model, dt=None):

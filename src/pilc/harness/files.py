@@ -98,13 +98,13 @@ import numpy as np
 from pilc.signals import generators as signals
 from pilc._validation import (MAX_SEEDS, as_bool, as_choice, as_int, as_positive, as_real_array, as_real_matrix,
                               require_count, require_finite)
-from pilc.errors import PilcError, PilcTypeError, PilcValueError
+from pilc.errors import PilcError, PilcFileError, PilcTypeError, PilcValueError
 from pilc.harness.experiment import Experiment, LawSpec
 from pilc.harness.registry import robust_designs, signal_kinds
 from pilc.lti.models import as_discrete_model, zoh
 from pilc.lti.plants import PerturbedPlant
 
-__all__ = ["load_experiment", "read_experiment", "read_uncertainty", "SIGNAL_KINDS"]
+__all__ = ["load_experiment", "read_experiment", "read_uncertainty", "examples_folder", "SIGNAL_KINDS"]
 
 for _kind in ("sine", "piecewise_linear", "step", "filtered_square"):
     signal_kinds.register(_kind, getattr(signals, _kind))
@@ -141,6 +141,44 @@ class _Section:
         unknown = sorted(set(self.table) - self.used)
         if unknown:
             raise PilcValueError(f"{self.where} has unknown key(s) {unknown}")
+
+
+def examples_folder():
+    """The folder of pilc's example files (``dc_motor.toml``, ``mimo_2x2.toml``, ...), from any working folder.
+
+    The examples live in the repository's ``examples/``, not in the
+    installed package. They are looked for, in this order, in the folder
+    named by the environment variable ``PILC_EXAMPLES``, beside the source
+    of the pilc that is imported (a checkout installed with ``pip install
+    -e .`` or run with ``PYTHONPATH=src``), and in ``./examples``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    PilcFileError
+        None of those holds ``dc_motor.toml``; the message says where to
+        get them.
+
+    Examples
+    --------
+    >>> (examples_folder() / "dc_motor.toml").is_file()
+    True
+    """
+    import os
+
+    candidates = []
+    if os.environ.get("PILC_EXAMPLES"):
+        candidates.append(Path(os.environ["PILC_EXAMPLES"]))
+    candidates.append(Path(__file__).resolve().parents[3] / "examples")  # src/pilc/harness/files.py -> checkout
+    candidates.append(Path.cwd() / "examples")
+    for folder in candidates:
+        if (folder / "dc_motor.toml").is_file():
+            return folder
+    raise PilcFileError("pilc's example files were not found in " + ", ".join(str(c) for c in candidates)
+                        + ": they are in the repository's examples/ folder; set PILC_EXAMPLES to that folder")
 
 
 def load_experiment(path, **overrides):

@@ -171,6 +171,23 @@ def zoh(system, dt):
     Returns
     -------
     DiscreteModel
+
+    See Also
+    --------
+    pilc.PerturbedPlant : the plant the simulator runs when it differs from
+        the model by a gain error (per input), an input delay (samples),
+        input limits or output quantisation.
+
+    Examples
+    --------
+    A model, and the "true" plant with 10 % more gain and one sample of
+    input delay that a simulation runs instead:
+
+    >>> import control, pilc
+    >>> model = pilc.zoh(control.tf([1.0], [1.0, 2.0, 1.0]), 0.1)
+    >>> plant = pilc.PerturbedPlant(model, gain_error=0.1, delay=1)
+    >>> plant
+    PerturbedPlant(n=2, gain_error=[0.1], delay=1, quantisation=0.0)
     """
     dt = as_positive(dt, "dt")
     if not isinstance(system, (control.TransferFunction, control.StateSpace)):
