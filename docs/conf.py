@@ -43,6 +43,9 @@ autosummary_imported_members = False
 autodoc_default_options = {"members": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
+# The package page (generated/pilc) lists every top-level name, from pilc.__all__ itself.
+TOP_LEVEL_NAMES = [name for name, module in pilc._NAMES.items() if module != f"pilc.{name}"]
+autosummary_context = {"top_level_names": TOP_LEVEL_NAMES}
 numpydoc_show_class_members = False
 numpydoc_xref_param_type = False
 numpydoc_class_members_toctree = False

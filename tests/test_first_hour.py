@@ -209,3 +209,65 @@ def test_from_reference_says_when_a_trend_alone_holds_the_reference_and_when_int
     t = np.arange(400)
     short = pilc.InternalModel.from_reference(np.sin(2 * np.pi * t / 40) + 0.01 * t, integrators=1)
     assert short.integrators == 1 and "cannot track a trend of order 1" in str(short.selection)
+
+
+# ---- the API page, suggest, pilc.analysis, zoh's plant, the examples from any folder --------------
+
+def test_the_api_page_lists_exactly_the_top_level_names_and_the_package_page_generates_them():
+    import re
+
+    text = (ROOT / "docs" / "api.md").read_text()
+    listed = re.findall(r"^   ([A-Za-z_]+)$", text[text.index("The top-level names"):], flags=re.M)
+    assert sorted(listed) == sorted(pilc.__all__) and len(listed) == len(set(listed))
+    # The package's page is generated from pilc.__all__ (docs/conf.py -> the autosummary template).
+    import jinja2
+
+    namespace = {"__file__": str(ROOT / "docs" / "conf.py")}
+    exec(compile((ROOT / "docs" / "conf.py").read_text(), "docs/conf.py", "exec"), namespace)
+    environment = jinja2.Environment()
+    environment.filters["underline"] = lambda text, line="=": f"{text}\n{line * len(text)}"  # Sphinx's filters
+    environment.filters["escape"] = str
+    template = environment.from_string((ROOT / "docs" / "_templates" / "autosummary" / "module.rst").read_text())
+    page = template.render(fullname="pilc", modules=[], **namespace["autosummary_context"])
+    modules = {name for name in pilc.__all__ if isinstance(getattr(pilc, name), type(pilc))}
+    rendered = re.findall(r"^   ([A-Za-z_]+)$", page, flags=re.M)
+    assert rendered == [name for name in pilc.__all__ if name not in modules]
+
+
+def test_suggest_prints_four_significant_digits():
+    import control
+    import re
+
+    G = control.c2d(control.tf2ss(control.tf([1.2], [18, 9, 1])), 0.25)
+    suggestion = pilc.PredictiveILC.suggest(G, pilc.InternalModel.constant(), settling_time=3.0)
+    printed = dict(re.findall(r"^(\w+) = ([^:]+):", str(suggestion), flags=re.M))
+    assert set(printed) == set(suggestion.parameters)
+    for name, value in suggestion.parameters.items():
+        digits = printed[name].replace(".", "").replace("-", "").lstrip("0")
+        assert len(digits) <= 4, (name, printed[name])
+        assert float(printed[name]) == pytest.approx(value, rel=5e-4)  # half a unit in the 4th digit
+    assert printed["pole_radius"] != repr(suggestion.pole_radius)
+
+
+def test_pilc_analysis_shows_its_public_names_not_its_imports():
+    import pilc.analysis as analysis
+
+    assert "np" not in dir(analysis) and "dataclass" not in dir(analysis)
+    assert sorted(dir(analysis)) == sorted(analysis.__all__)
+
+
+def test_zoh_shows_the_plant_with_a_gain_error_and_a_delay():
+    assert "PerturbedPlant(model, gain_error=0.1, delay=1)" in pilc.zoh.__doc__
+    assert "PerturbedPlant(model," in (ROOT / "docs" / "api.md").read_text()
+
+
+def test_the_examples_are_found_from_any_folder(tmp_path, monkeypatch):
+    from pilc.harness.files import examples_folder
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("PILC_EXAMPLES", raising=False)
+    assert examples_folder() == ROOT / "examples"
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "dc_motor.toml").write_text((ROOT / "examples" / "dc_motor.toml").read_text())
+    monkeypatch.setenv("PILC_EXAMPLES", str(tmp_path / "mine"))
+    assert examples_folder() == tmp_path / "mine"
