@@ -271,3 +271,13 @@ def test_the_examples_are_found_from_any_folder(tmp_path, monkeypatch):
     (tmp_path / "mine" / "dc_motor.toml").write_text((ROOT / "examples" / "dc_motor.toml").read_text())
     monkeypatch.setenv("PILC_EXAMPLES", str(tmp_path / "mine"))
     assert examples_folder() == tmp_path / "mine"
+
+
+def test_the_readme_does_not_say_the_serial_law_learns_to_the_noise_floor():
+    import re
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    serial = text[text.index("`pilc.SerialPredictiveILC` learns"):][:400]
+    assert "grows from 0.087 to 2.21" in serial  # the run quoted in SERIAL above (trial 1 and trial 10)
+    assert float(re.search(r"from (\S+) to", serial).group(1)) == pytest.approx(SERIAL[0], abs=5e-4)
+    assert float(re.search(r"to (\d+\.\d+) in ten trials", serial).group(1)) == pytest.approx(SERIAL[-1], abs=5e-3)
