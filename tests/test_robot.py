@@ -107,6 +107,12 @@ def test_json_has_all_seven_runs_with_five_finite_error_norms(capsys):
             assert 0 < run["pole_radius"] < 1
         else:
             assert run["pole_radius"] is None
+    # The table's flags (issue 26): the serial law's E grows, the robust law's stays at its noise floor.
+    from pilc.viz.tables import GROWS_RULE
+
+    flags = {run["label"]: run["flag"] for run in payload["runs"]}
+    assert flags["predictive_serial"] == "GROWS" and flags["robust"] == ""
+    assert payload["flag_rule"]["GROWS"] == GROWS_RULE and payload["noise_floor"] == pytest.approx(4.42e-4)
 
 
 def test_fewer_laguerre_terms_increase_the_error(experiments, noise_free):

@@ -86,18 +86,24 @@ def _reproduce_robot(args):
     study = robot.build(**mismatch)
     runs, sweep = robot.run(n_trials=args.trials or 5, seed=args.seed, study=study)
     if args.json:
+        from pilc.studies.reports import robot_flag
+        from pilc.viz.tables import DIVERGED_RULE, GROWS_RULE
+
         payload = {
             "case": "robot",
+            "noise_floor": study.noise_floor,
+            "flag_rule": {"GROWS": GROWS_RULE, "DIVERGED": DIVERGED_RULE},
             "runs": [
                 {
                     "label": run.label,
                     "E": None if run.E is None else [float(e) for e in run.E],
                     "pole_radius": run.pole_radius,
+                    "flag": robot_flag(run.E, study),
                     **({"diverged": run.diverged} if run.diverged else {}),
                 }
                 for run in runs
             ],
-            "phase_lead_sweep": sweep,
+            "phase_lead_sweep": [{**row, "flag": robot_flag(row["E"], study)} for row in sweep],
         }
         print(json.dumps(payload))
     else:
