@@ -56,8 +56,10 @@ class NormOptimalILC(TrialInputILC):
     weights : {"absolute", "normalised"}
         ``"normalised"``: ``Q`` is relative to the model's gain ``g`` at the
         reference's frequencies (:mod:`pilc.laws.weights`): the law uses
-        ``Q / g^2``, so that ``Q = R`` removes about half of the error per
-        trial at those frequencies on any plant. Needs ``reference``.
+        ``Q / g^2``, so that ``Q = R`` weighs the error and the input change
+        alike on any plant (half of the error per trial at those frequencies
+        on the model itself; the measured rate varies, docs/tutorial.md).
+        Needs ``reference``.
     reference : array_like, optional
         One trial of the reference, only for ``weights="normalised"``.
     """

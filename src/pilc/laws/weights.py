@@ -6,9 +6,12 @@ error per trial at a frequency where the model's gain is ``g``. With
 ``weights="normalised"`` pilc divides the error weight ``Q`` by ``g^2`` (and
 a phase-lead gain by ``g``), with ``g`` the model's gain at the reference's
 frequencies (:func:`pilc.lti.models.reference_gain`), so that ``Q = R = 1``
-removes about half of the error per trial at the reference's frequencies on
-every plant, whatever its units and its sampling interval (on a motor
-sampled at 10 ms, absolute weights need ``Q`` about ``1e8`` for the same).
+would remove half of the error per trial at the reference's frequencies
+on the model itself, whatever its units and its sampling interval (on a
+motor sampled at 10 ms, absolute weights need ``Q`` about ``1e8`` for the
+same). That sets the scale, not the measured rate: on a plant that differs
+from the model, and once the error left lies at other frequencies, E falls
+faster or slower (docs/tutorial.md measures it on a lag with 10 % more gain).
 """
 
 from pilc._validation import as_choice
