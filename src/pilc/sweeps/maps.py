@@ -1,7 +1,8 @@
 """Figures of a sweep: heat maps of E over two axes per law, and convergence bands over seeds.
 
 * :func:`heat_maps` - E at one trial, the median over seeds, on a log colour
-  scale shared by every law's panel; a cell where a seed diverged is marked
+  scale shared by every law's panel (or one panel with a row or column per
+  law, when the sweep has one axis or ``law`` is asked for as ``x`` or ``y``); a cell where a seed diverged is marked
   ``x`` (with the fraction of seeds when there are several), one where the
   law could not be built a hollow square, and a cell with no finite E is grey.
 * :func:`convergence_bands` - E against trial at one point of the axes: the
