@@ -172,16 +172,12 @@ def zoh(system, dt):
     -------
     DiscreteModel
 
-    See Also
-    --------
-    pilc.PerturbedPlant : the plant the simulator runs when it differs from
-        the model by a gain error (per input), an input delay (samples),
-        input limits or output quantisation.
-
     Examples
     --------
     A model, and the "true" plant with 10 % more gain and one sample of
-    input delay that a simulation runs instead:
+    input delay that a simulation runs instead: ``pilc.PerturbedPlant``
+    takes a gain error per input, an input delay in samples, input limits
+    and output quantisation.
 
     >>> import control, pilc
     >>> model = pilc.zoh(control.tf([1.0], [1.0, 2.0, 1.0]), 0.1)
