@@ -213,12 +213,10 @@ def test_from_reference_says_when_a_trend_alone_holds_the_reference_and_when_int
 
 # ---- the API page, suggest, pilc.analysis, zoh's plant, the examples from any folder --------------
 
-def test_the_api_page_lists_exactly_the_top_level_names_and_the_package_page_generates_them():
+def test_the_package_page_lists_the_top_level_names_generated_from_all():
+    """docs/api.md's list is kept in sync by tests/test_startup.py; the generated page of ``pilc`` lists them too."""
     import re
 
-    text = (ROOT / "docs" / "api.md").read_text()
-    listed = re.findall(r"^   ([A-Za-z_]+)$", text[text.index("The top-level names"):], flags=re.M)
-    assert sorted(listed) == sorted(pilc.__all__) and len(listed) == len(set(listed))
     # The package's page is generated from pilc.__all__ (docs/conf.py -> the autosummary template).
     import jinja2
 
