@@ -279,3 +279,15 @@ def test_the_readme_does_not_say_the_serial_law_learns_to_the_noise_floor():
     assert "grows from 0.087 to 2.21" in serial  # the run quoted in SERIAL above (trial 1 and trial 10)
     assert float(re.search(r"from (\S+) to", serial).group(1)) == pytest.approx(SERIAL[0], abs=5e-4)
     assert float(re.search(r"to (\d+\.\d+) in ten trials", serial).group(1)) == pytest.approx(SERIAL[-1], abs=5e-3)
+
+
+def test_the_robot_phase_lead_figure_flags_by_the_same_rule():
+    from pilc.studies.robot.figures import _phase_lead_figure
+    from pilc.studies.reports import robot_noise_floor
+
+    sweep = [{"gain": 0.5, "E": ROBUST_AT_FLOOR, "diverged": False, "spectral_radius": 1.02},
+             {"gain": 2.0, "E": SERIAL, "diverged": False, "spectral_radius": 1.15}]
+    figure = _phase_lead_figure(sweep, robot_noise_floor(1e-3, 221))
+    legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
+    assert legend == ["gain 0.5", "gain 2 (GROWS)"]
+    figure.clear()
