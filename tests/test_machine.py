@@ -91,33 +91,52 @@ def test_mimo_plant_with_noise_and_per_trial_disturbance_equals_simulate_trials(
         io.reset(5)
 
 
-def test_pacing_holds_the_deadlines_without_drift():
-    """Sample p starts at t0 + p dt: never before, and without the work of earlier samples adding up.
+class _SimulatedClock:
+    """Stands in for the runner's ``time``: ``monotonic`` reads simulated seconds, ``sleep`` advances them."""
 
-    Each exchange takes 2 ms of a 4 ms period. A loop that slept dt after each
-    sample would start sample p at p (dt + 2 ms): its median lateness over 30
-    samples would be about 30 ms; a deadline loop's is scheduling noise.
+    def __init__(self):
+        self.now = 100.0
+
+    def monotonic(self):
+        return self.now
+
+    def sleep(self, seconds):
+        assert seconds >= 0
+        self.now += seconds
+
+
+def test_pacing_holds_the_deadlines_without_drift(monkeypatch):
+    """Sample p is taken at t0 + p dt exactly: never before, and the work of earlier samples does not add up.
+
+    Each exchange takes 2 ms of a 4 ms period on a simulated clock (so the
+    check does not depend on this machine's load). A loop that slept dt after
+    each sample would take sample p at t0 + p (dt + 2 ms), 58 ms late at the
+    last of 30.
     """
-    starts, ends = [], []
+    from pilc.machine import runner
+
+    clock = _SimulatedClock()
+    monkeypatch.setattr(runner, "time", clock)
+    taken = []
 
     class Clocked(SimulatedPlantIO):
         def exchange(self, sample, u):
-            starts.append(time.monotonic())
-            time.sleep(0.002)
             reply = super().exchange(sample, u)
-            ends.append(time.monotonic())
+            clock.sleep(0.002)
             return reply
+
+    class Recording(pilc.PhaseLeadILC):
+        def step(self, y, r):
+            taken.append(clock.monotonic())
+            return super().step(y, r)
 
     dt = 0.004
     io = Clocked(PLANT, 30, input_disturbance=DISTURBANCE[:30])
-    result = run_trials(io, pilc.PhaseLeadILC(0.5), REFERENCE[:30], 1, dt)
-    # The runner's t0, from sample 0's slack (slack = t0 + dt - finished, finished just after ends[0]);
-    # measured from starts[0] instead, a late first sample would make the others look early.
-    t0 = result.slack[0, 0] + ends[0] - dt
-    lateness = np.array(starts) - t0 - np.arange(30) * dt
-    assert np.all(lateness >= -1e-4)                  # never early (to the clock's resolution)
-    assert np.median(lateness) < 0.01
-    assert np.all(result.latency >= 0.002) and np.all(np.isfinite(result.slack))
+    result = run_trials(io, Recording(0.5), REFERENCE[:30], 1, dt)
+    lateness = np.array(taken) - taken[0] - np.arange(30) * dt
+    np.testing.assert_allclose(lateness, 0.0, rtol=0, atol=1e-9)  # float sums of dt
+    np.testing.assert_allclose(result.latency, 0.002, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(result.slack, 0.002, rtol=0, atol=1e-9)  # t0 + (p + 1) dt - (t0 + p dt + 2 ms)
 
 
 # --------------------------------------------------------------------------
