@@ -23,6 +23,7 @@ LAYERS = (
     ("pilc.design",),
     ("pilc.laws",),
     ("pilc.constrained",),
+    ("pilc.export",),
     ("pilc.engine",),
     ("pilc.analysis",),
     ("pilc.robust",),

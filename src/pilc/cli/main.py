@@ -7,6 +7,7 @@
   (:mod:`pilc.cli.sweeps`)
 * ``pilc serve-plant CASE --port P ...`` and ``pilc machine run CASE --plant udp://HOST:PORT --trials K ...``
   (:mod:`pilc.cli.machine`)
+* ``pilc export LAW --c DIR [--float] [--name PREFIX]`` (:mod:`pilc.cli.export`)
 
 Every refused input is one line on standard error and exit status 2
 (argparse's own errors included); an unexpected exception, a bug in pilc,
@@ -21,7 +22,7 @@ import sys
 import traceback
 import warnings
 
-from pilc.cli import experiments, machine, reproduce, sweeps, tune
+from pilc.cli import experiments, export, machine, reproduce, sweeps, tune
 from pilc.cli._args import Parser, fail, warn_on_stderr
 from pilc.errors import PilcError
 
@@ -30,7 +31,7 @@ __all__ = ["main"]
 INTERNAL_ERROR = 70
 """Exit status of a bug in pilc (``EX_SOFTWARE``); bad input and refused options exit with 2."""
 
-COMMAND_FAMILIES = (reproduce, experiments, tune, sweeps, machine)
+COMMAND_FAMILIES = (reproduce, experiments, tune, sweeps, machine, export)
 """The modules that add sub-commands, in the order ``pilc --help`` lists them; each has ``add_commands``."""
 
 
