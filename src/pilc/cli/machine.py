@@ -2,7 +2,7 @@
 
 * ``pilc serve-plant CASE --port P [--host H] [--seed S] [--drop F] [--delay-ms D] [--jitter-ms J]
   [--key-file FILE] [--inject VALUE@TRIAL:SAMPLE ...] [--fault-seed N] [--duration S]``
-* ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--key-file FILE] [--dt S] [--log DIR] [--resume] [--json]
+* ``pilc machine run CASE --plant udp://HOST:PORT --trials K [--mode sample|trial] [--key-file FILE] [--dt S] [--log DIR] [--resume] [--json]
   [--law LABEL] [--seed S] [--timeout-ms T] [--resends N] [--on-no-reply A] [--on-error A] [--retries N]
   [--on-measurement A] [--on-deadline A]
   [--on-watchdog A] [--fallback zeros|reference] [--output-range LO HI] [--late-ms L]
@@ -54,6 +54,9 @@ def add_commands(commands):
     run.add_argument("case", help="chemical, robot or an experiment file (.toml)")
     run.add_argument("--plant", required=True, help="the plant: udp://HOST:PORT (not loopback: needs --key-file)")
     run.add_argument("--key-file", default=None, metavar="FILE", help="the plant's pre-shared key (chmod 600)")
+    run.add_argument("--mode", choices=("sample", "trial"), default="sample",
+                     help="sample: pilc steps the law every sample (default); trial: the plant is a trial-level "
+                          "target running the law's exported controller at its own clock (docs/realtime.md)")
     run.add_argument("--trials", type=positive_int, required=True, help="trials of the campaign (with --resume: in all)")
     run.add_argument("--dt", type=non_negative, default=None,
                      help="sample period the loop is paced to, s (default: the case's; 0 runs free)")
@@ -169,7 +172,13 @@ def _machine_run(args):
     law = case.law(args.law)
     dt = case.dt if args.dt is None else args.dt
     timeout = args.timeout_ms / 1e3 if args.timeout_ms is not None else (default_timeout(dt) if dt else None)
-    plant = UDPPlantIO(host, port, timeout=timeout, resends=args.resends, key=key)
+    if args.mode == "trial":
+        from pilc.machine.trial_mode import UDPTargetIO
+
+        plant = UDPTargetIO(host, port, timeout=timeout, resends=args.resends, key=key)
+        dt = 0.0  # the target keeps the clock
+    else:
+        plant = UDPPlantIO(host, port, timeout=timeout, resends=args.resends, key=key)
     label = args.law or case.main_law
 
     def progress(record, result):

@@ -28,6 +28,23 @@ Requests and their replies (reply type = request type + 0x80):
 * ``STEP`` (3) for sample ``p``: apply ``u(p)``, move to ``p + 1``. Reply: ``y(p + 1)``.
 * ``RELEASE`` (4): the controller is done; the plant is free. Reply: no values.
 
+The trial-level protocol (a target that runs whole trials at its own clock,
+:mod:`pilc.machine.trial_mode`, docs/realtime.md) adds four requests in the
+same header, sessions, sequence numbers and tags:
+
+* ``TARGET`` (5): no values. Reply: ``[NFF, NS, key_0 .. key_3]``, the
+  exported controller's feedforward width, recorded signals and its
+  ``controller_key`` (16 bytes) as four 32-bit words, most significant first.
+* ``LOAD`` (6) for trial ``k``: values at offset ``sample`` of the upload
+  ``[r (T x m_y); f (T x NFF)]``, row-major. Reply: ``[offset + count]``.
+* ``RUN`` (7) for trial ``k`` (``sample``: the controller's RUN serial): run
+  the whole trial. Reply: ``[tripped_at, deadline misses, T]``; a resend of
+  the same serial gets the same reply without a second trial.
+* ``FETCH`` (8) for trial ``k``: the record from offset ``sample``, up to
+  1024 values per reply: per sample ``[y (m_y), u (m_u), s (NS), lateness,
+  slack]`` (seconds from the deadline to the wake-up; from the end of the
+  sample's work to the next deadline).
+
 ``ERROR`` (0xFF) replies echo the request's session, trial, sample and
 sequence number, carry an error code in ``status`` (:data:`ERRORS`), no values
 and a UTF-8 message. The first 8 bytes (magic, version, type, status) sit at
@@ -51,7 +68,7 @@ import numpy as np
 from pilc.errors import PilcTypeError, PilcValueError, PlantProtocolError
 
 __all__ = [
-    "MAGIC", "VERSION", "HEADER", "HELLO", "RESET", "STEP", "RELEASE", "ERROR", "REPLY", "ERRORS", "TAG_SIZE",
+    "MAGIC", "VERSION", "HEADER", "HELLO", "RESET", "STEP", "RELEASE", "TARGET", "LOAD", "RUN", "FETCH", "ERROR", "REPLY", "ERRORS", "TAG_SIZE",
     "FLAG_TAGGED", "MAX_TEXT", "Message", "HelloInfo", "encode", "decode", "error_name", "error_code", "type_name",
     "hello_values", "parse_hello", "version_error", "load_key", "is_loopback", "outside_loopback",
 ]
@@ -64,6 +81,8 @@ V1_HEADER = struct.Struct("<4sBBHIIIHH")
 """The 24-byte header of version 1 (used only to answer a datagram of another version)."""
 
 HELLO, RESET, STEP, RELEASE = 1, 2, 3, 4
+TARGET, LOAD, RUN, FETCH = 5, 6, 7, 8
+"""The trial-level requests (module docstring)."""
 REPLY = 0x80
 """Added to a request's type to make its reply's type."""
 ERROR = 0xFF
@@ -93,7 +112,8 @@ ERRORS = {
 _CODES = {name: code for code, name in ERRORS.items()}
 _MAX_DATAGRAM = 65507
 _MAX_COUNT = (_MAX_DATAGRAM - HEADER.size - TAG_SIZE - MAX_TEXT) // 8
-_TYPE_NAMES = {HELLO: "HELLO", RESET: "RESET", STEP: "STEP", RELEASE: "RELEASE"}
+_TYPE_NAMES = {HELLO: "HELLO", RESET: "RESET", STEP: "STEP", RELEASE: "RELEASE", TARGET: "TARGET", LOAD: "LOAD",
+               RUN: "RUN", FETCH: "FETCH"}
 _HELLO_FIELDS = ("version", "m_u", "m_y", "trial length", "dt", "trial limit", "lease", "sequence high",
                  "sequence low")
 

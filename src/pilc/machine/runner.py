@@ -144,7 +144,14 @@ def _plant_fault(exc):
 
 
 def _run_trial(index, law, plant_io, reference, dt, policy):
-    """One trial; returns ``(record, kind)``, ``kind`` the plant fault that ended it (``None``: none did)."""
+    """One trial; returns ``(record, kind)``, ``kind`` the plant fault that ended it (``None``: none did).
+
+    A trial-level target (:mod:`pilc.machine.trial_mode`) runs the whole trial at its own clock.
+    """
+    if getattr(plant_io, "trial_level", False):
+        from pilc.machine.trial_mode import run_target_trial
+
+        return run_target_trial(index, law, plant_io, reference, policy)
     trial = _Trial(index, reference, law.n_inputs, dt, policy)
     try:
         trial.record.learned = run_trial(law, plant_io, reference, index, trial)
@@ -198,7 +205,10 @@ def run_trials(plant_io, law, reference, n_trials, dt, *, policy=None, log=None,
     ----------
     plant_io : PlantIO
         The plant: :class:`~pilc.machine.plant_io.SimulatedPlantIO`,
-        :class:`~pilc.machine.udp.UDPPlantIO` or your own.
+        :class:`~pilc.machine.udp.UDPPlantIO` or your own; or a trial-level
+        target (:class:`~pilc.machine.trial_mode.UDPTargetIO`), which runs
+        each trial at its own clock with the law's exported controller (``dt``
+        is then the target's).
     law : ILCLaw
         Any law of the step protocol.
     reference : array_like, shape (time,) or (time, m_y)
