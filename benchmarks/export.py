@@ -13,6 +13,16 @@ same way and reported beside it. Then the law's Python ``step`` on the same
 samples, each call timed with ``time.perf_counter_ns``: what a user of the
 step API pays per sample today. Median and p99 per step, in microseconds.
 Targets: C <= 0.5 us median, <= 2 us p99.
+
+With ``--target SECONDS`` (30 for the issue's figure) it also runs the
+reference target (examples/target/target.c, built from the chemical study's
+controller and plant) at 1 kHz for that many seconds of trials, learning
+between trials, and beside it today's Python pacing for as long: pilc's
+runner (:func:`pilc.machine.run_trials`, ``time.sleep`` to absolute
+deadlines) on the same plant simulated in process, and the same loop with
+each sample's wake-up lateness recorded. Reported: deadline misses (a sample
+whose work ended after the next deadline) and the wake-up lateness
+p50 / p99 / max.
 """
 
 import argparse
@@ -93,12 +103,78 @@ def quantiles(ns):
     return {"median_us": float(np.median(ns)), "p99_us": float(np.quantile(ns, 0.99)), "max_us": float(ns.max())}
 
 
+def target_timing(seconds, dt=0.001):
+    """Deadline misses and wake-up lateness of the C target and of the Python pacing, ``seconds`` each."""
+    import math
+    import re
+    import subprocess
+
+    from pilc.export.plant_c import plant_to_c
+    from pilc.laws import TrialRecord
+    from pilc.machine.plant_io import SimulatedPlantIO
+    from pilc.machine.runner import _wait_until, run_trials
+    from pilc.machine.trial_mode import UDPTargetIO
+
+    case = load_case("chemical")
+    reference = case.reference
+    T = reference.shape[0]
+    n_trials = max(1, math.ceil(seconds / (T * dt)))
+    out = {"case": "chemical", "dt": dt, "trials": n_trials, "samples": n_trials * T}
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        law = case.law()
+        export = to_c(law, folder, n_samples=T)
+        plant_to_c(case.experiment.plant, folder)
+        target_c = Path(__file__).resolve().parents[1] / "examples" / "target" / "target.c"
+        program = compile_c([target_c, export.source], folder / "target", extra=[f"-I{folder}", "-lm"])
+        process = subprocess.Popen([str(program), "0", repr(dt)], stderr=subprocess.PIPE, text=True)
+        try:
+            port = int(re.search(r":(\d+)$", process.stderr.readline().strip())[1])
+            lateness, slack = [], []
+            with UDPTargetIO("127.0.0.1", port, timeout=0.5) as io:
+                for k in range(n_trials):
+                    trial = io.run(k, reference, feedforward(law, export))
+                    law.complete_trial(TrialRecord(trial.outputs, reference, trial.inputs, trial.signals,
+                                                   trial.tripped_at))
+                    lateness.append(trial.lateness)
+                    slack.append(trial.slack)
+        finally:
+            process.kill()
+            process.wait()
+    lateness, slack = np.concatenate(lateness), np.concatenate(slack)
+    out["c_target"] = {"deadline_misses": int(np.sum(slack < 0)), "lateness": quantiles(lateness * 1e9)}
+
+    # Today's Python pacing: the runner itself (misses), then its loop with the wake-up recorded.
+    io = SimulatedPlantIO(case.experiment.plant, T)
+    result = run_trials(io, case.law(), reference, n_trials, dt)
+    runner_misses = int(result.to_dict()["deadline_misses"])
+    law = case.law()
+    lateness, misses = [], 0
+    for k in range(n_trials):
+        reply = io.reset(k)
+        law.start_trial()
+        start = time.monotonic()
+        for p in range(T):
+            deadline = start + p * dt
+            _wait_until(deadline)
+            lateness.append(time.monotonic() - deadline)
+            u = law.step(np.asarray(reply.output, dtype=float), reference[p])
+            reply = io.exchange(p, u)
+            misses += time.monotonic() > start + (p + 1) * dt
+        law.end_trial()
+    out["python_runner"] = {"deadline_misses": runner_misses}
+    out["python_loop"] = {"deadline_misses": int(misses), "lateness": quantiles(np.array(lateness) * 1e9)}
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", default="robot")
     parser.add_argument("--law", default=None)
     parser.add_argument("--trials", type=int, default=200)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--target", type=float, default=0.0, metavar="SECONDS",
+                        help="also time the reference target and the Python pacing at 1 kHz for this long each")
     args = parser.parse_args(argv)
     case = load_case(args.case)
     law = case.law(args.law)
@@ -141,6 +217,8 @@ def main(argv=None):
         "met": c_step["median_us"] <= 0.5 and c_step["p99_us"] <= 2.0,
         "checksum": float(done.stdout),
     }
+    if args.target > 0:
+        result["target"] = timing = target_timing(args.target)
     if args.json:
         print(json.dumps(result))
     else:
@@ -149,6 +227,15 @@ def main(argv=None):
             print(f"  {label:18s} median {q['median_us']:.3f} us  p99 {q['p99_us']:.3f} us  max {q['max_us']:.1f} us")
         print(f"  Python / C (median): {result['ratio_median']:.1f}x; target C <= 0.5 us / <= 2 us: "
               f"{'met' if result['met'] else 'NOT met'}")
+        if args.target > 0:
+            n = timing["samples"]
+            print(f"chemical at 1 kHz, {timing['trials']} trials, {n} samples each side:")
+            for label, key in (("C target (clock_nanosleep)", "c_target"), ("Python loop (time.sleep)", "python_loop")):
+                q, misses = timing[key]["lateness"], timing[key]["deadline_misses"]
+                print(f"  {label:27s} misses {misses} ({100 * misses / n:.2f} %)  wake-up lateness p50 "
+                      f"{q['median_us']:.1f} us  p99 {q['p99_us']:.1f} us  max {q['max_us']:.1f} us")
+            misses = timing["python_runner"]["deadline_misses"]
+            print(f"  {'pilc runner (run_trials)':27s} misses {misses} ({100 * misses / n:.2f} %)")
     return 0
 
 
