@@ -127,22 +127,29 @@ def target_timing(seconds, dt=0.001):
         plant_to_c(case.experiment.plant, folder)
         target_c = Path(__file__).resolve().parents[1] / "examples" / "target" / "target.c"
         program = compile_c([target_c, export.source], folder / "target", extra=[f"-I{folder}", "-lm"])
-        process = subprocess.Popen([str(program), "0", repr(dt)], stderr=subprocess.PIPE, text=True)
-        try:
-            port = int(re.search(r":(\d+)$", process.stderr.readline().strip())[1])
-            lateness, slack = [], []
-            with UDPTargetIO("127.0.0.1", port, timeout=0.5) as io:
-                for k in range(n_trials):
-                    trial = io.run(k, reference, feedforward(law, export))
-                    law.complete_trial(TrialRecord(trial.outputs, reference, trial.inputs, trial.signals,
-                                                   trial.tripped_at))
-                    lateness.append(trial.lateness)
-                    slack.append(trial.slack)
-        finally:
-            process.kill()
-            process.wait()
-    lateness, slack = np.concatenate(lateness), np.concatenate(slack)
-    out["c_target"] = {"deadline_misses": int(np.sum(slack < 0)), "lateness": quantiles(lateness * 1e9)}
+        for mode in ("default", "rt"):
+            law = case.law()
+            process = subprocess.Popen([str(program), "0", repr(dt)] + (["rt"] if mode == "rt" else []),
+                                       stderr=subprocess.PIPE, text=True)
+            try:
+                lines = [process.stderr.readline().strip()]
+                if mode == "rt":
+                    lines.append(process.stderr.readline().strip())
+                port = int(re.search(r":(\d+)$", lines[-1])[1])
+                lateness, slack = [], []
+                with UDPTargetIO("127.0.0.1", port, timeout=0.5) as io:
+                    for k in range(n_trials):
+                        trial = io.run(k, reference, feedforward(law, export))
+                        law.complete_trial(TrialRecord(trial.outputs, reference, trial.inputs, trial.signals,
+                                                       trial.tripped_at))
+                        lateness.append(trial.lateness)
+                        slack.append(trial.slack)
+            finally:
+                process.kill()
+                process.wait()
+            lateness, slack = np.concatenate(lateness), np.concatenate(slack)
+            out[f"c_target_{mode}"] = {"deadline_misses": int(np.sum(slack < 0)),
+                                       "lateness": quantiles(lateness * 1e9), "started": lines[0]}
 
     # Today's Python pacing: the runner itself (misses), then its loop with the wake-up recorded.
     io = SimulatedPlantIO(case.experiment.plant, T)
@@ -230,7 +237,9 @@ def main(argv=None):
         if args.target > 0:
             n = timing["samples"]
             print(f"chemical at 1 kHz, {timing['trials']} trials, {n} samples each side:")
-            for label, key in (("C target (clock_nanosleep)", "c_target"), ("Python loop (time.sleep)", "python_loop")):
+            print(f"  (rt: {timing['c_target_rt']['started']})")
+            for label, key in (("C target (clock_nanosleep)", "c_target_default"),
+                               ("C target, rt", "c_target_rt"), ("Python loop (time.sleep)", "python_loop")):
                 q, misses = timing[key]["lateness"], timing[key]["deadline_misses"]
                 print(f"  {label:27s} misses {misses} ({100 * misses / n:.2f} %)  wake-up lateness p50 "
                       f"{q['median_us']:.1f} us  p99 {q['p99_us']:.1f} us  max {q['max_us']:.1f} us")

@@ -53,13 +53,20 @@ class running:
         self.process.wait()
 
 
+@pytest.fixture(scope="module")
+def chemical_target(tmp_path_factory):
+    if c_compiler() is None:
+        pytest.skip("no C compiler (cc or $CC)")
+    case = load_case("chemical")
+    return case, build_target(case, tmp_path_factory.mktemp("target"))
+
+
 @needs_cc
-def test_a_trial_level_campaign_on_the_target_equals_simulate_trials(tmp_path):
+def test_a_trial_level_campaign_on_the_target_equals_simulate_trials(chemical_target, tmp_path):
     from pilc.machine.runner import run_trials
     from pilc.machine.trial_mode import UDPTargetIO
 
-    case = load_case("chemical")
-    program = build_target(case, tmp_path)
+    case, program = chemical_target
     n_trials = 4
     expected = pilc.simulate_trials(case.experiment.plant, case.law(), case.reference, n_trials)
     with running(program, 0.0005) as target, UDPTargetIO("127.0.0.1", target.port, timeout=0.5) as io:
@@ -73,13 +80,28 @@ def test_a_trial_level_campaign_on_the_target_equals_simulate_trials(tmp_path):
 
 
 @needs_cc
-def test_machine_run_mode_trial_resumes_and_refuses_another_controller(tmp_path, capsys):
+def test_a_fault_found_in_the_targets_record_is_not_learned_from(chemical_target):
+    from pilc.machine.faults import FaultPolicy
+    from pilc.machine.runner import run_trials
+    from pilc.machine.trial_mode import UDPTargetIO
+
+    case, program = chemical_target
+    bound = 0.5 * np.max(np.abs(case.reference))  # the first trial's output passes it (it tracks r)
+    policy = FaultPolicy(output_range=(-bound, bound), learn_from_faulty=False)
+    with running(program, 0.0002) as target, UDPTargetIO("127.0.0.1", target.port, timeout=0.5) as io:
+        result = run_trials(io, case.law(), case.reference, 2, 0.0, policy=policy)
+    assert result.to_dict()["learned"] == [False, False]
+    assert all(fault.kind == "range" for fault in result.faults)
+    assert result.E[0] == result.E[1]  # nothing learned: the second trial is the first again, bit for bit
+
+
+@needs_cc
+def test_machine_run_mode_trial_resumes_and_refuses_another_controller(chemical_target, tmp_path, capsys):
     import json
 
     from pilc.cli.main import main
 
-    case = load_case("chemical")
-    program = build_target(case, tmp_path)
+    case, program = chemical_target
     expected = pilc.simulate_trials(case.experiment.plant, case.law(), case.reference, 3).E
     with running(program, 0.0005) as target:
         url = f"udp://127.0.0.1:{target.port}"

@@ -7,7 +7,10 @@
  * the recorded trial (FETCH); the learning happens there, between trials (pilc machine run --mode trial).
  * Build (the tests do):
  *     cc -std=c99 -Wall -Wextra -Werror -pedantic -O2 -I DIR target.c DIR/pilc.c -o target
- *     ./target PORT DT_SECONDS
+ *     ./target PORT DT_SECONDS [rt]
+ * With "rt" it locks its memory and asks for SCHED_FIFO priority 80 (a PREEMPT_RT PC's setting; it says on
+ * stderr whether it got it). On Linux the timer slack is set to 1 ns, so a wake-up is not deferred by the
+ * default 50 us.
  * Loopback only and without a key: a target on a network needs the HMAC-SHA256 tag of docs/machine.md.
  * Replace plant_reset / plant_output / plant_advance by the machine's I/O.
  */
@@ -19,8 +22,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sched.h>
+#include <sys/mman.h>
 #include <sys/socket.h>
 #include <time.h>
+#ifdef __linux__
+#include <sys/prctl.h>
+#endif
 
 #include "pilc.h"
 #include "plant.h"
@@ -167,6 +175,19 @@ int main(int argc, char **argv)
         return 1;
     }
     getsockname(s, (struct sockaddr *)&me, &me_length);
+#ifdef __linux__
+    prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
+#endif
+    if (argc > 3 && strcmp(argv[3], "rt") == 0) {
+        struct sched_param priority;
+        memset(&priority, 0, sizeof priority);
+        priority.sched_priority = 80;
+        if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0 || sched_setscheduler(0, SCHED_FIFO, &priority) != 0) {
+            perror("target: rt (memory lock, SCHED_FIFO 80) refused; running with the default scheduling");
+        } else {
+            fprintf(stderr, "target: SCHED_FIFO 80, memory locked\n");
+        }
+    }
     fprintf(stderr, "target: %d input(s) / %d output(s), %d samples per trial at dt = %g s; listening on "
             "udp://127.0.0.1:%u\n", MU, MY, T, dt, ntohs(me.sin_port));
     clock_gettime(CLOCK_REALTIME, &wall);

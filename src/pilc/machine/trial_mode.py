@@ -15,9 +15,12 @@ trial``): the same log, resume and fault policy; per trial::
     law.complete_trial(TrialRecord(y, r, u, s, tripped_at))
 
 Inside a trial only the target acts (its clock, the law's watchdog in the
-generated code): the policy's measurement checks are applied to the fetched
-record, and a fault found there taints the trial (not learned from unless
-``learn_from_faulty``); a deadline the target missed is counted in its slack.
+generated code): the policy's measurement checks and its watchdog are
+applied to the fetched record, and a fault found there taints the trial (not
+learned from unless ``learn_from_faulty``; its action is recorded as
+``"ignore"``, since the trial had already run); a deadline the target missed
+is counted in its slack, and taints the trial unless ``on_deadline`` is
+``"ignore"``.
 """
 
 from dataclasses import dataclass
@@ -156,6 +159,14 @@ def run_target_trial(index, law, target, reference, policy, export_key=None):
             kind, detail = problem
             fault(p, kind, "ignore", f"{detail} (found in the target's record)")
             tainted = True
+    if policy.watchdog is not None:
+        for p in range(T):
+            if policy.watchdog.tripped(trial.outputs[p], reference[p]):
+                error = np.max(np.abs(reference[p] - trial.outputs[p]))
+                fault(p, "watchdog", "ignore", f"max |r - y| = {error:.4g} > {policy.watchdog.error_limit:g} "
+                                               "(found in the target's record)")
+                tainted = True
+                break
     if policy.on_deadline != "ignore":
         for p in np.flatnonzero(trial.slack < 0):
             fault(int(p), "deadline", "ignore", f"the target finished {-trial.slack[p] * 1e3:.3g} ms late")
