@@ -1,4 +1,4 @@
-"""A law's along-trial controller for a real-time target: C99 source (:func:`to_c`) and its feedforward.
+"""A law's along-trial controller for a real-time target: C99 source (:func:`pilc.export.to_c`) and its feedforward.
 
 The learning stays on the workstation, between trials; the controller that
 runs at the sample rate (the law's :class:`~pilc.laws.description.LTIController`

@@ -1,4 +1,4 @@
-"""The along-trial controller of a linear law as C99 source: :func:`to_c` and :func:`feedforward`.
+"""The along-trial controller of a linear law as C99 source: :func:`pilc.export.to_c` and :func:`pilc.export.feedforward`.
 
 A law linear along the trial (:class:`~pilc.laws.base.LinearILCLaw`)
 describes its coming trial as data (:class:`~pilc.laws.description.TrialPlan`):

@@ -4,7 +4,7 @@
 :func:`compile_shared` builds ``NAME.c`` into a shared library with the flags
 the generated code is promised to pass (``-std=c99 -Wall -Wextra -Werror
 -pedantic``), and :class:`CController` calls ``NAME_init``,
-``NAME_start_trial`` and ``NAME_step`` through :mod:`ctypes`, with the state
+``NAME_start_trial`` and ``NAME_step`` through ``ctypes``, with the state
 struct laid out as the header declares it. The tests compare it with the
 law's Python step and the engine (``tests/test_export.py``); a real target
 links ``NAME.c`` into its own program instead (docs/realtime.md).
