@@ -30,14 +30,14 @@ def build_target(case, folder):
     reference = case.reference
     to_c(case.law(), folder, n_samples=reference.shape[0])
     plant_to_c(case.experiment.plant, folder)
-    return compile_c([TARGET, folder / "pilc.c"], folder / "target", extra=[f"-I{folder}", "-lm"])
+    return compile_c([TARGET, folder / "pilc.c"], folder / "target", extra=[f"-I{folder}", f"-I{TARGET.parent}", "-lm"])
 
 
 class running:
     """The target as a subprocess on a free loopback port; stopped (by its pid) on exit."""
 
-    def __init__(self, program, dt):
-        self.process = subprocess.Popen([str(program), "0", repr(dt)], stderr=subprocess.PIPE, text=True)
+    def __init__(self, program, dt, *options):
+        self.process = subprocess.Popen([str(program), "0", repr(dt), *options], stderr=subprocess.PIPE, text=True)
         line = self.process.stderr.readline()
         match = re.search(r"udp://127\.0\.0\.1:(\d+)", line)
         if not match:
@@ -117,3 +117,29 @@ def test_machine_run_mode_trial_resumes_and_refuses_another_controller(chemical_
         assert main(["machine", "run", "chemical", "--law", "single_integrator", "--plant", url, "--mode",
                      "trial", "--trials", "1"]) != 0
         assert "is not the exported one" in capsys.readouterr().err
+
+
+@needs_cc
+def test_with_a_key_every_datagram_is_tagged_and_a_wrong_key_gets_nothing(chemical_target, tmp_path):
+    import os
+    import secrets
+
+    from pilc.errors import PlantNotAnsweringError, PlantProtocolError
+    from pilc.machine import protocol
+    from pilc.machine.runner import run_trials
+    from pilc.machine.trial_mode import UDPTargetIO
+
+    case, program = chemical_target
+    key_file = tmp_path / "target.key"
+    key_file.write_text(secrets.token_hex(32) + "\n")
+    os.chmod(key_file, 0o600)
+    key = protocol.load_key(key_file)
+    expected = pilc.simulate_trials(case.experiment.plant, case.law(), case.reference, 2).E
+    with running(program, 0.0002, f"key={key_file}") as target:
+        with UDPTargetIO("127.0.0.1", target.port, timeout=0.5, key=key) as io:
+            result = run_trials(io, case.law(), case.reference, 2, 0.0)
+        np.testing.assert_allclose(result.E, expected, rtol=1e-9)
+        for wrong in (None, b"0" * 32):  # untagged: refused; another key: the replies fail its check
+            with UDPTargetIO("127.0.0.1", target.port, timeout=0.1, resends=1, key=wrong) as io:
+                with pytest.raises((PlantProtocolError, PlantNotAnsweringError), match="AUTH_FAILED|did not answer"):
+                    io.target()

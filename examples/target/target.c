@@ -7,11 +7,13 @@
  * the recorded trial (FETCH); the learning happens there, between trials (pilc machine run --mode trial).
  * Build (the tests do):
  *     cc -std=c99 -Wall -Wextra -Werror -pedantic -O2 -I DIR target.c DIR/pilc.c -o target
- *     ./target PORT DT_SECONDS [rt]
+ *     ./target PORT DT_SECONDS [rt] [key=FILE] [host=ADDRESS]
  * With "rt" it locks its memory and asks for SCHED_FIFO priority 80 (a PREEMPT_RT PC's setting; it says on
  * stderr whether it got it). On Linux the timer slack is set to 1 ns, so a wake-up is not deferred by the
  * default 50 us.
- * Loopback only and without a key: a target on a network needs the HMAC-SHA256 tag of docs/machine.md.
+ * With key=FILE (the pre-shared key of pilc's --key-file: the file's bytes less one trailing newline, at least
+ * 16, chmod 600) every datagram carries the HMAC-SHA256 tag of protocol version 2 and an untagged or wrongly
+ * tagged one is refused (AUTH_FAILED); host=ADDRESS binds another address than 127.0.0.1 and needs a key.
  * Replace plant_reset / plant_output / plant_advance by the machine's I/O.
  */
 #define _POSIX_C_SOURCE 200809L
@@ -25,11 +27,13 @@
 #include <sched.h>
 #include <sys/mman.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <time.h>
 #ifdef __linux__
 #include <sys/prctl.h>
 #endif
 
+#include "hmac_sha256.h"
 #include "pilc.h"
 #include "plant.h"
 
@@ -147,6 +151,26 @@ static size_t reply(uint8_t *out, const header_t *request, uint8_t type, uint16_
     return length;
 }
 
+static uint8_t key[256];
+static size_t key_length; /* 0: no key */
+
+/* The key file as pilc.machine.protocol.load_key reads it; returns 0 when it is not acceptable. */
+static int load_key(const char *path)
+{
+    struct stat info;
+    FILE *file;
+    size_t n;
+    if (stat(path, &info) != 0 || !S_ISREG(info.st_mode) || (info.st_mode & 077)) return 0;
+    file = fopen(path, "rb");
+    if (!file) return 0;
+    n = fread(key, 1, sizeof key, file);
+    fclose(file);
+    if (n > 0 && key[n - 1] == '\n') n--;
+    if (n > 0 && key[n - 1] == '\r') n--;
+    key_length = n;
+    return n >= 16 && n < sizeof key;
+}
+
 static double monotonic(void)
 {
     struct timespec t;
@@ -160,6 +184,8 @@ int main(int argc, char **argv)
     struct sockaddr_in me, holder, from;
     socklen_t me_length = sizeof me, from_length;
     double dt = argc > 2 ? atof(argv[2]) : PLANT_DT, seen = 0;
+    const char *host = "127.0.0.1";
+    int rt = 0, arg;
     uint32_t session = 0, run_trial_index = 0, run_serial = 0;
     int held = 0, have_run = 0;
     uint64_t floor_seq;
@@ -169,7 +195,29 @@ int main(int argc, char **argv)
     memset(&holder, 0, sizeof holder);
     me.sin_family = AF_INET;
     me.sin_port = htons(argc > 1 ? (uint16_t)atoi(argv[1]) : 0);
-    me.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    for (arg = 3; arg < argc; arg++) {
+        if (strcmp(argv[arg], "rt") == 0) {
+            rt = 1;
+        } else if (strncmp(argv[arg], "key=", 4) == 0) {
+            if (!load_key(argv[arg] + 4)) {
+                fprintf(stderr, "target: key file %s: missing, readable by others, or under 16 bytes\n", argv[arg] + 4);
+                return 1;
+            }
+        } else if (strncmp(argv[arg], "host=", 5) == 0) {
+            host = argv[arg] + 5;
+        } else {
+            fprintf(stderr, "target: unknown option %s (rt, key=FILE, host=ADDRESS)\n", argv[arg]);
+            return 1;
+        }
+    }
+    if (strcmp(host, "127.0.0.1") != 0 && key_length == 0) {
+        fprintf(stderr, "target: host=%s is not loopback: give key=FILE\n", host);
+        return 1;
+    }
+    if (inet_pton(AF_INET, host, &me.sin_addr) != 1) {
+        fprintf(stderr, "target: host=%s is not an IPv4 address\n", host);
+        return 1;
+    }
     if (!(dt > 0) || bind(s, (struct sockaddr *)&me, sizeof me) != 0) {
         perror("target: bind (or dt <= 0)");
         return 1;
@@ -178,7 +226,7 @@ int main(int argc, char **argv)
 #ifdef __linux__
     prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
 #endif
-    if (argc > 3 && strcmp(argv[3], "rt") == 0) {
+    if (rt) {
         struct sched_param priority;
         memset(&priority, 0, sizeof priority);
         priority.sched_priority = 80;
@@ -189,7 +237,8 @@ int main(int argc, char **argv)
         }
     }
     fprintf(stderr, "target: %d input(s) / %d output(s), %d samples per trial at dt = %g s; listening on "
-            "udp://127.0.0.1:%u\n", MU, MY, T, dt, ntohs(me.sin_port));
+            "udp://%s:%u (%s)\n", MU, MY, T, dt, host, ntohs(me.sin_port),
+            key_length ? "HMAC-SHA256 key" : "no key: loopback only");
     clock_gettime(CLOCK_REALTIME, &wall);
     floor_seq = (uint64_t)wall.tv_sec * 1000000000u + (uint64_t)wall.tv_nsec;
     pilc_init(&controller);
@@ -197,17 +246,28 @@ int main(int argc, char **argv)
         header_t h;
         size_t length;
         ssize_t n;
-        int from_holder, busy;
+        int from_holder, busy, tagged, accepted = 0;
+        size_t body;
         from_length = sizeof from;
         n = recvfrom(s, in, sizeof in, 0, (struct sockaddr *)&from, &from_length);
         if (n < 32 || memcmp(in, "PILC", 4) != 0 || in[4] != 2) continue;
         memcpy(&h, in, 32);
+        tagged = (h.flags & 1u) != 0;
+        body = (size_t)n - (tagged ? 32u : 0u);
         from_holder = held && h.session == session && from.sin_addr.s_addr == holder.sin_addr.s_addr
                       && from.sin_port == holder.sin_port;
         busy = held && !from_holder && monotonic() - seen < LEASE;
-        if (h.flags != 0) {
-            length = reply(out, &h, 0xFF, 9, NULL, 0, "this target has no key (or unknown flags)");
-        } else if ((size_t)n != 32 + 8u * h.count) {
+        if (h.flags & ~1u) {
+            length = reply(out, &h, 0xFF, 1, NULL, 0, "unknown flags");
+        } else if (key_length == 0 && tagged) {
+            length = reply(out, &h, 0xFF, 9, NULL, 0, "this target has no key");
+        } else if (key_length > 0 && !tagged) {
+            length = reply(out, &h, 0xFF, 9, NULL, 0, "the datagram carries no tag and this target has a key");
+        } else if (tagged && n < 64) {
+            length = reply(out, &h, 0xFF, 1, NULL, 0, "too short for a tag");
+        } else if (key_length > 0 && (hmac_sha256(key, key_length, in, body, out), !same_tag(out, in + body))) {
+            length = reply(out, &h, 0xFF, 9, NULL, 0, "the tag does not match");
+        } else if (body != 32 + 8u * h.count) {
             length = reply(out, &h, 0xFF, 1, NULL, 0, "count does not fit the length");
         } else if (h.type == 1) { /* HELLO */
             double hello[9];
@@ -221,6 +281,7 @@ int main(int argc, char **argv)
         } else if (busy) {
             length = reply(out, &h, 0xFF, 8, NULL, 0, "the target is held by another session");
         } else {
+            accepted = 1;
             if (!from_holder) { /* a new holder */
                 holder = from; session = h.session; held = 1; from_holder = 1; have_run = 0;
             }
@@ -281,9 +342,15 @@ int main(int argc, char **argv)
                 }
             }
         }
-        if (from_holder) {
+        if (accepted && from_holder) {
             seen = monotonic();
             if (h.seq >= floor_seq) floor_seq = h.seq + 1;
+        }
+        if (key_length > 0) { /* every reply carries the tag, ERROR replies too */
+            out[22] = 1;
+            out[23] = 0;
+            hmac_sha256(key, key_length, out, length, out + length);
+            length += 32;
         }
         sendto(s, out, length, 0, (struct sockaddr *)&from, from_length);
     }
