@@ -271,3 +271,25 @@ def test_feedforward_refuses_a_law_whose_controller_changed(tmp_path):
     assert result.E.shape == (1,)
     with pytest.raises(PilcValueError, match="is not the exported one"):
         feedforward(law, export)
+
+
+@needs_cc
+def test_a_controller_without_state_or_signals_compiles_and_steps_exactly(tmp_path):
+    """A stored-input law: ``u = f`` (no state, no recorded signals), the edge of every loop of the code."""
+    model = _random_stable(5, 2, seed=8)
+    law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
+    reference = np.sin(np.linspace(0, 3, 40))[:, None] * np.array([[1.0, 0.5]])
+    pilc.simulate_trials(model, law, reference, 2, reset=True)  # now on its stored input
+    plan = law.trial_plan(40)
+    assert plan.controller.n_states == 0 and plan.controller.n_signals == 0 and plan.feedforward is not None
+    export = to_c(law, tmp_path, name="stored")
+    ctrl = CController(export)
+    ctrl.start_trial(feedforward(law, export))
+    law.start_trial()
+    for p in range(40):
+        y = np.array([0.1 * p, -0.2])
+        np.testing.assert_array_equal(ctrl.step(y, reference[p]), law.step(y, reference[p]))
+    law.abort_trial()
+    assert ctrl.sample == 40 and ctrl.overruns == 0
+    ctrl.step(np.zeros(2), np.zeros(2))  # past T: the feedforward is zero and the step is counted
+    assert ctrl.sample == 40 and ctrl.overruns == 1
