@@ -143,3 +143,19 @@ def test_with_a_key_every_datagram_is_tagged_and_a_wrong_key_gets_nothing(chemic
             with UDPTargetIO("127.0.0.1", target.port, timeout=0.1, resends=1, key=wrong) as io:
                 with pytest.raises((PlantProtocolError, PlantNotAnsweringError), match="AUTH_FAILED|did not answer"):
                     io.target()
+
+
+def test_mode_trial_refuses_dt_and_a_law_the_target_cannot_run(capsys, tmp_path):
+    from pilc.cli.main import main
+    from pilc.machine.runner import run_trials
+    from pilc.machine.trial_mode import UDPTargetIO
+
+    assert main(["machine", "run", "chemical", "--plant", "udp://127.0.0.1:9", "--mode", "trial", "--trials", "1",
+                 "--dt", "0.1"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "the target keeps the clock" in error
+    model = ([[0.5]], [[1.0]], [[1.0]], 0.1)
+    law = pilc.constrain(pilc.NormOptimalILC(model), pilc.InputConstraints(-1.0, 1.0))
+    with UDPTargetIO("127.0.0.1", 9, timeout=0.05, resends=0) as io:  # refused before any datagram
+        with pytest.raises(pilc.errors.PilcValueError, match="cannot be exported to C"):
+            run_trials(io, law, np.ones((10, 1)), 1, 0.0)

@@ -175,6 +175,10 @@ def _machine_run(args):
     if args.mode == "trial":
         from pilc.machine.trial_mode import UDPTargetIO
 
+        if args.dt is not None:
+            raise PilcValueError("--dt paces pilc's loop; with --mode trial the target keeps the clock (set its dt "
+                                 "on the target)")
+
         plant = UDPTargetIO(host, port, timeout=timeout, resends=args.resends, key=key)
         dt = 0.0  # the target keeps the clock
     else:

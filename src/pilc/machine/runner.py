@@ -286,6 +286,10 @@ def run_trials(plant_io, law, reference, n_trials, dt, *, policy=None, log=None,
         TrialLog.check(log, resume)
         if not resume:
             _file_format(log_format)
+    if getattr(plant_io, "trial_level", False):
+        from pilc.export.c_code import plan_of
+
+        plan_of(law, reference.shape[0])  # a law the target can run: linear along the trial (else one line)
     info = plant_io.info()
     if (info.n_inputs, info.n_outputs) != (law.n_inputs, law.n_outputs):
         raise PilcValueError(f"the law is for {law.n_inputs} input(s) / {law.n_outputs} output(s) but the plant has "
