@@ -293,3 +293,26 @@ def test_a_controller_without_state_or_signals_compiles_and_steps_exactly(tmp_pa
     assert ctrl.sample == 40 and ctrl.overruns == 0
     ctrl.step(np.zeros(2), np.zeros(2))  # past T: the feedforward is zero and the step is counted
     assert ctrl.sample == 40 and ctrl.overruns == 1
+
+
+@needs_cc
+@pytest.mark.parametrize("rate", [None, 0.02])
+def test_input_limits_clip_on_the_target_as_a_saturating_actuator_does(rate, tmp_path):
+    """C with ``input_limits`` on the bare plant == the law on a saturating actuator (the engine's step path)."""
+    from pilc.constrained.bounds import LimitedActuator
+
+    plant, law, reference = _study("chemical")
+    T = reference.shape[0]
+    free = pilc.simulate_trials(plant, copy.deepcopy(law), reference, 1)
+    limits = pilc.InputConstraints(-0.8 * np.max(np.abs(free.inputs)), 0.8 * np.max(np.abs(free.inputs)), rate=rate)
+    export = to_c(law, tmp_path, name="clipped", n_samples=T, input_limits=limits)
+    ctrl = CController(export)
+    inputs, outputs = _closed_loop(plant, law, reference, 3, ctrl)
+    expected = pilc.simulate_trials(LimitedActuator(plant, limits), copy.deepcopy(law), reference, 3)
+    applied = np.stack([limits.clip_signal(u) for u in expected.inputs])  # what the actuator applied
+    assert np.any(applied != expected.inputs)  # the limits are active
+    scale = np.max(np.abs(applied))
+    # The same loop in another order of the products (tests/test_engine.py's bound for the two engine paths)
+    assert np.max(np.abs(inputs - applied)) <= ENGINE_TOLERANCE * max(1.0, scale)
+    assert np.max(np.abs(outputs - expected.outputs)) <= ENGINE_TOLERANCE * max(1.0, np.max(np.abs(outputs)))
+    assert np.all(inputs <= limits.upper + 0) and np.all(inputs >= limits.lower - 0)

@@ -230,7 +230,7 @@ def feedforward(law, exported=None, n_samples=None):
     return np.ascontiguousarray(plan.feedforward, dtype=float)
 
 
-def to_c(law, directory, name="pilc", precision="double", *, n_samples=None):
+def to_c(law, directory, name="pilc", precision="double", *, n_samples=None, input_limits=None):
     """Write ``law``'s controller along the trial as C99: ``directory/NAME.h`` and ``directory/NAME.c``.
 
     The code is the controller of the law's coming trial
@@ -255,6 +255,15 @@ def to_c(law, directory, name="pilc", precision="double", *, n_samples=None):
     precision : {"double", "float"}
     n_samples : int, optional
         ``T``, when the law does not know it yet (:func:`plan_of`).
+    input_limits : InputConstraints or (lower, upper), optional
+        Clip ``u`` on the target, after the watchdog, as
+        :meth:`pilc.InputConstraints.clip` does (amplitude, then the rate
+        about the last applied input, from rest): what a saturating actuator
+        (``PerturbedPlant(input_limits=...)``) does to the law's input. The
+        controller's state keeps running on its own output, as the law's
+        does on such an actuator; ``u`` (what the target records) is the
+        applied input, so a law that learns from its inputs rather than its
+        signals learns from the applied ones.
 
     Returns
     -------
@@ -273,7 +282,11 @@ def to_c(law, directory, name="pilc", precision="double", *, n_samples=None):
     controller = plan.controller
     if plan.watchdog is not None and isinstance(plan.watchdog.fallback, str) and law.n_inputs != law.n_outputs:
         raise PilcValueError("law: its watchdog falls back to the reference, which needs as many inputs as outputs")
-    header, source = _render(law, controller, plan.watchdog, T, name, precision)
+    from pilc.lti.limits import InputConstraints, as_constraints, as_input_limits
+
+    limits = (as_constraints(input_limits, law.n_inputs, "input_limits") if isinstance(input_limits, InputConstraints)
+              else as_input_limits(input_limits, law.n_inputs))
+    header, source = _render(law, controller, plan.watchdog, T, name, precision, limits)
     from pilc.results.atomic import atomic_write
 
     directory.mkdir(parents=True, exist_ok=True)
@@ -304,7 +317,30 @@ def _table(values, per_line=4):
     return "\n".join(lines)
 
 
-def _render(law, controller, watchdog, T, name, precision):
+def _clip_code(limits, m_u, real, precision):
+    """C lines clipping ``u`` to ``limits`` (amplitude, then the rate about ``s->u_applied``), or ``""``."""
+    if limits is None:
+        return ""
+    lines = ["    /* The input limits (pilc.InputConstraints.clip): amplitude, then the rate about the last applied u. */\n"]
+    for i in range(m_u):
+        low, high = float(limits.lower[i]), float(limits.upper[i])
+        rate = None if limits.rate is None or not np.isfinite(limits.rate[i]) else float(limits.rate[i])
+        bounds = []
+        if np.isfinite(low):
+            bounds.append(f"        if (u[{i}] < {_literal(low, precision)}) u[{i}] = {_literal(low, precision)};\n")
+        if np.isfinite(high):
+            bounds.append(f"        if (u[{i}] > {_literal(high, precision)}) u[{i}] = {_literal(high, precision)};\n")
+        if rate is not None:
+            r = _literal(rate, precision)
+            bounds.append(f"        {{\n            {real} lo = s->u_applied[{i}] - {r}, hi = s->u_applied[{i}] + {r};\n"
+                          f"            if (u[{i}] < lo) u[{i}] = lo;\n            if (u[{i}] > hi) u[{i}] = hi;\n        }}\n")
+        if bounds:
+            lines.append("    {\n" + "".join(bounds) + "    }\n")
+    lines.append(f"    for (i = 0; i < {m_u}; i++) {{\n        s->u_applied[i] = u[i];\n    }}\n")
+    return "".join(lines)
+
+
+def _render(law, controller, watchdog, T, name, precision, limits=None):
     real = precision
     M = controller.step_matrix
     m_u, m_y, m_f = controller.n_inputs, controller.n_outputs, controller.n_feedforward
@@ -341,6 +377,7 @@ typedef struct {{
     long sample;        /* samples stepped in this trial (at most T) */
     long tripped_at;    /* sample at which the watchdog fired, -1: it did not */
     long overruns;      /* steps beyond T in this trial (feedforward taken as zero) */
+    {real} u_applied[{m_u}]; /* the last applied input (the rate limit's reference; 0 at the start) */
 }} {name}_state;
 
 void {name}_init({name}_state *s);
@@ -378,6 +415,7 @@ void {name}_start_trial({name}_state *s, const {real} *feedforward)
     }} else {{
         memset(s->ff, 0, sizeof s->ff);
     }}
+    memset(s->u_applied, 0, sizeof s->u_applied);
     s->sample = 0;
     s->tripped_at = -1;
     s->overruns = 0;
@@ -431,6 +469,7 @@ void {name}_step({name}_state *s, const {real} *y, const {real} *r, {real} *u)
     if (s->tripped_at >= 0) {{
 {replace}    }}
 """)
+    body.append(_clip_code(limits, m_u, real, precision))
     body.append(f"""    if (p < {name}_T) {{
         s->sample = p + 1;
     }} else {{

@@ -95,7 +95,8 @@ class CController:
             _fields_ = [("z", real * max(export.n_states, 1)),
                         ("ff", real * max(export.n_samples * export.n_feedforward, 1)),
                         ("s", real * max(export.n_signals, 1)),
-                        ("sample", ctypes.c_long), ("tripped_at", ctypes.c_long), ("overruns", ctypes.c_long)]
+                        ("sample", ctypes.c_long), ("tripped_at", ctypes.c_long), ("overruns", ctypes.c_long),
+                        ("u_applied", real * export.n_inputs)]
 
         path = compile_shared(export) if library is None else Path(library)
         self._library = ctypes.CDLL(str(path.resolve()))
