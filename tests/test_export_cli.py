@@ -25,10 +25,16 @@ def test_export_writes_a_header_source_and_feedforward_that_compile(tmp_path, ca
 
 @needs_cc
 def test_export_float_from_an_experiment_file(tmp_path, capsys):
-    assert main(["export", "examples/machine/first_order.toml", "--c", str(tmp_path), "--float"]) == 0
+    assert main(["export", "examples/machine/first_order.toml", "--c", str(tmp_path), "--float",
+                 "--input-limits", "-2", "1.5"]) == 0
     line = capsys.readouterr().out
     assert "first-order, law norm_optimal (NormOptimalILC)" in line and "float" in line
     assert "const float *feedforward" in (tmp_path / "pilc.h").read_text()
+    source = (tmp_path / "pilc.c").read_text()
+    assert f"u[0] > {float(1.5).hex()}f" in source and f"u[0] < {float(-2).hex()}f" in source
+    assert main(["export", "robot", "--c", str(tmp_path / "new"), "--input-limits", "1", "-1"]) == 2
+    assert "lower must be below upper" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()  # refused before any work
 
 
 def test_a_bad_prefix_or_law_label_is_one_line_and_status_2(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""``pilc export LAW --c DIR [--float] [--name PREFIX] [--law LABEL] [--seed S] [--json]``: a law's controller as C.
+"""``pilc export LAW --c DIR [--float] [--name PREFIX] [--law LABEL] [--seed S] [--input-limits LO HI] [--json]``: a law's controller as C.
 
 ``LAW`` is a case as ``pilc machine run`` takes it (:mod:`pilc.machine.cases`):
 ``chemical``, ``robot`` or an experiment file (``.toml``), with ``--law`` one
@@ -13,7 +13,7 @@ that does not describe its trial as data is refused in one line.
 
 from pathlib import Path
 
-from pilc.cli._args import json_flag, seed
+from pilc.cli._args import finite, json_flag, seed
 
 __all__ = ["add_commands", "run_export"]
 
@@ -29,6 +29,8 @@ def add_commands(commands):
     parser.add_argument("--name", default="pilc", metavar="PREFIX", help="prefix of the C names and files (default pilc)")
     parser.add_argument("--law", dest="label", default=None, metavar="LABEL", help="the case's law (default: its main law)")
     parser.add_argument("--seed", type=seed, default=0, help="seed the case's law is built for (default 0)")
+    parser.add_argument("--input-limits", type=finite, nargs=2, default=None, metavar=("LOWER", "UPPER"),
+                        help="clip every input to [LOWER, UPPER] on the target, as a saturating actuator does")
     json_flag(parser, "print one JSON object (what was written) and nothing else")
     parser.set_defaults(handler=run_export)
 
@@ -44,13 +46,18 @@ def run_export(args):
     from pilc.machine.cases import load_case
     from pilc.results.atomic import atomic_write
 
+    from pilc.lti.limits import as_input_limits
+
     name = _as_c_name(args.name)
     case = load_case(args.law, args.seed)
     label = args.label or case.main_law
     law = case.law(label)
+    limits = None if args.input_limits is None else as_input_limits(tuple(args.input_limits), law.n_inputs,
+                                                                      "--input-limits")
     T = case.reference.shape[0]
     folder = prepare_folder(args.c)
-    export = to_c(law, folder, name=name, precision="float" if args.float else "double", n_samples=T)
+    export = to_c(law, folder, name=name, precision="float" if args.float else "double", n_samples=T,
+                  input_limits=limits)
     f = feedforward(law, export)
     rows = "\n".join(",".join(repr(float(value)) for value in row) for row in f)
     csv = atomic_write(folder / f"{name}_feedforward.csv", rows + "\n" if rows else "")
