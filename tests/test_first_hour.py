@@ -291,3 +291,25 @@ def test_the_robot_phase_lead_figure_flags_by_the_same_rule():
     legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
     assert legend == ["gain 0.5", "gain 2 (GROWS)"]
     figure.clear()
+
+
+@pytest.mark.parametrize("record, expected", [
+    ('{"url": "file:///home/me/pilc%20checkout", "dir_info": {}}', "/home/me/pilc checkout"),
+    ('{"url": "https://example.org/pilc.tar.gz", "archive_info": {}}', None),  # not a local folder
+    ('{"url": "file:///tmp/pilc-1.0.tar.gz", "archive_info": {}}', None),       # an archive, not a checkout
+    ("not json", None),
+])
+def test_a_plain_install_finds_the_checkout_it_was_installed_from(monkeypatch, record, expected):
+    """``pip install .`` records the folder (PEP 610 direct_url.json); examples_folder looks there."""
+    from importlib import metadata
+
+    from pilc.harness import files
+
+    class Distribution:
+        def read_text(self, name):
+            assert name == "direct_url.json"
+            return record
+
+    monkeypatch.setattr(metadata, "distribution", lambda name: Distribution())
+    found = files._installed_from()
+    assert (None if found is None else str(found)) == expected

@@ -150,7 +150,9 @@ def examples_folder():
     installed package. They are looked for, in this order, in the folder
     named by the environment variable ``PILC_EXAMPLES``, beside the source
     of the pilc that is imported (a checkout installed with ``pip install
-    -e .`` or run with ``PYTHONPATH=src``), and in ``./examples``.
+    -e .`` or run with ``PYTHONPATH=src``), in the checkout pip installed
+    pilc from (``pip install .``: the local folder its install record,
+    ``direct_url.json`` of PEP 610, names), and in ``./examples``.
 
     Returns
     -------
@@ -173,12 +175,31 @@ def examples_folder():
     if os.environ.get("PILC_EXAMPLES"):
         candidates.append(Path(os.environ["PILC_EXAMPLES"]))
     candidates.append(Path(__file__).resolve().parents[3] / "examples")  # src/pilc/harness/files.py -> checkout
+    installed_from = _installed_from()
+    if installed_from is not None:
+        candidates.append(installed_from / "examples")
     candidates.append(Path.cwd() / "examples")
     for folder in candidates:
         if (folder / "dc_motor.toml").is_file():
             return folder
     raise PilcFileError("pilc's example files were not found in " + ", ".join(str(c) for c in candidates)
                         + ": they are in the repository's examples/ folder; set PILC_EXAMPLES to that folder")
+
+
+def _installed_from():
+    """The local folder pip installed pilc from (PEP 610's ``direct_url.json``), or ``None``."""
+    import json
+    from importlib import metadata
+    from urllib.parse import unquote, urlparse
+
+    try:
+        record = json.loads(metadata.distribution("pilc").read_text("direct_url.json") or "null")
+    except (metadata.PackageNotFoundError, ValueError, OSError):
+        return None
+    if not isinstance(record, dict) or "dir_info" not in record:
+        return None
+    url = urlparse(str(record.get("url", "")))
+    return Path(unquote(url.path)) if url.scheme == "file" else None
 
 
 def load_experiment(path, **overrides):
