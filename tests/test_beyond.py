@@ -11,18 +11,6 @@ from pilc.analysis import convergence_report
 from pilc.studies import chemical, robot
 
 
-@pytest.fixture(scope="module")
-def chem():
-    # The laws' chemical claims were made on the disturbance that repeats exactly ("input" reading);
-    # docs/beyond_the_paper.md gives their numbers on the default reading too.
-    return chemical.build(0, "input")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return robot.build()
-
-
 def _chemical_run(study, law, n_trials=10, plant=None):
     return pilc.simulate_trials(
         study.plant if plant is None else plant, law, study.reference, n_trials, **study.simulation_inputs(n_trials)

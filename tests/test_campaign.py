@@ -58,16 +58,6 @@ def _quiet(make):
         return make()
 
 
-@pytest.fixture(scope="module")
-def chem():
-    return chemical.build(0, "input")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return robot.build()
-
-
 def _random_mimo(order, seed=0):
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((order, order))

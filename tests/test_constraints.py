@@ -49,11 +49,6 @@ def design(study):
         return robot.design(study)
 
 
-@pytest.fixture(scope="module")
-def chem():
-    return chemical.build(0, "input")  # the disturbance enters after the actuator
-
-
 def _run(study, law, n_trials=2, noise=1e-3, plant=None):
     return pilc.simulate_trials(study.plant if plant is None else plant, law, study.reference, n_trials,
                                 noise_std=noise, seed=3)

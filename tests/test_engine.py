@@ -40,17 +40,6 @@ def _both(plant, make_law, reference, n_trials, **options):
     )
 
 
-@pytest.fixture(scope="module")
-def chem():
-    # The input reading: its disturbance is the signal these comparisons were calibrated on.
-    return chemical.build(0, "input")
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return robot.build()
-
-
 def _quiet(make):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pilc.errors.PoleRadiusWarning)
