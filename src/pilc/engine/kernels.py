@@ -443,49 +443,112 @@ STOP_UPDATE = 3
 """Status reason: the learning update produced a non-finite value where the law requires finite ones."""
 
 
-@_compile
-def _product(store, S, T, out, n_out, source, n_in, shift, matrix, accumulate):
-    """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)``; zero outside the trial.
+_UPDATE_BLOCK_BYTES = 256 * 1024
+"""How much of ``store`` one pass of the learning update program works on: the program runs on blocks of
+seeds whose rows fit in this budget (at least one seed), all of its operations on one block before the
+next, so that the block stays in the core's second-level cache (256 KiB and more on x86-64 CPUs of the
+last decade) between operations instead of the whole store streaming from memory once per operation."""
 
-    Row by row of the sample: both the matrix row and the source are contiguous, so the dot products vectorise.
-    ``accumulate`` + 2 marks ``M = I`` (an elementwise copy or sum).
+
+@_compile
+def _product(store, s0, s1, T, out, n_out, source, n_in, shift, matrix, accumulate):
+    """``out(p) (+)= M source(p + shift)`` on columns of ``store`` ``(S, T, W)`` for seeds ``s0 .. s1 - 1``;
+    zero outside the trial.
+
+    With four outputs or more, four rows of the sample at a time and two matrix rows at a time:
+    each loaded matrix entry serves four rows and each loaded source entry two outputs, and the
+    eight dot products vectorise over the source columns (2.4x the one-row loop for 16 x 28 on
+    AVX2). Fewer outputs gain little (1.65 to 1.2 us per robot seed for 2 x 16) and keep the
+    one-row loop. ``accumulate`` + 2 marks ``M = I`` (an elementwise copy or sum).
     """
     identity = accumulate >= 2
-    accumulate = accumulate % 2
-    for s in range(S):
-        for p in range(T):
-            q = p + shift
-            target = store[s, p]
-            if identity and 0 <= q < T:  # M = I: an elementwise copy or sum, as numpy's + is
-                values = store[s, q]
+    add = accumulate % 2 == 1
+    first, last = max(0, -shift), min(T, T - shift)  # the rows whose source row p + shift exists
+    for s in range(s0, s1):
+        if not add:
+            for p in range(T):
+                if p < first or p >= last:
+                    target = store[s, p]
+                    for i in range(n_out):
+                        target[_U(out + i)] = 0.0
+        if identity:  # M = I: an elementwise copy or sum, as numpy's + is
+            for p in range(first, last):
+                target, values = store[s, p], store[s, p + shift]
                 for i in range(n_out):
-                    if accumulate == 1:
+                    if add:
                         target[_U(out + i)] += values[_U(source + i)]
                     else:
                         target[_U(out + i)] = values[_U(source + i)]
-            elif 0 <= q < T:
-                values = store[s, q]
-                for i in range(n_out):
-                    line = _U(i * n_in)
-                    total = 0.0
-                    for j in range(n_in):
-                        total += matrix[line + _U(j)] * values[_U(source + j)]
-                    if accumulate == 1:
-                        target[_U(out + i)] += total
+            continue
+        p = first
+        while p + 4 <= last and n_out >= 4:
+            r0, r1, r2, r3 = store[s, p + shift], store[s, p + shift + 1], store[s, p + shift + 2], store[s, p + shift + 3]
+            w0, w1, w2, w3 = store[s, p], store[s, p + 1], store[s, p + 2], store[s, p + 3]
+            i = 0
+            while i < n_out:
+                pair = i + 1 < n_out
+                la = _U(i * n_in)
+                lb = _U((i + 1) * n_in) if pair else la
+                t0 = t1 = t2 = t3 = u0 = u1 = u2 = u3 = 0.0
+                for j in range(n_in):
+                    a, b = matrix[la + _U(j)], matrix[lb + _U(j)]
+                    c = _U(source + j)
+                    x0, x1, x2, x3 = r0[c], r1[c], r2[c], r3[c]
+                    t0 += a * x0
+                    t1 += a * x1
+                    t2 += a * x2
+                    t3 += a * x3
+                    u0 += b * x0
+                    u1 += b * x1
+                    u2 += b * x2
+                    u3 += b * x3
+                o = _U(out + i)
+                if add:
+                    w0[o] += t0
+                    w1[o] += t1
+                    w2[o] += t2
+                    w3[o] += t3
+                else:
+                    w0[o] = t0
+                    w1[o] = t1
+                    w2[o] = t2
+                    w3[o] = t3
+                if pair:
+                    o += _U(1)
+                    if add:
+                        w0[o] += u0
+                        w1[o] += u1
+                        w2[o] += u2
+                        w3[o] += u3
                     else:
-                        target[_U(out + i)] = total
-            elif accumulate != 1:
-                for i in range(n_out):
-                    target[_U(out + i)] = 0.0
+                        w0[o] = u0
+                        w1[o] = u1
+                        w2[o] = u2
+                        w3[o] = u3
+                i += 2
+            p += 4
+        while p < last:
+            target, values = store[s, p], store[s, p + shift]
+            for i in range(n_out):
+                line = _U(i * n_in)
+                total = 0.0
+                for j in range(n_in):
+                    total += matrix[line + _U(j)] * values[_U(source + j)]
+                if add:
+                    target[_U(out + i)] += total
+                else:
+                    target[_U(out + i)] = total
+            p += 1
 
 
 @_compile
-def _filter_pass(store, S, T, out, n_ch, source, order, reverse, coefficients):
-    """``lfilter(b, a)`` (transposed direct form II, ``a[0] = 1``, zero initial state) per channel, forwards or backwards."""
+def _filter_pass(store, s0, s1, T, out, n_ch, source, order, reverse, coefficients):
+    """``lfilter(b, a)`` (transposed direct form II, ``a[0] = 1``, zero initial state) per channel, forwards or
+    backwards, for seeds ``s0 .. s1 - 1``."""
     b = coefficients[: order + 1]
     a = coefficients[order + 1 : 2 * order + 2]
     state = np.zeros(order + 1)
-    for s in range(S):
+    for s in range(s0, s1):
         for c in range(n_ch):
             for i in range(order + 1):
                 state[i] = 0.0
@@ -520,23 +583,25 @@ def upper_solve(matrix, rhs):
 
 
 @_compile
-def _triangular_solve(store, S, T, out, n, source, matrix):
-    """``out(p) = U^-1 source(p)`` on columns of ``store`` (:func:`upper_solve`)."""
+def _triangular_solve(store, s0, s1, T, out, n, source, matrix):
+    """``out(p) = U^-1 source(p)`` on columns of ``store`` for seeds ``s0 .. s1 - 1`` (:func:`upper_solve`)."""
+    S = s1 - s0
     rhs = np.empty((S * T, n))
     for s in range(S):
         for p in range(T):
             for i in range(n):
-                rhs[s * T + p, i] = store[s, p, source + i]
+                rhs[s * T + p, i] = store[s0 + s, p, source + i]
     solution = upper_solve(np.ascontiguousarray(matrix).reshape((n, n)), rhs)
     for s in range(S):
         for p in range(T):
             for i in range(n):
-                store[s, p, out + i] = solution[s * T + p, i]
+                store[s0 + s, p, out + i] = solution[s * T + p, i]
 
 
 @_compile
-def _riccati_op(store, S, T, out, drive, step, n, m_u, n_gains, floats, start):
-    """The norm-optimal change of :func:`riccati_sweep` from ``drive`` (``n``) and ``step`` (``m_u``) columns."""
+def _riccati_op(store, s0, s1, T, out, drive, step, n, m_u, n_gains, floats, start):
+    """The norm-optimal change of :func:`riccati_sweep` from ``drive`` (``n``) and ``step`` (``m_u``) columns,
+    for seeds ``s0 .. s1 - 1``."""
     A = np.ascontiguousarray(floats[start : start + n * n]).reshape((n, n))
     start += n * n
     B = np.ascontiguousarray(floats[start : start + n * m_u]).reshape((n, m_u))
@@ -548,38 +613,46 @@ def _riccati_op(store, S, T, out, drive, step, n, m_u, n_gains, floats, start):
     closed_T = np.ascontiguousarray(floats[start : start + n_gains * n * n]).reshape((n_gains, n, n))
     start += n_gains * n * n
     K_T = np.ascontiguousarray(floats[start : start + n_gains * n * m_u]).reshape((n_gains, n, m_u))
+    S = s1 - s0
     d = np.empty((S, T, n))
     u = np.empty((S, T, m_u))
     for s in range(S):
         for p in range(T):
             for i in range(n):
-                d[s, p, i] = store[s, p, drive + i]
+                d[s, p, i] = store[s0 + s, p, drive + i]
             for i in range(m_u):
-                u[s, p, i] = store[s, p, step + i]
+                u[s, p, i] = store[s0 + s, p, step + i]
     change = riccati_sweep(A, B, K, M_inv, closed_T, K_T, d, u)
     for s in range(S):
         for p in range(T):
             for i in range(m_u):
-                store[s, p, out + i] = change[s, p, i]
+                store[s0 + s, p, out + i] = change[s, p, i]
 
 
 @_compile
 def learning_update(program, floats, store):
-    """Run a packed learning update (:func:`pilc.engine.packing.pack_update`) on ``store`` ``(S, T, W)``."""
-    S, T = store.shape[0], store.shape[1]
-    for o in range(program.shape[0] // OP_WIDTH):
-        op = program[o * OP_WIDTH : (o + 1) * OP_WIDTH]
-        code = op[0]
-        if code == OP_PRODUCT:
-            size = op[2] * op[4]
-            _product(store, S, T, op[1], op[2], op[3], op[4], op[5], np.ascontiguousarray(floats[op[6] : op[6] + size]),
-                     op[7])
-        elif code == OP_FILTER:
-            _filter_pass(store, S, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + 2 * op[4] + 2])
-        elif code == OP_TRIANGULAR:
-            _triangular_solve(store, S, T, op[1], op[2], op[3], floats[op[6] : op[6] + op[2] * op[2]])
-        else:
-            _riccati_op(store, S, T, op[1], op[2], op[3], op[4], op[5], op[7], floats, op[6])
+    """Run a packed learning update (:func:`pilc.engine.packing.pack_update`) on ``store`` ``(S, T, W)``.
+
+    Every operation of the program acts on each seed's rows alone, so the program runs block by
+    block of seeds (:data:`_UPDATE_BLOCK_BYTES`); the numbers are those of one pass over all seeds.
+    """
+    S, T, W = store.shape
+    block = max(1, min(S, _UPDATE_BLOCK_BYTES // max(1, 8 * T * W)))
+    for s0 in range(0, S, block):
+        s1 = min(S, s0 + block)
+        for o in range(program.shape[0] // OP_WIDTH):
+            op = program[o * OP_WIDTH : (o + 1) * OP_WIDTH]
+            code = op[0]
+            if code == OP_PRODUCT:
+                size = op[2] * op[4]
+                _product(store, s0, s1, T, op[1], op[2], op[3], op[4], op[5],
+                         np.ascontiguousarray(floats[op[6] : op[6] + size]), op[7])
+            elif code == OP_FILTER:
+                _filter_pass(store, s0, s1, T, op[1], op[2], op[3], op[4], op[5], floats[op[6] : op[6] + 2 * op[4] + 2])
+            elif code == OP_TRIANGULAR:
+                _triangular_solve(store, s0, s1, T, op[1], op[2], op[3], floats[op[6] : op[6] + op[2] * op[2]])
+            else:
+                _riccati_op(store, s0, s1, T, op[1], op[2], op[3], op[4], op[5], op[7], floats, op[6])
 
 
 @_compile
