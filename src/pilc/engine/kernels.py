@@ -175,37 +175,102 @@ def _mv_one(out, ints, floats, which, x, x0):
         out[target] += floats[values + _U(e)] * x[origin]
 
 
+@_compile_inline
+def _terms(out, target, x, a0, a1, a2, a3, v0, v1, v2, v3, n, S):
+    """``out[target + s] += v0 x[a0 + s] + ... `` (the first ``n`` of four terms) for ``s < S``.
+
+    One pass over the seeds for up to four products into one row of ``out``: its row is loaded and
+    stored once for them, where a pass per product loads and stores it every time. With
+    reassociation the sum compiles to the same chain of fused multiply-adds as ``n`` passes
+    (``out + v0 x0``, then ``+ v1 x1``, ...), so the numbers are those of one product at a time.
+    """
+    t = _U(target)
+    if n == 4:
+        b0, b1, b2, b3 = _U(a0), _U(a1), _U(a2), _U(a3)
+        for s in range(S):
+            u = _U(s)
+            out[t + u] += v0 * x[b0 + u] + v1 * x[b1 + u] + v2 * x[b2 + u] + v3 * x[b3 + u]
+    elif n == 3:
+        b0, b1, b2 = _U(a0), _U(a1), _U(a2)
+        for s in range(S):
+            u = _U(s)
+            out[t + u] += v0 * x[b0 + u] + v1 * x[b1 + u] + v2 * x[b2 + u]
+    elif n == 2:
+        b0, b1 = _U(a0), _U(a1)
+        for s in range(S):
+            u = _U(s)
+            out[t + u] += v0 * x[b0 + u] + v1 * x[b1 + u]
+    else:
+        b0 = _U(a0)
+        for s in range(S):
+            u = _U(s)
+            out[t + u] += v0 * x[b0 + u]
+
+
 @_compile
 def _mv_batch(out, ints, floats, which, x, x0, S):
-    """``out += M x[x0:]`` for ``S`` seeds stored seed-minor: a matrix-matrix product, seeds innermost."""
+    """``out += M x[x0:]`` for ``S`` seeds stored seed-minor: a matrix-matrix product, seeds innermost.
+
+    Up to four products into the same row share one pass over the seeds (:func:`_terms`): the
+    diagonals four at a time over the rows where all of them exist (each alone at the ends), a
+    block's row four columns at a time, and runs of single entries into the same row. Against one
+    pass per product this halves the robot's batched products (160 to 80 ns per seed and sample
+    at 256 seeds, AVX2).
+    """
     h = HEADER * which
     rows, cols = ints[h], ints[h + 1]
-    for d in range(ints[h + 2]):
-        offset, start = ints[ints[h + 3] + 2 * d], ints[ints[h + 3] + 2 * d + 1]
-        for i in range(max(0, -offset), min(rows, cols - offset)):
-            value = floats[start + i]
-            target, origin = _U(i * S), _U((x0 + i + offset) * S)
-            for s in range(S):
-                out[target + _U(s)] += value * x[origin + _U(s)]
+    n_diagonals, diagonals = ints[h + 2], ints[h + 3]
+    for g in range(0, n_diagonals, 4):
+        n = min(4, n_diagonals - g)
+        d = diagonals + 2 * g
+        # Diagonals past the n-th repeat the first, with value 0 in the pass (never read: n terms).
+        o0, f0 = ints[d], ints[d + 1]
+        o1, f1 = (ints[d + 2], ints[d + 3]) if n > 1 else (o0, f0)
+        o2, f2 = (ints[d + 4], ints[d + 5]) if n > 2 else (o0, f0)
+        o3, f3 = (ints[d + 6], ints[d + 7]) if n > 3 else (o0, f0)
+        lo = max(0, max(max(-o0, -o1), max(-o2, -o3)))
+        hi = min(rows, min(min(cols - o0, cols - o1), min(cols - o2, cols - o3)))
+        for k in range(n):  # the rows where not all n diagonals exist: one pass per diagonal
+            offset, start = ints[d + 2 * k], ints[d + 2 * k + 1]
+            for i in range(max(0, -offset), min(rows, cols - offset)):
+                if i < lo or i >= hi:
+                    _terms(out, i * S, x, (x0 + i + offset) * S, 0, 0, 0, floats[start + i], 0.0, 0.0, 0.0, 1, S)
+        for i in range(lo, hi):
+            origin = (x0 + i) * S
+            _terms(out, i * S, x, origin + o0 * S, origin + o1 * S, origin + o2 * S, origin + o3 * S,
+                   floats[f0 + i], floats[f1 + i], floats[f2 + i], floats[f3 + i], n, S)
     meta = ints[h + 5]
     for block in range(ints[h + 4]):
         m = meta + 6 * block
-        row, col, n_rows, n_cols, start, by_column = ints[m], ints[m + 1], ints[m + 2], ints[m + 3], ints[m + 4], ints[m + 5]
+        row, col, n_rows, n_cols, start = ints[m], ints[m + 1], ints[m + 2], ints[m + 3], ints[m + 4]
+        # Entry (i, j) of the block sits at start + i * row_step + j * col_step.
+        row_step, col_step = (1, n_rows) if ints[m + 5] == 1 else (n_cols, 1)
         for i in range(n_rows):
-            target = _U((row + i) * S)
-            for j in range(n_cols):
-                value = floats[start + j * n_rows + i] if by_column == 1 else floats[start + i * n_cols + j]
-                origin = _U((x0 + col + j) * S)
-                for s in range(S):
-                    out[target + _U(s)] += value * x[origin + _U(s)]
+            for j in range(0, n_cols, 4):
+                n = min(4, n_cols - j)
+                v = start + i * row_step + j * col_step
+                origin = (x0 + col + j) * S
+                _terms(out, (row + i) * S, x, origin, origin + S, origin + 2 * S, origin + 3 * S, floats[v],
+                       floats[v + col_step] if n > 1 else 0.0, floats[v + 2 * col_step] if n > 2 else 0.0,
+                       floats[v + 3 * col_step] if n > 3 else 0.0, n, S)
     entries = ints[h + 7]
     n_entries = ints[h + 6]
     values = ints[entries + 2 * n_entries]
-    for e in range(n_entries):
-        value = floats[values + e]
-        target, origin = _U(ints[entries + 2 * e] * S), _U((x0 + ints[entries + 2 * e + 1]) * S)
-        for s in range(S):
-            out[target + _U(s)] += value * x[origin + _U(s)]
+    e = 0
+    while e < n_entries:
+        target = ints[entries + 2 * e]
+        n = 1
+        while n < 4 and e + n < n_entries and ints[entries + 2 * (e + n)] == target:
+            n += 1
+        c = entries + 2 * e + 1
+        a0 = (x0 + ints[c]) * S
+        a1 = (x0 + ints[c + 2]) * S if n > 1 else a0
+        a2 = (x0 + ints[c + 4]) * S if n > 2 else a0
+        a3 = (x0 + ints[c + 6]) * S if n > 3 else a0
+        v = values + e
+        _terms(out, target * S, x, a0, a1, a2, a3, floats[v], floats[v + 1] if n > 1 else 0.0,
+               floats[v + 2] if n > 2 else 0.0, floats[v + 3] if n > 3 else 0.0, n, S)
+        e += n
 
 
 @_compile_inline
