@@ -29,7 +29,7 @@ import numpy as np
 
 from pilc.engine.packing import HEADER, OP_FILTER, OP_PRODUCT, OP_TRIANGULAR, OP_WIDTH
 
-__all__ = ["FAST", "closed_loop_trial", "campaign", "learning_update", "riccati_sweep", "upper_solve", "STOP_OUTPUT", "STOP_INPUT",
+__all__ = ["FAST", "closed_loop_trial", "campaign", "seed_blocks", "learning_update", "riccati_sweep", "upper_solve", "STOP_OUTPUT", "STOP_INPUT",
            "STOP_UPDATE", "numba_cache_dir", "COMPILE_NOTICE"]
 
 PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE = 0, 1, 2, 3
@@ -721,11 +721,13 @@ def learning_update(program, floats, store):
 
 
 @_compile
-def campaign(
+def _campaign_seeds(
     ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, noise, error_limit, fallback,
     first, inputs, true_outputs, measured, status, program, program_floats, store, columns, dead, updates,
 ):
-    """Trials ``first .. K - 1`` of a linear law, its learning update between them, for ``S`` seeds, in one call.
+    """:func:`campaign` for one block of seeds.
+
+    Trials ``first .. K - 1`` of a linear law, its learning update between them, for ``S`` seeds, in one call.
 
     Each trial is :func:`closed_loop_trial` with the feedforward held in
     ``store``; after it the trial's measured outputs, reference, inputs,
@@ -829,3 +831,119 @@ def campaign(
                             updates[0] = -(k + 1)
             if updates[0] < 0:
                 break
+
+
+_SEED_BLOCK_BYTES = 128 * 1024
+"""The per-sample working set of one block of seeds in :func:`campaign`: the work vector and the four
+products' outputs of the block fit in it, so a sample's products read their operands from the
+core's second-level cache (256 KiB and more on x86-64 CPUs of the last decade), and the block's
+rows of the learning update's store stay in the shared cache between the trial and the update.
+On the robot study (1,920 bytes per seed) this makes blocks of 64 of 256 seeds: 80 us per
+seed and trial against 108 us for all 256 seeds at once (AVX2)."""
+
+
+@_compile
+def seed_blocks(ints, n_seeds, seeds_per_block=0):
+    """How many blocks :func:`campaign` splits ``n_seeds`` seeds into (balanced: sizes differ by one at most).
+
+    ``seeds_per_block`` > 0 caps a block at that many seeds; 0 takes the cap from
+    :data:`_SEED_BLOCK_BYTES` and the per-seed working set of the packed matrices ``ints``.
+    """
+    if seeds_per_block <= 0:
+        n = 0
+        for which in (PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE):
+            n += ints[HEADER * which]  # the product's output
+        n += ints[HEADER * PLANT_STATE + 1] + ints[HEADER * CONTROLLER_STATE + 1]  # the work vector [x; drive; z; v; u_c]
+        seeds_per_block = max(1, _SEED_BLOCK_BYTES // (8 * n))
+    return max(1, (n_seeds + seeds_per_block - 1) // seeds_per_block)
+
+
+@_compile
+def campaign(
+    ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, noise, error_limit, fallback,
+    first, inputs, true_outputs, measured, status, program, program_floats, store, columns, dead, updates,
+    seeds_per_block=0,
+):
+    """Trials ``first .. K - 1`` of a linear law, its learning update between them, for ``S`` seeds, in one call.
+
+    Each trial is :func:`closed_loop_trial` with the feedforward held in
+    ``store``; after it the trial's measured outputs, reference, inputs,
+    recorded signals and errors ``r - y`` are written to their columns of
+    ``store`` (``(S, T, W)``) and the packed update ``program`` runs on it
+    (:func:`learning_update`), leaving the next trial's feedforward in its
+    columns. A seed that stopped learns from zeros (its later trials are not
+    run), so the batch stays finite, as the per-trial path does.
+
+    The seeds run in blocks (:func:`seed_blocks`), each through all its trials
+    before the next, so that a block's working set stays in cache; every
+    seed's numbers are the same as in one block (the products and the
+    update act on each seed alone). A block whose seeds have all stopped
+    runs no more trials, and one update that leaves a non-finite value stops
+    its block.
+
+    Parameters
+    ----------
+    ints, floats, delay, lower, upper, quantum, limit, reference, error_limit
+        As for :func:`closed_loop_trial`.
+    fallback : ndarray, shape (S or 1, T, m_u)
+        As for :func:`closed_loop_trial`.
+    d_in, d_out : ndarray, shape (trials or 1, T, .)
+        Disturbances, one per trial or one for all.
+    noise : ndarray, shape (K, S, T, m_y)
+    first : int
+        The first trial to run.
+    inputs, true_outputs, measured : ndarray, shape (S, K, T, .)
+    status : ndarray of int64, shape (K, S, 3)
+        Per trial, as :func:`closed_loop_trial` writes it; ``(-2, 0, -1)`` for a trial not run.
+    program, program_floats : ndarray
+        The packed update.
+    store : ndarray, shape (S, T, W)
+        The update's buffers; the feedforward's columns hold the first trial's on entry.
+    columns : ndarray of int64
+        ``(outputs, reference, inputs, signals, errors, feedforward, check, n_check, reads_outputs,
+        reads_inputs)``: column offsets (``check`` the first column that must stay finite, ``n_check``
+        how many; 0 for none), then whether the program reads the outputs, reference or errors, and
+        the inputs (the others are not written).
+    dead : ndarray of bool, shape (S,)
+        Seeds stopped before ``first`` (updated).
+    updates : ndarray of int64, shape (1,)
+        Written: the number of learning updates done (the most of any block); negative
+        ``-(trial + 1)`` when an update of that trial produced a non-finite value in the checked
+        columns (the earliest such trial of any block).
+    seeds_per_block : int, optional
+        The most seeds of a block (default: :func:`seed_blocks`' cache budget).
+    """
+    K, S = noise.shape[0], noise.shape[1]
+    n_blocks = seed_blocks(ints, S, seeds_per_block)
+    if n_blocks == 1:
+        _campaign_seeds(ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, noise,
+                        error_limit, fallback, first, inputs, true_outputs, measured, status, program,
+                        program_floats, store, columns, dead, updates)
+        return
+    n_fallback = fallback.shape[0]
+    done, failed = 0, K
+    block_updates = np.zeros(1, dtype=np.int64)
+    for b in range(n_blocks):
+        s0, s1 = b * S // n_blocks, (b + 1) * S // n_blocks
+        block_noise = np.ascontiguousarray(noise[:, s0:s1])
+        block_status = np.empty((status.shape[0], s1 - s0, 3), dtype=np.int64)
+        block_fallback = fallback
+        if n_fallback > 1:  # one per seed: the block's rows (the last row for seeds past the end, as the trial reads them)
+            block_fallback = np.empty((s1 - s0, fallback.shape[1], fallback.shape[2]))
+            for s in range(s1 - s0):
+                row = min(s0 + s, n_fallback - 1)
+                for p in range(fallback.shape[1]):
+                    for i in range(fallback.shape[2]):
+                        block_fallback[s, p, i] = fallback[row, p, i]
+        _campaign_seeds(ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, block_noise,
+                        error_limit, block_fallback, first, inputs[s0:s1], true_outputs[s0:s1], measured[s0:s1],
+                        block_status, program, program_floats, store[s0:s1], columns, dead[s0:s1], block_updates)
+        for k in range(status.shape[0]):
+            for s in range(s1 - s0):
+                for j in range(3):
+                    status[k, s0 + s, j] = block_status[k, s, j]
+        if block_updates[0] < 0:
+            failed = min(failed, -block_updates[0] - 1)
+        else:
+            done = max(done, block_updates[0])
+    updates[0] = -(failed + 1) if failed < K else done

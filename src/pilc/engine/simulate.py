@@ -510,9 +510,11 @@ def _seed_batch(plant, law, reference, n_trials, seeds, options):
     batch_law.reset()
     noise = np.stack([run.signals(seed).noise(run.n_trials) for seed in seeds], axis=1)
     inputs, true_outputs, measured, stops = _run_compiled(run, batch_law, noise)
+    # As in simulate_trials: a finished run's E can overflow only if the outputs may come near the limit.
+    may_overflow = run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(run.reference.size)
     results = []
     for s, stop in enumerate(stops):
-        if stop is None:
+        if stop is None and may_overflow:
             stop = _energy_overflow(run.reference, measured[s], true_outputs[s])
         diverged = None if stop is None else _divergence_message(stop, run.limit)
         if diverged is not None and on_divergence == "raise":
