@@ -21,7 +21,7 @@ import scipy.signal
 
 import pilc
 from pilc.engine import kernels
-from pilc.engine.packing import pack_update
+from pilc.engine.packing import HEADER, pack_update
 from pilc.errors import PilcValueError
 from pilc.laws.description import FilterPass, LearningUpdate, Product, RiccatiSweep, TriangularSolve
 from pilc.laws.feedforward import feedforward_controllers
@@ -274,3 +274,138 @@ def test_bad_descriptions_are_refused():
         _update([], (("errors", 2),))
     with pytest.raises(PilcValueError, match="state buffer"):
         LearningUpdate(feedforward_controllers_for_tests(), None, "nowhere", (("out", 2, None),), (), ())
+
+
+# Seeds in blocks ----------------------------------------------------------------------------------------
+def _captured_campaign(monkeypatch, run):
+    """The arguments of the one campaign call ``run()`` makes, copied before the call."""
+    captured = []
+    compiled = kernels.campaign
+
+    def capture(*args):
+        captured.append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
+        return compiled(*args)
+
+    monkeypatch.setattr(kernels, "campaign", capture)
+    run()
+    monkeypatch.setattr(kernels, "campaign", compiled)
+    assert len(captured) == 1
+    return captured[0]
+
+
+def _run_campaign(arguments, seeds_per_block):
+    """``kernels.campaign`` on fresh copies of ``arguments``; the arrays it writes, by name."""
+    args = [a.copy() if isinstance(a, np.ndarray) else a for a in arguments]
+    kernels.campaign(*args, seeds_per_block)
+    names = {14: "inputs", 15: "true_outputs", 16: "measured", 17: "status", 20: "store", 22: "dead", 23: "updates"}
+    return {name: args[i] for i, name in names.items()}
+
+
+def _robot_block_cap(arm):
+    """The packed robot matrices and the most seeds of a block their working set allows."""
+    law = _quiet(lambda: robot.design(arm))
+    update = law.learning_update(arm.reference.shape[0])
+    plant_key, plant_structure = pilc.engine.simulate._form_structure(arm.plant.engine_form())
+    ints, _ = pilc.engine.simulate._packed(update.controller, plant_key, plant_structure)
+    # Per seed: the four products' outputs (rows) and the work vector [x; drive; z; v; u_c] (the columns of
+    # [A_p, B_p] and of [A, B, B_u]), from the sizes of the matrices themselves.
+    n_x, n_c = arm.plant.engine_form().model.A.shape[0], update.controller.A.shape[0]
+    m_u, n_s = 2, update.controller.n_signals
+    n_v = update.controller.B.shape[1]
+    per_seed = 8 * ((2 + n_x + (n_s + m_u) + n_c) + (n_x + m_u) + (n_c + n_v + m_u))
+    assert per_seed == 8 * (sum(ints[HEADER * w] for w in range(4)) + ints[HEADER + 1] + ints[3 * HEADER + 1])
+    return ints, kernels._SEED_BLOCK_BYTES // per_seed
+
+
+def test_seed_blocks_are_balanced_and_follow_the_cache_budget(arm):
+    ints, cap = _robot_block_cap(arm)
+    assert 16 <= cap <= 128  # 1,920 bytes per robot seed
+    for n_seeds in (1, cap, cap + 1, 4 * cap, 4 * cap + 3):
+        assert kernels.seed_blocks(ints, n_seeds) == -(-n_seeds // cap)
+    assert kernels.seed_blocks(ints, 10, 4) == 3 and kernels.seed_blocks(ints, 12, 4) == 3
+    assert kernels.seed_blocks(ints, 1, 4) == 1
+    assert kernels.seed_blocks(ints, 10, 1) == 5  # two seeds a block at least: one alone sums in another order
+
+
+def test_seed_blocks_give_every_seed_the_numbers_of_one_block(arm, monkeypatch):
+    """Blocks of 3, 3 and 4 of 10 seeds (not a multiple), block boundaries inside, equal one block bit for bit;
+    a seed that diverges inside a block, and a block whose seeds all diverge, stop where they do in one block."""
+    law = _quiet(lambda: robot.design(arm))
+    seeds = list(range(10))
+    arguments = _captured_campaign(monkeypatch, lambda: pilc.simulate_seeds(
+        arm.plant, law, arm.reference, 3, seeds=seeds, processes=1, noise_std=arm.noise_std))
+    one = _run_campaign(arguments, 10)
+    for per_block in (4, 3, 2, 1):  # 1: blocks of two, the least
+        blocks = _run_campaign(arguments, per_block)
+        for name, value in one.items():
+            np.testing.assert_array_equal(blocks[name], value, err_msg=f"{name}, blocks of at most {per_block}")
+    # Seed 4 (inside the block of seeds 3-5) and seeds 0-2 (a whole block) diverge on trial 2: huge noise.
+    noise = arguments[10]
+    noise[1, [0, 1, 2, 4], 50:] = 1e12
+    one, blocks = _run_campaign(arguments, 10), _run_campaign(arguments, 4)
+    stopped = [0, 1, 2, 4]
+    assert np.all(one["status"][1, stopped, 0] >= 0) and np.all(one["status"][1, stopped, 1] == kernels.STOP_OUTPUT)
+    np.testing.assert_array_equal(blocks["status"][:2], one["status"][:2])
+    np.testing.assert_array_equal(blocks["dead"], one["dead"])
+    assert blocks["updates"][0] == one["updates"][0] == 3
+    live = [3, 5, 6, 7, 8, 9]
+    for name in ("inputs", "true_outputs", "measured", "store"):
+        np.testing.assert_array_equal(blocks[name][live], one[name][live], err_msg=name)
+    np.testing.assert_array_equal(blocks["status"][2, live], one["status"][2, live])
+    # The seed that stopped inside a live block ran on as in one block (its later trials are discarded).
+    np.testing.assert_array_equal(blocks["inputs"][4, 2], one["inputs"][4, 2])
+    for s in stopped:  # the stopped trial up to its stop is the same
+        stop = one["status"][1, s, 0]
+        np.testing.assert_array_equal(blocks["inputs"][s, :1], one["inputs"][s, :1])
+        np.testing.assert_array_equal(blocks["inputs"][s, 1, :stop], one["inputs"][s, 1, :stop])
+    # The block of seeds 0-2 stopped: its last trial was not run.
+    assert np.all(blocks["status"][2, :3, 0] == -2)
+
+
+def test_a_non_finite_update_in_one_block_is_reported_for_the_batch(chem, monkeypatch):
+    law = pilc.PhaseLeadILC(1e300, lead=0)
+    arguments = _captured_campaign(monkeypatch, lambda: _expect_failure(lambda: pilc.simulate_seeds(
+        chem.plant, law, chem.reference, 3, seeds=[0, 1, 2, 3], processes=1, divergence_limit=None)))
+    one, blocks = _run_campaign(arguments, 4), _run_campaign(arguments, 2)
+    assert one["updates"][0] < 0 and blocks["updates"][0] == one["updates"][0]
+
+
+def _expect_failure(run):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(PilcValueError, match="non-finite input"):
+            run()
+
+
+def test_many_seeds_in_several_blocks_equal_the_per_trial_path_and_single_runs(arm, monkeypatch):
+    calls = _counting(monkeypatch)
+    law = _quiet(lambda: robot.design(arm))
+    ints, cap = _robot_block_cap(arm)
+    seeds = list(range(cap + 3))  # two blocks, of (cap + 3) // 2 and the rest
+    assert kernels.seed_blocks(ints, len(seeds)) == 2
+    options = dict(seeds=seeds, processes=1, noise_std=arm.noise_std)
+    batch = pilc.simulate_seeds(arm.plant, law, arm.reference, 2, **options)
+    assert len(calls) == 1
+    per_trial = pilc.simulate_seeds(arm.plant, _per_trial(_quiet(lambda: robot.design(arm))), arm.reference, 2,
+                                    **options)
+    boundary = len(seeds) // 2
+    for s in (0, boundary - 1, boundary, len(seeds) - 1):
+        assert _relative(batch[s].inputs, per_trial[s].inputs) <= AGREEMENT
+        single = pilc.simulate_trials(arm.plant, _quiet(lambda: robot.design(arm)), arm.reference, 2,
+                                      noise_std=arm.noise_std, seed=seeds[s])
+        assert _relative(batch[s].inputs, single.inputs) <= STEPS
+
+
+def test_seed_batches_flag_an_overflowing_error_energy():
+    """A run whose outputs stay finite but whose E overflows is flagged in simulate_seeds as in simulate_trials."""
+    plant = (np.array([[1.9]]), np.array([[1.0]]), np.array([[1.0]]), 1.0)  # unstable: 1.9^p
+    make = lambda: pilc.PhaseLeadILC(0.5, lead=1, first_input="reference")  # noqa: E731
+    reference = np.ones(1000)
+    with np.errstate(over="ignore"):
+        batch = pilc.simulate_seeds(plant, make(), reference, 2, seeds=[0, 1], processes=1, divergence_limit=None,
+                                    noise_std=1e-3)
+        single = pilc.simulate_trials(plant, make(), reference, 2, divergence_limit=None, noise_std=1e-3, seed=1,
+                                      on_divergence="flag")
+    assert np.all(np.isfinite(batch[1].outputs[0]))
+    assert single.diverged is not None and "error energy E of trial 1 overflowed" in single.diverged
+    assert batch[0].diverged == batch[1].diverged == single.diverged

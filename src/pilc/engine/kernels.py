@@ -848,13 +848,16 @@ def seed_blocks(ints, n_seeds, seeds_per_block=0):
 
     ``seeds_per_block`` > 0 caps a block at that many seeds; 0 takes the cap from
     :data:`_SEED_BLOCK_BYTES` and the per-seed working set of the packed matrices ``ints``.
+    A block holds two seeds at least: one seed alone runs the single-seed products, whose sums
+    go in another order, and every seed of a batch gets the numbers of the batched products.
     """
     if seeds_per_block <= 0:
         n = 0
         for which in (PLANT_OUTPUT, PLANT_STATE, CONTROLLER_OUTPUT, CONTROLLER_STATE):
             n += ints[HEADER * which]  # the product's output
         n += ints[HEADER * PLANT_STATE + 1] + ints[HEADER * CONTROLLER_STATE + 1]  # the work vector [x; drive; z; v; u_c]
-        seeds_per_block = max(1, _SEED_BLOCK_BYTES // (8 * n))
+        seeds_per_block = _SEED_BLOCK_BYTES // (8 * n)
+    seeds_per_block = max(2, seeds_per_block)
     return max(1, (n_seeds + seeds_per_block - 1) // seeds_per_block)
 
 
