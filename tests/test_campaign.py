@@ -362,7 +362,7 @@ def test_seed_blocks_give_every_seed_the_numbers_of_one_block(arm, monkeypatch):
     assert np.all(blocks["status"][2, :3, 0] == -2)
 
 
-def test_a_non_finite_update_in_one_block_is_reported_for_the_batch(chem, monkeypatch):
+def test_a_non_finite_update_in_blocks_is_reported_as_in_one_block(chem, monkeypatch):
     law = pilc.PhaseLeadILC(1e300, lead=0)
     arguments = _captured_campaign(monkeypatch, lambda: _expect_failure(lambda: pilc.simulate_seeds(
         chem.plant, law, chem.reference, 3, seeds=[0, 1, 2, 3], processes=1, divergence_limit=None)))
