@@ -429,6 +429,7 @@ def bench_monte_carlo(study, quick):
                                               processes=1, **options)
     batched_two = lambda: pilc.simulate_seeds(study.plant, law, study.reference, trials, seeds=seeds,  # noqa: E731
                                               processes=2, **options)
+    load = os.getloadavg()[0]
     repeats = 1 if quick else 3
     one, seq, two = [], [], []
     for _ in range(repeats):
@@ -437,10 +438,23 @@ def bench_monte_carlo(study, quick):
         two.append(timed(batched_two, 1)[0])
     one, seq, two = statistics.median(one), statistics.median(seq), statistics.median(two)
     runs = n_seeds * trials
+    # The compiled call's share of the one-process time (the rest: noise draws, results, the law's copy).
+    compiled, spent = kernels.campaign, []
+
+    def timed_campaign(*args):
+        start = time.perf_counter()
+        compiled(*args)
+        spent.append(time.perf_counter() - start)
+
+    kernels.campaign = timed_campaign
+    try:
+        batched_one()
+    finally:
+        kernels.campaign = compiled
     return [
         row("monte_carlo_one_process", one / runs, seq / runs, "s per trial", seeds=n_seeds, trials=trials,
             trials_per_second=runs / one, reference_note="sequential simulate_trials calls, one per seed",
-            target="ratio >= 3"),
+            campaign_s_per_trial=sum(spent) / runs, load_average_before=load, target="ratio >= 3"),
         row("monte_carlo_two_processes", two / runs, seq / runs, "s per trial", seeds=n_seeds, trials=trials,
             trials_per_second=runs / two, processes=2, reference_note="sequential simulate_trials calls",
             target="report"),
