@@ -699,7 +699,7 @@ def learning_update(program, floats, store):
     """Run a packed learning update (:func:`pilc.engine.packing.pack_update`) on ``store`` ``(S, T, W)``.
 
     Every operation of the program acts on each seed's rows alone, so the program runs block by
-    block of seeds (:data:`_UPDATE_BLOCK_BYTES`); the numbers are those of one pass over all seeds.
+    block of seeds (``_UPDATE_BLOCK_BYTES``); the numbers are those of one pass over all seeds.
     """
     S, T, W = store.shape
     block = max(1, min(S, _UPDATE_BLOCK_BYTES // max(1, 8 * T * W)))
@@ -847,9 +847,20 @@ def seed_blocks(ints, n_seeds, seeds_per_block=0):
     """How many blocks :func:`campaign` splits ``n_seeds`` seeds into (balanced: sizes differ by one at most).
 
     ``seeds_per_block`` > 0 caps a block at that many seeds; 0 takes the cap from
-    :data:`_SEED_BLOCK_BYTES` and the per-seed working set of the packed matrices ``ints``.
+    ``_SEED_BLOCK_BYTES`` and the per-seed working set of the packed matrices ``ints``.
     A block holds two seeds at least: one seed alone runs the single-seed products, whose sums
     go in another order, and every seed of a batch gets the numbers of the batched products.
+
+    Parameters
+    ----------
+    ints : ndarray of int64
+        The packed matrices of :func:`closed_loop_trial`.
+    n_seeds : int
+    seeds_per_block : int, optional
+
+    Returns
+    -------
+    int
     """
     if seeds_per_block <= 0:
         n = 0
