@@ -31,7 +31,7 @@ Benchmarks (targets of the engine issue):
   realisation it runs), ``kernel_share_of_peak`` its GFLOP/s against a tight
   numba dense matrix-vector loop of the closed loop's size (target >= 0.5).
 * ``trial_sim_mimo_n`` - the same on random stable 2x2 plants of order 10, 20
-  and 50 with a predictive law. Targets >= 20x, 20x, 10x.
+  and 50 with a predictive law, the issue's case: T = 2000, N = 8, Np = 100. Targets >= 20x, 20x, 10x.
 * ``monte_carlo`` - 256 seeds x 5 robot trials: ``simulate_seeds`` (all seeds
   in one kernel call) vs sequential ``simulate_trials`` calls, one process;
   and ``simulate_seeds`` on two processes. Target >= 3x on one core.
@@ -354,7 +354,17 @@ def trial_sim_row(name, plant, make_law, reference, noise_std, quick, target, li
                target=target, **extra)
 
 
-def random_mimo_case(order, seed=0):
+MIMO_SAMPLES, MIMO_N, MIMO_NP = 2000, 8, 100
+"""The issue's random MIMO case: T = 2000 samples, N = 8 Laguerre terms per input, Np = 100."""
+
+MIMO_SEED = 2
+"""Seed of the random plants: the first whose plants of order 10, 20 and 50 all keep the trial-1 loop stable over
+2000 samples under the 5% gain error (seed 0's order 20 and seed 1's order 50 diverge within trial 1; a speed
+benchmark of a diverging loop measures nothing)."""
+
+
+def random_mimo_case(order, seed=MIMO_SEED, n_samples=MIMO_SAMPLES):
+    """A random stable 2x2 plant of ``order`` (spectral radius 0.95), +-5% gain error, predictive law (N = 8, Np = 100)."""
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((order, order))
     A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
@@ -363,9 +373,9 @@ def random_mimo_case(order, seed=0):
     dt = 0.01
     model = pilc.DiscreteModel(A, B, C, dt)
     plant = pilc.PerturbedPlant(model, gain_error=[0.05, -0.05])
-    law = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=6, Np=60, pole_radius=0.9)
-    times = np.arange(300)
-    reference = np.column_stack([np.sin(2 * np.pi * times / 300), np.cos(2 * np.pi * times / 150) - 1]) * 0.1
+    law = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=MIMO_N, Np=MIMO_NP, pole_radius=0.9)
+    phase = 2 * np.pi * np.arange(n_samples) / n_samples
+    reference = np.column_stack([np.sin(phase), np.cos(2 * phase) - 1]) * 0.1
     return plant, law, reference
 
 

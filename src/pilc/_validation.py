@@ -98,7 +98,7 @@ def _shape_text(shape):
 
 def require_finite(array, name):
     """Raise if ``array`` holds NaN or infinity."""
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise PilcValueError(f"{name} must be finite (no NaN or inf)")
 
 
@@ -137,6 +137,8 @@ def as_weight(value, size, name, definite):
 
 def as_int(value, name, minimum, maximum=None):
     """Return ``value`` as an ``int`` in ``[minimum, maximum]`` (no bools, strings or floats)."""
+    if type(value) is int and value >= minimum and (maximum is None or value <= maximum):
+        return value  # the common case, without the abstract-class checks below
     allowed = f"an integer >= {minimum}" + ("" if maximum is None else f" and <= {maximum}")
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise PilcTypeError(f"{name} must be {allowed}, got {_describe(value)}")

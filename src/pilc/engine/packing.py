@@ -320,7 +320,8 @@ def pack_update(update, n_seeds, reference, n_inputs, n_signals):
     for op in update.operations:
         if op.kind == "product":
             rows, cols = op.matrix.shape
-            identity = rows == cols and np.array_equal(op.matrix, np.eye(rows))
+            # I: as many nonzeros as rows, every diagonal entry 1 (cheaper than comparing with np.eye).
+            identity = rows == cols and np.count_nonzero(op.matrix) == rows and bool((op.matrix.diagonal() == 1.0).all())
             program += [OP_PRODUCT, column(op.out, rows), rows, column(op.source, cols, op.start), cols,
                         op.shift, n_floats, int(op.accumulate) + 2 * int(identity)]
             values = op.matrix.ravel()

@@ -120,7 +120,7 @@ class _Run:
         channels = 2 * self.plant.n_outputs + self.plant.n_inputs
         require_memory(8.0 * self.n_trials * self.n_samples * channels,
                        f"n_trials={self.n_trials} trials of {self.n_samples} samples", "run fewer trials per call")
-        self.peak = float(np.max(np.abs(self.reference)))
+        self.peak = max(float(self.reference.max()), -float(self.reference.min()))  # max |r|, without a temporary
         if self.peak > _safe_peak(self.reference.size):
             with np.errstate(over="ignore"):
                 energy = np.sum(self.reference**2)
@@ -254,8 +254,8 @@ def simulate_trials(
         recorder = run_steps(law, run.plant, run.reference, run.n_trials, signals, run.limit)
         inputs, true_outputs, measured, stop = recorder.inputs, recorder.true_outputs, recorder.outputs, recorder.stop
     diverged = None
-    if stop is None and run.limit + run.peak + float(np.max(np.abs(noise), initial=0.0)) > _safe_peak(
-            run.reference.size):
+    noise_peak = max(float(noise.max(initial=0.0)), -float(noise.min(initial=0.0)))
+    if stop is None and run.limit + run.peak + noise_peak > _safe_peak(run.reference.size):
         stop = _energy_overflow(run.reference, measured, true_outputs)
     if stop is not None:
         diverged = _divergence_message(stop, run.limit)

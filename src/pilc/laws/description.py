@@ -345,10 +345,8 @@ signals and errors ``r - y`` (:class:`TrialRecord`)."""
 
 
 def _matrix(value, name):
-    matrix = np.array(as_real_matrix(value, name), dtype=float)
-    if not np.all(np.isfinite(matrix)):
-        raise PilcValueError(f"{name} must be finite")
-    return matrix
+    """A finite 2-D float copy of ``value`` (:func:`~pilc._validation.as_real_matrix` copies and checks)."""
+    return as_real_matrix(value, name)
 
 
 @dataclass(frozen=True)
