@@ -89,10 +89,12 @@ def _arrays(spec, results):
     }
 
 
-def _execute(execution, spec, store, pending, batch, progress):
+def _execute(execution, spec, store, pending, batch, progress, started=None):
     """Submit chunks within the batch, store finished results by half batches (module docstring).
 
-    ``batch=None`` adapts it (module docstring). Returns the last batch.
+    ``batch=None`` adapts it (module docstring). ``started()``, when given, is
+    called once the first chunks are submitted (the store's first write, done
+    while the workers run them). Returns the last batch.
     """
     workers = execution.workers
     floor = _smallest_batch(workers, spec.seed_group)
@@ -121,6 +123,9 @@ def _execute(execution, spec, store, pending, batch, progress):
                 in_flight[execution.submit(indices)] = runs
                 in_flight_runs += runs
                 queued_runs -= runs
+            if started is not None:
+                started()
+                started = None
             if not in_flight:
                 flush()
                 continue
@@ -222,14 +227,14 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
         description = spec.describe()
     fingerprint = spec.fingerprint(description)
     attrs = sweep_attrs(spec, description, fingerprint)
-    # The workers start (and load the compiled kernels) while this process imports the store's
-    # packages and reads the store; a sweep with every cell stored starts them for nothing.
+    # The workers start (and load the compiled kernels) while this process reads the store, and
+    # run the first cells while it imports the netCDF packages and writes the store's first
+    # version; a sweep with every cell stored starts them for nothing.
     with executing(executor, workers, spec, fingerprint) as execution:
-        _xarray()
         sweep_store = SweepStore(path, spec, attrs, consolidate_every)
         opened = False
         try:
-            state = sweep_store.open()
+            state = sweep_store.open(consolidate=False)
             opened = True
             firsts = spec.first_cells()
             pending = [int(i) for i in np.flatnonzero(state.done[firsts] == 0)]
@@ -240,7 +245,8 @@ def sweep(experiment, axes=None, seeds=None, store=None, resume=True, executor=N
             try:
                 if pending:
                     name, n_workers = execution.name, execution.workers
-                    last_batch = _execute(execution, spec, sweep_store, pending, batch, meter)
+                    last_batch = _execute(execution, spec, sweep_store, pending, batch, meter,
+                                          started=sweep_store.consolidate)
             finally:
                 meter.close()
             sweep_store.attrs.update(last_session_runs=meter.done, last_session_resumed_runs=resumed_runs,

@@ -183,8 +183,14 @@ class SweepStore:
         self.parts = None if path is None else _parts_folder(path)
 
     # ----------------------------------------------------------- opening
-    def open(self):
-        """Lock the store, load what it holds (absorbing parts) and write ``OUT.nc``; returns the state."""
+    def open(self, consolidate=True):
+        """Lock the store, load what it holds (absorbing parts) and write ``OUT.nc``; returns the state.
+
+        ``consolidate=False`` leaves the writing of ``OUT.nc`` to the caller
+        (:meth:`consolidate`): a sweep starts its first cells in between, so
+        the workers need not wait for the netCDF packages to load and write.
+        Opening a new store needs neither package.
+        """
         if self.path is None:
             return self.state
         self.parts.mkdir(exist_ok=True)
@@ -207,7 +213,8 @@ class SweepStore:
                 raise PilcValueError(self._mismatch(str(arrays["fingerprint"]), part))
             self.state.apply(arrays)
             self._absorbed.append(part)
-        self.consolidate()
+        if consolidate:
+            self.consolidate()
         return self.state
 
     def _mismatch(self, found, where=None):
