@@ -214,8 +214,8 @@ def _mv_batch(out, ints, floats, which, x, x0, S):
     Up to four products into the same row share one pass over the seeds (:func:`_terms`): the
     diagonals four at a time over the rows where all of them exist (each alone at the ends), a
     block's row four columns at a time, and runs of single entries into the same row. Against one
-    pass per product this halves the robot's batched products (160 to 80 ns per seed and sample
-    at 256 seeds, AVX2).
+    pass per product this cuts the robot's batched products from about 150 to 90 ns per seed and
+    sample at 256 seeds (AVX2), less at 64 seeds (160 to 120 ns).
     """
     h = HEADER * which
     rows, cols = ints[h], ints[h + 1]
@@ -839,7 +839,8 @@ products' outputs of the block fit in it, so a sample's products read their oper
 core's second-level cache (256 KiB and more on x86-64 CPUs of the last decade), and the block's
 rows of the learning update's store stay in the shared cache between the trial and the update.
 On the robot study (1,920 bytes per seed) this makes blocks of 64 of 256 seeds: 80 us per
-seed and trial against 108 us for all 256 seeds at once (AVX2)."""
+seed and trial against 108 us for all 256 seeds at once (AVX2; 83 us with blocks of 32, 90
+with blocks of 128)."""
 
 
 @_compile
