@@ -195,8 +195,9 @@ def test_compiled_kernels_equal_their_plain_python_form(chem, arm, monkeypatch):
         pilc.simulate_trials(arm.plant, law(), arm.reference, 1, noise_std=arm.noise_std, seed=1),
         pilc.simulate_trials(chem.plant, pilc.NormOptimalILC(chem.model, R=0.01), chem.reference, 2),
     ]
-    for name in ("closed_loop_trial", "_mv", "_mv_one", "_mv_batch", "riccati_sweep", "_dense_mv", "campaign",
-                 "learning_update", "_product", "_filter_pass", "_triangular_solve", "upper_solve", "_riccati_op"):
+    for name in ("closed_loop_trial", "_trial_one", "_mv_set", "_mv", "_mv_one", "_mv_batch", "riccati_sweep",
+                 "_dense_mv", "campaign", "learning_update", "_product", "_filter_pass", "_triangular_solve",
+                 "upper_solve", "_riccati_op"):
         monkeypatch.setattr(kernels, name, getattr(kernels, name).py_func)
     plain = [
         pilc.simulate_trials(chem.plant, chemical.design(chem, 2), chem.reference, 2, input_disturbance=chem.disturbance,
@@ -206,6 +207,66 @@ def test_compiled_kernels_equal_their_plain_python_form(chem, arm, monkeypatch):
     ]
     for a, b in zip(compiled, plain):
         _assert_same(a, b)
+
+
+def _kernel_call(plant, law, reference, noise, error_limit, limit, rng):
+    """Arguments of ``kernels.closed_loop_trial`` for ``noise`` ``(S, T, m_y)``, with outputs to fill."""
+    from pilc.engine import simulate
+
+    form = plant.engine_form()
+    key, structure_ = simulate._form_structure(form)
+    controller = law.trial_plan(reference.shape[0]).controller
+    ints, floats = simulate._packed(controller, key, structure_)
+    S, T, m_y = noise.shape
+    m_u, m_f = plant.n_inputs, controller.n_feedforward
+    feedforward = rng.standard_normal((1, T, m_f)) * 0.05
+    d_in, d_out = rng.standard_normal((1, T, m_u)) * 0.02, rng.standard_normal((1, T, m_y)) * 0.01
+    fallback = rng.standard_normal((1, T, m_u))
+    outputs = (np.full((S, 1, T, m_u), 7.0), np.full((S, 1, T, m_y), 7.0), np.full((S, 1, T, m_y), 7.0),
+               np.full((S, T, controller.n_signals), 7.0), np.zeros((S, 3), dtype=np.int64))
+    args = (ints, floats, form.delay, form.lower, form.upper, form.quantum, limit, reference, feedforward, d_in,
+            d_out, noise, error_limit, fallback, 0) + outputs
+    return args, outputs
+
+
+@pytest.mark.parametrize("case", ["plain", "watchdog", "diverges"])
+def test_the_single_seed_kernel_equals_the_batched_loop(chem, case):
+    """``closed_loop_trial`` of one seed (its own loop) equals seed 0 of a batch of two, sample for sample.
+
+    Delay, saturation, quantisation, disturbances, a feedforward, the watchdog and a stop: every branch
+    of the sample. Both loops compute the same products in the same order (1e-12 relative).
+    """
+    plant = pilc.PerturbedPlant(chem.plant, gain_error=0.1, delay=2, input_limits=(-0.2, 0.9), quantisation=1e-4)
+    law = chemical.design(chem, 2)
+    reference = np.ascontiguousarray(chem.reference)
+    noise = np.random.default_rng(1).standard_normal((2,) + reference.shape) * 1e-3
+    error_limit, limit = np.inf, 1e300
+    if case == "watchdog":  # half the largest error of the plain trial: the watchdog fires inside the trial
+        free, (_, _, measured, _, _) = _kernel_call(plant, law, reference, noise[:1], error_limit, limit,
+                                                    np.random.default_rng(2))
+        kernels.closed_loop_trial(*free)
+        error_limit = 0.5 * float(np.max(np.abs(reference - measured[0, 0])))
+    elif case == "diverges":
+        limit = 0.5 * float(np.max(np.abs(reference)))
+    one, (u1, y1, m1, s1, status1) = _kernel_call(plant, law, reference, noise[:1], error_limit, limit,
+                                                  np.random.default_rng(2))
+    two, (u2, y2, m2, s2, status2) = _kernel_call(plant, law, reference, noise, error_limit, limit,
+                                                  np.random.default_rng(2))
+    kernels.closed_loop_trial(*one)
+    kernels.closed_loop_trial(*two)
+    np.testing.assert_array_equal(status1[0], status2[0])
+    stop = status1[0, 0]
+    if case == "diverges":
+        assert stop > 0 and status1[0, 1] == kernels.STOP_OUTPUT
+    else:
+        assert stop == -1
+    if case == "watchdog":
+        assert status1[0, 2] > 0
+    end = reference.shape[0] if stop < 0 else stop
+    for a, b in ((u1, u2), (y1, y2), (m1, m2)):
+        scale = max(1.0, np.max(np.abs(b[0, 0, :end])))
+        np.testing.assert_allclose(a[0, 0, :end], b[0, 0, :end], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(s1[0, :end], s2[0, :end], rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(s2[0, :end]))))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -223,8 +223,105 @@ def _mv(out, ints, floats, which, x, x0, S):
 def _copy(out, start, values):
     """``out[start : start + len(values)] = values``, as a loop: a slice assignment compiles numba's
     shape-mismatch error message, which costs seconds of the first compilation."""
+    first = _U(start)
     for i in range(values.shape[0]):
-        out[start + i] = values[i]
+        out[first + _U(i)] = values[_U(i)]
+
+
+@_compile_inline
+def _mv_set(out, ints, floats, which, x, x0):
+    """``out = M x[x0:]`` for one seed."""
+    for i in range(out.shape[0]):
+        out[_U(i)] = 0.0
+    _mv_one(out, ints, floats, which, x, x0)
+
+
+@_compile
+def _trial_one(
+    ints, floats, delay, lower, upper, quantum, limit, reference, feedforward, d_in, d_out, noise, error_limit,
+    fallback, inputs, true_outputs, measured, signals, status,
+):
+    """:func:`closed_loop_trial` of one seed: every signal ``(T, channel)``, ``status`` ``(3,)``.
+
+    The same sample as the batched loop, without its per-seed bookkeeping: one flat work vector
+    ``[x; drive; z; v; u_c]``, and the trial returns at its stop.
+    """
+    T, m_y = reference.shape
+    n_p = ints[HEADER * PLANT_STATE]
+    m_u = lower.shape[0]
+    n_c = ints[HEADER * CONTROLLER_STATE]
+    n_s = ints[HEADER * CONTROLLER_OUTPUT] - m_u
+    m_f = feedforward.shape[1]
+    o_x = 0
+    o_drive = o_x + n_p
+    o_z = o_drive + m_u
+    o_v = o_z + n_c
+    o_u = o_v + 2 * m_y + m_f
+    work = np.zeros(o_u + m_u)
+    y = np.zeros(m_y)
+    outputs = np.zeros(n_s + m_u)
+    z_next = np.zeros(n_c)
+    x_next = np.zeros(n_p)
+    status[0] = -1
+    status[1] = 0
+    status[2] = -1
+    watching = error_limit < np.inf
+    # Unsigned indices throughout: numba then compiles no negative-index handling.
+    u_v, u_r, u_f, u_u, u_drive, u_s = _U(o_v), _U(o_v + m_y), _U(o_v + 2 * m_y), _U(o_u), _U(o_drive), _U(n_s)
+    for p in range(T):
+        q = _U(p)
+        _mv_set(y, ints, floats, PLANT_OUTPUT, work, o_x)
+        stop = False
+        for j in range(m_y):
+            i = _U(j)
+            value = y[i]
+            if quantum > 0.0:
+                value = quantum * np.rint(value / quantum)
+            value += d_out[q, i]
+            if not abs(value) <= limit:
+                stop = True
+            true_outputs[q, i] = value
+            seen = value + noise[q, i]
+            measured[q, i] = seen
+            work[u_v + i] = seen
+            work[u_r + i] = reference[q, i]
+        if stop:
+            status[0] = p
+            status[1] = STOP_OUTPUT
+            return
+        for j in range(m_f):
+            work[u_f + _U(j)] = feedforward[q, _U(j)]
+        _mv_set(outputs, ints, floats, CONTROLLER_OUTPUT, work, o_z)
+        for j in range(m_u):
+            value = outputs[u_s + _U(j)]
+            work[u_u + _U(j)] = value
+            if not np.isfinite(value):
+                stop = True
+        if stop:
+            status[0] = p
+            status[1] = STOP_INPUT
+            return
+        if watching and status[2] < 0:
+            for j in range(m_y):
+                if abs(reference[q, _U(j)] - work[u_v + _U(j)]) > error_limit:
+                    status[2] = p
+        if status[2] >= 0:
+            for j in range(m_u):
+                inputs[q, _U(j)] = fallback[q, _U(j)]
+        else:
+            for j in range(m_u):
+                inputs[q, _U(j)] = outputs[u_s + _U(j)]
+        for j in range(n_s):
+            signals[q, _U(j)] = outputs[_U(j)]
+        _mv_set(z_next, ints, floats, CONTROLLER_STATE, work, o_z)
+        _copy(work, o_z, z_next)
+        if p >= delay:
+            source = _U(p - delay)
+            for j in range(m_u):
+                i = _U(j)
+                work[u_drive + i] = min(max(inputs[source, i] + d_in[source, i], lower[i]), upper[i])
+        _mv_set(x_next, ints, floats, PLANT_STATE, work, o_x)
+        _copy(work, o_x, x_next)
 
 
 @_compile
@@ -276,6 +373,11 @@ def closed_loop_trial(
         :data:`STOP_OUTPUT` and :data:`STOP_INPUT`.
     """
     S = noise.shape[0]
+    if S == 1:
+        _trial_one(ints, floats, delay, lower, upper, quantum, limit, reference, feedforward[0], d_in[0], d_out[0],
+                   noise[0], error_limit, fallback[0], inputs[0, trial], true_outputs[0, trial], measured[0, trial],
+                   signals[0], status[0])
+        return
     T, m_y = reference.shape
     n_p = ints[HEADER * PLANT_STATE]
     m_u = lower.shape[0]
