@@ -18,8 +18,8 @@ Candidates, with and without the central three diagonals: row-run blocks
 and single entries; one block over everything else; and row-run blocks with
 the well-filled diagonals through the isolated entries stored whole. They are
 compared by a cost estimate in stored-entry equivalents (in the kernel a
-block costs as much as a few dozen stored entries to start, a single entry a
-few).
+block or a diagonal costs as much as a few dozen stored entries to start, a
+single entry about ten).
 
 Layout of :func:`pack`, per matrix ``i``: ``ints[8 i : 8 i + 8] = (rows, cols,
 n_diagonals, diagonal_start, n_blocks, block_start, n_entries,
@@ -49,17 +49,25 @@ OP_PRODUCT, OP_FILTER, OP_TRIANGULAR, OP_RICCATI = 0, 1, 2, 3
 OP_WIDTH = 8
 """Integers per operation of a packed learning update."""
 
-_BLOCK_COST = 40
+# The costs are in units of one stored entry of a block (a vectorised multiply-add), fitted by least
+# squares to the single-seed product's time over every candidate layout of the robot study's and the
+# benchmark's random MIMO cases' eight matrices (an AMD EPYC core, 2026-12: a block entry 0.11 ns, a
+# block 3.8 ns, a block line 1.6 ns, a single entry 1.1 ns, a diagonal 3.9 ns and 0.27 ns per row).
+# Ratios of operations, not times, so the choice does not depend on the machine's speed.
+_BLOCK_COST = 35
 """Cost of starting one block, in stored-entry equivalents."""
 
-_LINE_COST = 3
+_LINE_COST = 15
 """Cost of one inner loop of a block (a row of a row-major block, a column of a column-major one)."""
 
-_ENTRY_COST = 4
+_ENTRY_COST = 10
 """Cost of one single entry (an indexed multiply-add)."""
 
-_DIAGONAL_COST = 12
+_DIAGONAL_COST = 36
 """Cost of starting one stored diagonal."""
+
+_DIAGONAL_ROW_COST = 2.5
+"""Cost of one row of a stored diagonal (a multiply-add whose loop vectorises less well than a block's)."""
 
 _MIN_BLOCK = 6
 """Blocks with fewer entries are stored as single entries."""
@@ -230,10 +238,24 @@ def structure(matrix):
 
     def cost(candidate):
         diagonals, blocks, entries = candidate
-        return sum(_DIAGONAL_COST + rows for _ in diagonals) + _cost(blocks, entries)
+        return sum(_DIAGONAL_COST + _DIAGONAL_ROW_COST * rows for _ in diagonals) + _cost(blocks, entries)
 
     diagonals, blocks, entries = min(candidates, key=cost)
     return StructuredMatrix((rows, cols), diagonals, blocks, entries)
+
+
+def _interleaved(entries):
+    """``entries`` in the order first of every row, then second of every row, ...
+
+    Consecutive single entries then add into different rows: in row order each would wait for the
+    previous one's store (measured 4% of the robot trial).
+    """
+    rank, seen = [], {}
+    for row, _, _ in entries:
+        rank.append(seen.get(row, 0))
+        seen[row] = rank[-1] + 1
+    order = sorted(range(len(entries)), key=lambda e: (rank[e], entries[e][0], entries[e][1]))
+    return [entries[e] for e in order]
 
 
 def pack(matrices):
@@ -255,11 +277,12 @@ def pack(matrices):
             floats.append((values.T if by_column else values).ravel())
             n_floats += values.size
         entry_start = tail_start + len(tail)
-        for row, col, _ in matrix.entries:
+        entries = _interleaved(matrix.entries)
+        for row, col, _ in entries:
             tail.extend((row, col))
         tail.append(n_floats)
-        floats.append(np.array([value for _, _, value in matrix.entries], dtype=float))
-        n_floats += len(matrix.entries)
+        floats.append(np.array([value for _, _, value in entries], dtype=float))
+        n_floats += len(entries)
         header.extend((rows, cols, len(matrix.diagonals), diagonal_start, len(matrix.blocks), block_start,
                        len(matrix.entries), entry_start))
     ints = np.array(header + tail, dtype=np.int64)
