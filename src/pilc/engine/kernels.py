@@ -373,7 +373,7 @@ def closed_loop_trial(
         :data:`STOP_OUTPUT` and :data:`STOP_INPUT`.
     """
     S = noise.shape[0]
-    if S == 1:
+    if S == 1:  # its own loop; the batched one below multiplies matrices by S columns (_mv_batch)
         _trial_one(ints, floats, delay, lower, upper, quantum, limit, reference, feedforward[0], d_in[0], d_out[0],
                    noise[0], error_limit, fallback[0], inputs[0, trial], true_outputs[0, trial], measured[0, trial],
                    signals[0], status[0])
@@ -400,7 +400,7 @@ def closed_loop_trial(
     watching = error_limit < np.inf
     for p in range(T):
         y[:] = 0.0
-        _mv(y, ints, floats, PLANT_OUTPUT, work, 0, S)
+        _mv_batch(y, ints, floats, np.int64(PLANT_OUTPUT), work, np.int64(0), S)
         for s in range(S):
             if not active[s]:
                 continue
@@ -422,7 +422,7 @@ def closed_loop_trial(
             for i in range(m_f):
                 work[(o_v + 2 * m_y + i) * S + s] = feedforward[f_s, p, i]
         outputs[:] = 0.0
-        _mv(outputs, ints, floats, CONTROLLER_OUTPUT, work, o_z, S)
+        _mv_batch(outputs, ints, floats, np.int64(CONTROLLER_OUTPUT), work, np.int64(o_z), S)
         for s in range(S):
             if not active[s]:
                 continue
@@ -445,7 +445,7 @@ def closed_loop_trial(
             for i in range(n_s):
                 signals[s, p, i] = outputs[i * S + s]
         z_next[:] = 0.0
-        _mv(z_next, ints, floats, CONTROLLER_STATE, work, o_z, S)
+        _mv_batch(z_next, ints, floats, np.int64(CONTROLLER_STATE), work, np.int64(o_z), S)
         _copy(work, o_z * S, z_next)
         source = p - delay
         for s in range(S):
@@ -456,7 +456,7 @@ def closed_loop_trial(
                     value = min(max(inputs[s, trial, source, i] + d_in[i_s, source, i], lower[i]), upper[i])
                 work[(o_drive + i) * S + s] = value
         x_next[:] = 0.0
-        _mv(x_next, ints, floats, PLANT_STATE, work, 0, S)
+        _mv_batch(x_next, ints, floats, np.int64(PLANT_STATE), work, np.int64(0), S)
         _copy(work, 0, x_next)
         all_stopped = True
         for s in range(S):
