@@ -167,11 +167,12 @@ def _mv_one(out, ints, floats, which, x, x0):
                 for j in range(n_cols):
                     total += floats[line + _U(j)] * x[col + _U(j)]
                 out[row + _U(i)] += total
-    entries = ints[h + 7]
+    entries = _U(ints[h + 7])
     n_entries = ints[h + 6]
-    values = _U(ints[entries + 2 * n_entries])
+    values = _U(ints[entries + _U(2 * n_entries)])
     for e in range(n_entries):
-        target, origin = _U(ints[entries + 2 * e]), _U(x0 + ints[entries + 2 * e + 1])
+        pair = entries + _U(2 * e)
+        target, origin = _U(ints[pair]), _U(x0 + ints[pair + _U(1)])
         out[target] += floats[values + _U(e)] * x[origin]
 
 
