@@ -269,6 +269,17 @@ def test_the_single_seed_kernel_equals_the_batched_loop(chem, case):
     np.testing.assert_allclose(s1[0, :end], s2[0, :end], rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(s2[0, :end]))))
 
 
+@needs_numba
+def test_the_first_compilation_notice_leaves_functions_without_a_module_alone():
+    """pilc's listener on numba's compile events must not fail on a function whose ``__module__`` is None."""
+    import numba
+
+    namespace = {}
+    exec("def plus_one(x):\n    return x + 1\n", namespace)
+    assert namespace["plus_one"].__module__ is None
+    assert numba.njit(namespace["plus_one"])(1) == 2
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_structured_storage_is_exact_and_the_kernel_product_equals_the_dense_one(seed):
     """Band + blocks + single entries reproduce the matrix; the kernel's product equals M @ x for 1 and 3 seeds."""

@@ -18,7 +18,8 @@ plant and a linear controller described by matrices (packed by
 :func:`pilc.engine.packing.pack`), for ``S`` seeds at once: every state is stored
 seed-minor (entry ``(j, s)`` at ``j * S + s``), so with several seeds each
 matrix-vector product becomes a matrix-matrix product whose inner loop runs
-over contiguous seeds.
+over contiguous seeds. One seed, the usual case, runs its own loop on flat
+vectors (:func:`_trial_one`).
 """
 
 import os
@@ -100,7 +101,8 @@ def _notice_first_compilation():
 
         def on_start(self, occurrence):
             function = getattr((occurrence.data or {}).get("dispatcher"), "py_func", None)
-            if not self.printed and getattr(function, "__module__", "").startswith("pilc."):
+            # A function made by exec may have __module__ None.
+            if not self.printed and (getattr(function, "__module__", None) or "").startswith("pilc."):
                 type(self).printed = True
                 print(COMPILE_NOTICE, file=sys.stderr, flush=True)
 
