@@ -19,7 +19,7 @@ plant and a linear controller described by matrices (packed by
 seed-minor (entry ``(j, s)`` at ``j * S + s``), so with several seeds each
 matrix-vector product becomes a matrix-matrix product whose inner loop runs
 over contiguous seeds. One seed, the usual case, runs its own loop on flat
-vectors (:func:`_trial_one`).
+vectors (``_trial_one``).
 """
 
 import os
