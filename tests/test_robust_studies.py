@@ -1,9 +1,14 @@
 """The robust law on pilc's studies: stored designs keep what they claim, identification, scenarios, targets.
 
 The stored designs are not regenerated here (differential evolution takes
-minutes: ``python -m pilc.studies.regenerate``); what each claims is checked
-on the stored parameters instead.
+minutes: ``python -m pilc.studies.regenerate``; the tuner's chemical record
+is, in tests/test_tune.py); what each claims is checked on the stored
+parameters instead: design_robust's records (the robot's) by
+:func:`_claims_hold`, pilc.tune's records (the chemical study's, the robot's
+``robot-tuned``, the 2x2 example's) by :func:`_tune_claims_hold`.
 """
+
+from pathlib import Path
 
 import control
 import numpy as np
@@ -12,14 +17,17 @@ import pytest
 import pilc
 from pilc.signals.disturbances import non_repeating, random_steps
 from pilc.robust import IdentificationTrial, analyse, identify
-from pilc.robust.analysis import learning_conditions, residual_plants
-from pilc.robust.design import CONSTRAINT_TOLERANCE, achieved
+from pilc.robust.analysis import learning_conditions, loop_conditions, residual_plants
+from pilc.robust.design import CONSTRAINT_TOLERANCE, achieved, feedback_metrics
 from pilc.robust.learning import lifted_low_pass
+from pilc.robust.loops import closed_loop
+from pilc.robust.tune import LAW_OPTIONS, TuneRecord
 from pilc.studies import chemical, robot
 from pilc.studies.chemical import robust as chemical_robust
 from pilc.studies.robot import robust as robot_robust
 
 FLOOR = 442 * 1e-6  # robot: T m_y sigma^2
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +42,6 @@ def _claims_hold(design, model, reference):
     CONSTRAINT_TOLERANCE; the worst cases recorded in the design's log are recomputed too.
     """
     unc, limits = design.uncertainty, design.constraints
-    vertices = unc.grid(model.n_inputs, 2)
-    n_samples, m_y = reference.shape
     reached = achieved(design.first, design.learning, model, unc, reference)
     bounds = {"radius": limits["radius_max"], "small_gain": limits["small_gain_max"], "h2": limits["noise_excess"] / 3}
     met = limits["met"]
@@ -46,6 +52,21 @@ def _claims_hold(design, model, reference):
             assert value == pytest.approx(reached[role][key], rel=1e-9), (role, key)
             if f"{role}.{key}" in met:
                 assert (reached[role][key] <= bounds[key] + CONSTRAINT_TOLERANCE) == met[f"{role}.{key}"], (role, key)
+    refined, fallback = _contractions(design, model, reference)
+    # A learning that missed contraction_max kept the lowest cutoff: every cutoff tried missed it, that one too.
+    for kind, conditions, tried in (("refined", refined, "cutoffs_tried"), ("fallback", fallback, "fallback_cutoffs_tried")):
+        for condition in conditions:
+            assert (condition.value <= limits["contraction_max"]) == met[f"{kind}.contraction"], str(condition)
+            if not met[f"{kind}.contraction"]:
+                assert all(value > limits["contraction_max"] for value in design.log[tried].values())
+    return met
+
+
+def _contractions(design, model, reference):
+    """The refined and the fallback learning's conditions (lifted, exact for the trial) at the design's cutoffs."""
+    unc = design.uncertainty
+    n_samples, m_y = reference.shape
+    vertices = unc.grid(model.n_inputs, 2)
     controller = design.learning.build(model).controller
     refined = learning_conditions("refined", controller, model, unc, n_samples, design.rho,
                                   lifted_low_pass(design.cutoff, n_samples, m_y), design.cutoff,
@@ -54,13 +75,54 @@ def _claims_hold(design, model, reference):
                                    lifted_low_pass(design.cutoff_fallback, n_samples, m_y), design.cutoff_fallback,
                                    [unc.centre(model.n_inputs)], lambda h: vertices, beta=design.beta_fallback,
                                    spectral=False)
-    # A learning that missed contraction_max kept the lowest cutoff: every cutoff tried missed it, that one too.
-    for kind, conditions, tried in (("refined", refined, "cutoffs_tried"), ("fallback", fallback, "fallback_cutoffs_tried")):
-        for condition in conditions:
-            assert (condition.value <= limits["contraction_max"]) == met[f"{kind}.contraction"], str(condition)
-            if not met[f"{kind}.contraction"]:
-                assert all(value > limits["contraction_max"] for value in design.log[tried].values())
-    return met
+    return refined, fallback
+
+
+def _tune_claims_hold(record, model, reference):
+    """Every margin a pilc.tune record says it reached holds, recomputed, and every one it says it missed fails.
+
+    Spectral radii (exact eigenvalues) and small gain on the set's 3-point grid and the radii on the enlarged set
+    (``Uncertainty.scaled`` with the record's factors) by ``loop_conditions``; the sensitivity peak
+    ``max sigma_max(I + T_n)`` on the set's vertices at the tuner's 60 frequencies from each loop's own frequency
+    response; the noise amplification ``||T_n||_F^2 / (T m_y)`` from the lifted loop (``feedback_metrics``, where
+    the tuner convolves Markov parameters); the contractions by ``learning_conditions``. The record's bounds are
+    the constraints it logs, and its design's ``constraints["met"]`` says the same. Returns ``{name: met}``.
+    """
+    design, limits = record.design, record.log["constraints"]
+    unc = design.uncertainty
+    enlarged = unc.scaled(limits["enlarged_gain"], limits["enlarged_delay"])
+    vertices = unc.grid(model.n_inputs, 2)
+    omega = np.linspace(1e-3, np.pi, 60)
+    noisy = unc.noise_std is not None and bool(np.any(np.asarray(unc.noise_std) > 0))
+    computed = {}
+    for role, parameters in (("trial-1 loop", design.first), ("learning loop", design.learning)):
+        feedback = parameters.build(model)
+        radius, small_gain = loop_conditions(role, feedback.controller, model, unc, 3)[:2]
+        computed[f"{role}: spectral radius (set)"] = (radius.value, limits["radius_max"])
+        computed[f"{role}: small gain (set)"] = (small_gain.value, limits["small_gain_max"])
+        computed[f"{role}: spectral radius (enlarged set)"] = (
+            loop_conditions(role, feedback.controller, model, enlarged, 3)[0].value, limits["enlarged_radius_max"])
+        peaks = []
+        for gain, delay in vertices:
+            response = closed_loop(feedback.controller, unc.plant(model, list(gain), delay)).frequency_response("n", omega)
+            peaks.append(np.max(np.linalg.norm(np.eye(response.shape[1])[None] + response, ord=2, axis=(1, 2))))
+        computed[f"{role}: sensitivity peak (set vertices)"] = (max(peaks), limits["sensitivity_max"])
+        if role == "learning loop" and noisy:
+            metrics = feedback_metrics(feedback, model, unc, reference, vertices, need=("h2",), stop_if_unstable=False)
+            computed["learning loop: noise amplification"] = (max(v["h2"] for v in metrics["vertices"].values()),
+                                                              limits["noise_excess"] / 3)
+    refined, fallback = _contractions(design, model, reference)
+    computed["refined learning: contraction"] = (refined[0].value, limits["contraction_max"])
+    computed["fallback learning: contraction"] = (fallback[0].value, limits["contraction_max"])
+    assert set(computed) == set(record.margins)
+    for name, (value, bound) in computed.items():
+        margin = record.margins[name]
+        assert margin["bound"] == pytest.approx(bound, rel=1e-15), name
+        # The same quantities by other routes (frequency responses, lifted vs convolved): rounding only.
+        assert margin["value"] == pytest.approx(value, rel=1e-9, abs=1e-14), (name, margin["value"], value)
+        assert (value <= bound) == margin["met"], (name, value, bound)
+    assert design.constraints["met"] == {name: m["met"] for name, m in record.margins.items()}
+    return {name: m["met"] for name, m in record.margins.items()}
 
 
 def test_the_stored_robot_design_keeps_its_claims(arm):
@@ -72,11 +134,16 @@ def test_the_stored_robot_design_keeps_its_claims(arm):
     assert all(_claims_hold(design, arm.model, arm.reference).values())  # the robot's design meets every bound
 
 
-def test_the_stored_chemical_design_keeps_its_claims():
+def test_the_stored_chemical_design_is_the_tuners_and_keeps_its_claims():
     study = chemical.build(0)
-    design = chemical_robust.stored_design()
+    record = chemical_robust.stored_design()
+    assert isinstance(record, TuneRecord) and record.law_options == LAW_OPTIONS
+    assert record.log["command"] == "python -m pilc.studies.regenerate chemical --tuner --seed 0"
+    design = record.design
     np.testing.assert_allclose(design.uncertainty.weight, chemical_robust.uncertainty().weight, rtol=1e-12)
-    _claims_hold(design, study.model, study.reference)
+    assert design.uncertainty.delay == chemical_robust.DELAY_RANGE
+    np.testing.assert_array_equal(design.uncertainty.gain, [chemical_robust.GAIN_RANGE])
+    assert all(_tune_claims_hold(record, study.model, study.reference).values())  # every margin met
     # The study's plant lies in the set: its gain ratio and time constant.
     ratio = float(study.plant.dc_gain()[0, 0] / study.model.dc_gain()[0, 0])
     low, high = chemical_robust.GAIN_RANGE

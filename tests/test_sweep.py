@@ -325,7 +325,8 @@ def test_a_changed_design_file_is_a_different_sweep(tmp_path):
     store = tmp_path / "out.nc"
     sweep(experiment, executor="serial", store=store, progress=False)
     stored = json.loads(design.read_text())
-    stored["beta_fallback"] = 0.5 * stored["beta_fallback"]
+    changed = stored["design"]  # the stored chemical design is a pilc.tune record: its RobustDesign is "design"
+    changed["beta_fallback"] = 0.5 * changed["beta_fallback"]
     design.write_text(json.dumps(stored))
     with pytest.raises(pilc.errors.PilcValueError, match="holds a different sweep"):
         sweep(experiment, executor="serial", store=store, progress=False)

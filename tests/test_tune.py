@@ -414,8 +414,44 @@ def test_a_drifting_disturbance_makes_the_response_estimate_difference_along_the
     assert np.all(error <= estimate.bound(omega))
 
 
-def test_regenerate_with_the_tuner_needs_an_output_file():
+def test_regenerate_needs_an_output_file_only_where_nothing_is_stored():
+    """The stored files are the chemical tuner's, the robot's design_robust and tuner's, the identified design_robust's;
+    any other case and designer needs --out, and design_robust's search options are refused for the tuner."""
     from pilc.studies import regenerate
 
-    with pytest.raises(SystemExit):
-        regenerate.main(["chemical", "--tuner"])
+    assert set(regenerate.stored_files()) == {("chemical", "tuner"), ("robot", "tuner"), ("robot", "design_robust"),
+                                              ("robot-identified", "design_robust")}
+    for argv in (["chemical"], ["robot-identified", "--tuner"], ["robot", "--tuner", "--maxfev", "3"]):
+        with pytest.raises(SystemExit):
+            regenerate.main(argv)
+
+
+def _same_record(a, b, path="record"):
+    """Equal JSON, numbers to 1e-9 relative (the tuner's arithmetic on another CPU), timings aside."""
+    if isinstance(a, dict):
+        keys = set(a) - {"cpu_seconds", "wall_seconds", "seconds"}
+        assert keys == set(b) - {"cpu_seconds", "wall_seconds", "seconds"}, path
+        for key in keys:
+            _same_record(a[key], b[key], f"{path}/{key}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same_record(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-300), path
+    else:
+        assert a == b, path
+
+
+def test_regenerate_with_the_tuner_writes_the_stored_chemical_record(tmp_path, monkeypatch):
+    """``python -m pilc.studies.regenerate chemical --tuner`` (no --out) writes the stored file, and what it writes now
+    is the record the package stores: the stored chemical design is the tuner's own, up to timing (about 10 s)."""
+    from pilc.studies import regenerate
+    from pilc.studies.chemical import robust
+
+    stored = robust.stored_design()
+    monkeypatch.setattr(robust, "DESIGN_FILE", tmp_path / "robust_design.json")
+    assert regenerate.main(["chemical", "--tuner"]) == 0
+    again = TuneRecord.load(tmp_path / "robust_design.json")
+    _same_record(again.to_dict(), stored.to_dict())
+    assert again.log["command"] == "python -m pilc.studies.regenerate chemical --tuner --seed 0"

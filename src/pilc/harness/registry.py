@@ -15,8 +15,9 @@ four tables:
 * :data:`law_kinds`: ``kind -> build(experiment, **parameters) -> ILCLaw``,
   the kinds of :class:`pilc.LawSpec` and of an experiment file's ``[laws.*]``
   tables (:func:`pilc.harness.experiment.build_law`);
-* :data:`robust_designs`: ``name -> load() -> RobustDesign``, the stored
-  designs the ``"robust"`` law kind takes by name (``design = "robot"``).
+* :data:`robust_designs`: ``name -> load() -> RobustDesign or TuneRecord``,
+  the stored designs the ``"robust"`` law kind takes by name
+  (``design = "robot"``).
 
 The plug-in point
 -----------------
@@ -36,7 +37,7 @@ Examples
 >>> "chemical" in registry.cases          # imports the declared providers if needed
 True
 >>> list(registry.robust_designs)
-['chemical', 'robot']
+['chemical', 'robot', 'robot-tuned']
 """
 
 import importlib
@@ -179,4 +180,4 @@ law_kinds = Registry("law kind", "law_kinds")
 """Law kinds of :class:`pilc.LawSpec` and experiment files: ``build(experiment, **parameters) -> ILCLaw``."""
 
 robust_designs = Registry("stored robust design", "robust_designs")
-"""Stored robust designs by name: ``load() -> RobustDesign``."""
+"""Stored robust designs by name: ``load() -> RobustDesign or TuneRecord`` (anything with ``.law(model, reference)``)."""

@@ -463,6 +463,13 @@ def _stored_robust_design():
     return stored_design()
 
 
+def _stored_tuned_design():
+    from pilc.studies.robot.robust import stored_tuned
+
+    return stored_tuned()
+
+
 registry.cases.register("robot", _case)
 registry.signal_kinds.register("pick_and_place", pick_and_place_reference)
 registry.robust_designs.register("robot", _stored_robust_design)
+registry.robust_designs.register("robot-tuned", _stored_tuned_design)
