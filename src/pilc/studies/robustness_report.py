@@ -4,8 +4,9 @@
   of the serial law on Table 1's feedback and of the robust law, over the
   robot's uncertainty set;
 * ``grid [--seeds N]`` - the robust law (the design on the true reduced
-  model and the one on the identified model) on every cell of the robot's
-  mismatch grid: E_1, E_2, E_5, E_10, and E_10 / floor over N noise seeds;
+  model, the one on the identified model, and :func:`pilc.tune`'s record
+  ``robust_tuned``) on every cell of the robot's mismatch grid: E_1, E_2,
+  E_5, E_10, and E_10 / floor over N noise seeds;
 * ``scenario robot|chemical [--seeds ...]`` - the non-repeating-disturbance
   scenario: E_10 per seed of the paper's law, the two laws beyond the paper
   and the robust law;
@@ -61,13 +62,14 @@ def margins():
 
 
 def grid(seeds=1, n_trials=10):
-    """Rows of the robust law's grid for the true-model and the identified-model designs."""
+    """Rows of the robust law's grid for the true-model, the identified-model and the tuner's designs."""
     from pilc.studies import robot
     from pilc.studies.robot import robust
 
     base = robot.build()
     floor_per_std = base.reference.size
-    laws = {"robust": robust.robust_law(base), "robust_identified": robust.robust_law(base, identified=True)}
+    laws = {"robust": robust.robust_law(base), "robust_identified": robust.robust_law(base, identified=True),
+            "robust_tuned": robust.robust_law(base, tuned=True)}
     rows = []
     for gain in GAINS:
         for delay in DELAYS:
