@@ -653,8 +653,8 @@ def build_law(kind, experiment, **parameters):
     take a ``feedback`` table of predictive parameters. ``"robust"`` takes
     ``design`` (a design JSON written by :meth:`pilc.robust.RobustDesign.save`
     or a tune record of ``pilc tune --out``, relative to the file, or a name of :data:`pilc.harness.registry.robust_designs`, e.g.
-    ``"robot"`` / ``"chemical"`` for a study's stored design, made for that
-    study's design model) and keyword arguments of
+    ``"robot"`` / ``"robot-tuned"`` / ``"chemical"`` for a study's stored
+    design, made for that study's design model) and keyword arguments of
     :class:`pilc.robust.RobustPredictiveILC`. ``"tuned"`` runs
     :func:`pilc.robust.tune.tune` on the experiment's model and reference:
     ``uncertainty`` (a table in the user's words, see
