@@ -830,9 +830,7 @@ def _campaign_seeds(
     ints, floats, delay, lower, upper, quantum, limit, reference, d_in, d_out, noise, error_limit, fallback,
     first, inputs, true_outputs, measured, status, program, program_floats, store, columns, dead, updates,
 ):
-    """:func:`campaign` for one block of seeds.
-
-    Trials ``first .. K - 1`` of a linear law, its learning update between them, for ``S`` seeds, in one call.
+    """:func:`campaign` for one block of seeds (the same arguments, for the block's seeds).
 
     Each trial is :func:`closed_loop_trial` with the feedforward held in
     ``store``; after it the trial's measured outputs, reference, inputs,
@@ -840,34 +838,8 @@ def _campaign_seeds(
     ``store`` (``(S, T, W)``) and the packed update ``program`` runs on it
     (:func:`learning_update`), leaving the next trial's feedforward in its
     columns. A seed that stopped learns from zeros (its later trials are not
-    run), so the batch stays finite, as the per-trial path does.
-
-    Parameters
-    ----------
-    ints, floats, delay, lower, upper, quantum, limit, reference, error_limit, fallback
-        As for :func:`closed_loop_trial`.
-    d_in, d_out : ndarray, shape (trials or 1, T, .)
-        Disturbances, one per trial or one for all.
-    noise : ndarray, shape (K, S, T, m_y)
-    first : int
-        The first trial to run.
-    inputs, true_outputs, measured : ndarray, shape (S, K, T, .)
-    status : ndarray of int64, shape (K, S, 3)
-        Per trial, as :func:`closed_loop_trial` writes it; ``(-2, 0, -1)`` for a trial not run.
-    program, program_floats : ndarray
-        The packed update.
-    store : ndarray, shape (S, T, W)
-        The update's buffers; the feedforward's columns hold the first trial's on entry.
-    columns : ndarray of int64
-        ``(outputs, reference, inputs, signals, errors, feedforward, check, n_check, reads_outputs,
-        reads_inputs)``: column offsets (``check`` the first column that must stay finite, ``n_check``
-        how many; 0 for none), then whether the program reads the outputs, reference or errors, and
-        the inputs (the others are not written).
-    dead : ndarray of bool, shape (S,)
-        Seeds stopped before ``first`` (updated).
-    updates : ndarray of int64, shape (1,)
-        Written: the number of learning updates done; negative ``-(trial + 1)`` when an update of that
-        trial produced a non-finite value in the checked columns.
+    run), so the batch stays finite, as the per-trial path does. ``updates``
+    counts this block's updates (negative as :func:`campaign` says).
     """
     K, S, T, m_y = noise.shape
     m_u = lower.shape[0]

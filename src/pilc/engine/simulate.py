@@ -478,7 +478,9 @@ def _campaign(run, law, update, noise, first, inputs, true_outputs, measured, st
     learned = {}
     for name, channels, _ in update.state:
         column = layout[name][0]
-        value = store[:, :, column : column + channels].copy()
+        # Views: the store was made for this call alone, and copying a batch's state costs more
+        # (about 8 ms for the robot's 256 seeds) than the rest of the call's Python.
+        value = store[:, :, column : column + channels]
         learned[name] = value[0] if S == 1 else value
     if failed:
         raise PilcValueError("the learning update produced a non-finite input")
