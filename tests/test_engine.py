@@ -22,6 +22,8 @@ from pilc.laws.description import LTIController, TrialPlan
 from pilc.engine.packing import pack, structure
 from pilc.studies import chemical, robot
 
+from _models import random_stable
+
 needs_numba = pytest.mark.skipif(not kernels.FAST, reason="numba is disabled (PILC_DISABLE_NUMBA)")
 TOLERANCE = 1e-10
 
@@ -89,15 +91,8 @@ def test_engine_equals_the_step_loop_on_the_robot_study(arm):
         _assert_within_sensitivity(compiled, steps, nudged, label)
 
 
-def _random_stable(n, m, seed):
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n))
-    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
-    return pilc.DiscreteModel(A, rng.standard_normal((n, m)), rng.standard_normal((m, n)), 0.01)
-
-
 def test_engine_equals_the_step_loop_on_a_random_mimo_case():
-    model = _random_stable(10, 2, seed=4)
+    model = random_stable(10, 2, seed=4)
     perturbed = pilc.PerturbedPlant(model, gain_error=[0.05, -0.05])
     rng = np.random.default_rng(5)
     reference = np.cumsum(rng.standard_normal((120, 2)), axis=0) * 0.01
@@ -423,7 +418,7 @@ def test_projected_reading_matches_the_normal_equations_where_they_are_accurate(
 def test_a_model_given_as_the_plant_is_prepared_once_and_a_changed_model_is_prepared_again():
     from pilc.engine import simulate
 
-    model = _random_stable(6, 1, seed=7)
+    model = random_stable(6, 1, seed=7)
     law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
     reference = np.sin(np.linspace(0.0, 3.0, 50))[:, None]
     first = pilc.simulate_trials(model, law, reference, 2)

@@ -34,20 +34,15 @@ from pilc.export.native import C_FLAGS, CController, c_compiler
 from pilc.laws import TrialRecord
 from pilc.machine.cases import load_case
 
+from _models import random_stable
+
 needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc or $CC)")
 ENGINE_TOLERANCE = 1e-10
 """tests/test_engine.py's bound between the compiled kernel and the step loop."""
 
 
-def _random_stable(n, m, seed):
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n))
-    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
-    return pilc.DiscreteModel(A, rng.standard_normal((n, m)), rng.standard_normal((m, n)), 0.01)
-
-
 def _mimo_case():
-    model = _random_stable(8, 2, seed=11)
+    model = random_stable(8, 2, seed=11)
     rng = np.random.default_rng(12)
     reference = np.cumsum(rng.standard_normal((150, 2)), axis=0) * 0.01
     law = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=6, Np=40, pole_radius=0.8)
@@ -183,7 +178,7 @@ def test_the_c_steps_equal_the_python_steps_and_the_engine(case, tmp_path):
 @needs_cc
 @pytest.mark.parametrize("fallback", ["zeros", "reference"])
 def test_the_watchdog_trips_at_the_same_sample_with_the_same_fallback(fallback, tmp_path):
-    model = _random_stable(6, 2, seed=3)
+    model = random_stable(6, 2, seed=3)
     reference = np.sin(np.linspace(0, 4, 80))[:, None] * np.array([[1.0, -0.5]])
     feedback = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=4, Np=30, pole_radius=0.8)
     law = pilc.PredictiveWarmStartILC(feedback, error_limit=0.3, fallback=fallback)
@@ -228,7 +223,7 @@ def test_the_generated_code_compiles_clean_and_keeps_to_string_h(tmp_path):
 
 
 def test_a_law_that_cannot_be_emitted_is_refused_in_one_line(tmp_path):
-    model = _random_stable(4, 1, seed=1)
+    model = random_stable(4, 1, seed=1)
     law = pilc.PredictiveILC(model, pilc.InternalModel.constant(), a=0.5, N=4, Np=20, pole_radius=0.8)
     constrained = pilc.constrain(law, pilc.InputConstraints(-1.0, 1.0))
     with pytest.raises(PilcValueError) as refused:
@@ -276,7 +271,7 @@ def test_feedforward_refuses_a_law_whose_controller_changed(tmp_path):
 @needs_cc
 def test_a_controller_without_state_or_signals_compiles_and_steps_exactly(tmp_path):
     """A stored-input law: ``u = f`` (no state, no recorded signals), the edge of every loop of the code."""
-    model = _random_stable(5, 2, seed=8)
+    model = random_stable(5, 2, seed=8)
     law = pilc.NormOptimalILC(model, Q=1.0, R=0.1)
     reference = np.sin(np.linspace(0, 3, 40))[:, None] * np.array([[1.0, 0.5]])
     pilc.simulate_trials(model, law, reference, 2, reset=True)  # now on its stored input
